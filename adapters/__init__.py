@@ -1,0 +1,32 @@
+"""Engine adapters, one module each, behind the interface in adapters/base.py."""
+
+from __future__ import annotations
+
+import importlib
+
+from demcross.errors import InputError
+
+# engine name -> module:class. Adding an engine = one module here + its template folder.
+REGISTRY = {
+    "reference": "demcross.adapters.reference:ReferenceAdapter",
+    "liggghts": "demcross.adapters.liggghts:LiggghtsAdapter",
+    "yade": "demcross.adapters.yade:YadeAdapter",
+    "esys": "demcross.adapters.esys:EsysAdapter",
+}
+
+
+def engine_names() -> list[str]:
+    return list(REGISTRY)
+
+
+def get_adapter(name: str):
+    if name not in REGISTRY:
+        raise InputError(f"--engine {name!r}: unknown engine; known: {', '.join(REGISTRY)}")
+    module, cls = REGISTRY[name].split(":")
+    try:
+        mod = importlib.import_module(module)
+    except ModuleNotFoundError as exc:
+        if exc.name == module:
+            raise InputError(f"--engine {name!r}: this version of demcross has no {name} adapter yet") from None
+        raise
+    return getattr(mod, cls)()

@@ -1,0 +1,129 @@
+"""The reference adapter: the paper's law exactly (adapters/reference_solver.py), run as a child process.
+
+It is the oracle for every engine and the embedded default when no engine is installed. It can also
+emulate a named deviation of an engine's law (`[engines.reference] emulate = "esys"`), so that a
+difference between an engine and the paper can be split into law and implementation.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from typing import Literal
+
+import numpy as np
+import pandas as pd
+from pydantic import BaseModel, ConfigDict, Field
+
+from demcross.errors import EngineFailure
+from demcross.law import contact_area
+from demcross.scenario import Scenario
+from demcross.snapshots import write_snapshot
+
+from .base import Adapter, EngineInfo, FidelityItem, Job, Level, Profile
+
+
+class ReferenceOptions(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    integrator: Literal["velocity-verlet", "symplectic-euler"] = "velocity-verlet"
+    skin: float | None = Field(None, gt=0, description="neighbour-list skin, m (default: half the smallest radius)")
+    emulate: Literal["none", "esys"] = Field("none", description="use an engine's law instead of the paper's")
+    platens: bool = Field(True, description="false: no platens at all (energy tests)")
+    initial_velocity_std: float = Field(0.0, ge=0, description="m/s, random initial velocities (energy tests)")
+    seed: int = 0
+
+
+class ReferenceAdapter(Adapter):
+    name = "reference"
+    Options = ReferenceOptions
+
+    def probe(self, profile: Profile) -> EngineInfo:
+        import numpy
+        import scipy
+
+        return EngineInfo(
+            self.name, True, version=f"numpy {numpy.__version__}, scipy {scipy.__version__}",
+            binary=sys.executable, detail="built in",
+        )
+
+    def fidelity(self, scenario: Scenario, options: ReferenceOptions | None = None) -> list[FidelityItem]:
+        options = options or ReferenceOptions()
+        exact = "written out from the paper's text"
+        items = {part: FidelityItem(part, Level.EXACT, exact) for part in (
+            "bond_force", "bond_rest_length", "break_tension", "break_compression", "repulsion",
+            "repulsion_after_break", "bonded_pair_no_repulsion", "wall_law", "platen_motion",
+            "translations_only")}
+        items["integrator"] = FidelityItem(
+            "integrator", Level.EXACT,
+            "velocity Verlet: all forces, then all positions" if options.integrator == "velocity-verlet"
+            else "symplectic Euler (ESyS-Particle's scheme): all forces, then all velocities and positions",
+        )
+        if options.emulate == "esys":
+            from .esys import emulated_law_note
+
+            for part, note in emulated_law_note(scenario).items():
+                items[part] = FidelityItem(part, Level.APPROXIMATED, f"emulating ESyS-Particle: {note}")
+        return list(items.values())
+
+    def bond_law(self, job: Job) -> pd.DataFrame:
+        """Per-bond stiffness kA and break distances: the paper's, or an emulated engine's."""
+        sp, law = job.specimen, job.scenario.law
+        if job.options.emulate == "esys":
+            from .esys import emulated_bond_law
+
+            return emulated_bond_law(job.specimen, job.scenario)
+        ri, rj = sp.radii[sp.bonds[:, 0]], sp.radii[sp.bonds[:, 1]]
+        m = len(sp.bonds)
+        return pd.DataFrame({
+            "kA": law.bond_stiffness * contact_area(ri, rj),
+            "break_tension": np.full(m, law.break_distance("tension")),
+            "break_compression": np.full(m, law.break_distance("compression")),
+        })
+
+    def write_inputs(self, job: Job) -> None:
+        sc, opt = job.scenario, job.options
+        self.bond_law(job).to_csv(job.inputs / "bond_law.csv", index=False, float_format="%.17g")
+        cfg = {
+            "particles": "particles.csv",
+            "bonds": "bonds.csv",
+            "bond_law": "bond_law.csv",
+            "law": {"density": sc.law.density, "repulsion_stiffness": sc.law.repulsion_stiffness,
+                    "wall_stiffness": sc.law.wall_stiffness},
+            "platens": {"enabled": opt.platens, "bottom_z0": job.platen_z0[0], "top_z0": job.platen_z0[1],
+                        "motion": sc.loading.motion, "acceleration": sc.loading.acceleration,
+                        "velocity": sc.loading.velocity},
+            "dt": job.dt,
+            "steps": sc.time.steps,
+            "every": sc.output.every,
+            "snapshots": sc.output.snapshots,
+            "integrator": opt.integrator,
+            "skin": opt.skin or 0.5 * float(job.specimen.radii.min()),
+            "initial_velocity_std": opt.initial_velocity_std,
+            "seed": opt.seed,
+        }
+        # json writes inf as Infinity, which json reads back: "none" break distances survive.
+        (job.inputs / "reference.json").write_text(json.dumps(cfg, indent=2) + "\n")
+
+    def command(self, job: Job):
+        return [sys.executable, "-m", "demcross.adapters.reference_solver", "inputs/reference.json"], {}
+
+    def progress(self, job: Job) -> int | None:
+        try:
+            return int((job.raw / "progress").read_text())
+        except (OSError, ValueError):
+            return None
+
+    def read_outputs(self, job: Job) -> pd.DataFrame:
+        series = job.raw / "series.csv"
+        if not series.is_file():
+            raise EngineFailure(f"reference wrote no {series.name}")
+        df = pd.read_csv(series)
+        for step in job.scenario.output.snapshots:
+            path = job.raw / f"snapshot_{step:06d}.npz"
+            if not path.is_file():
+                raise EngineFailure(f"reference wrote no snapshot for step {step} ({path.name})")
+            snap = np.load(path)
+            write_snapshot(job.run_dir, step, snap["positions"], job.specimen.radii, job.specimen.positions,
+                           broken_bonds=snap["broken_bonds"], extra={"velocity": snap["velocity"]})
+        return df

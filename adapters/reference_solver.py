@@ -1,0 +1,200 @@
+"""The paper's law written out exactly in vectorised numpy: the oracle every engine is checked against.
+
+Run as a child process, like every engine:  python -m demcross.adapters.reference_solver inputs/reference.json
+
+Per step, all forces first, then all positions (paper 2.1):
+  * intact bonds: l is measured; a bond whose l - l0 reaches its tension break distance, or whose
+    l0 - l reaches its compression break distance, is destroyed for good before it acts; the others
+    pull or push with kA * (l - l0) along the centre line (kA per bond, from inputs/bond_law.csv);
+  * every pair without an intact bond that overlaps repels with k_r * pi*min(ri,rj)^2 * overlap,
+    found through a cKDTree neighbour list with a skin, rebuilt when a sphere has moved skin/2;
+  * platens are planes normal to z that only push: k_w * pi * r^2 * penetration, where
+    penetration = r - (distance of the centre inside the platen), so a centre that passes a platen is
+    still pushed back;
+  * velocity Verlet (or, to emulate ESyS-Particle, symplectic Euler).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from scipy.spatial import cKDTree
+
+from demcross.law import contact_area, platen_travel, sphere_mass, wall_area
+
+INTACT, BROKEN_TENSION, BROKEN_COMPRESSION = 0, 1, 2
+
+
+class BondedSpheres:
+    def __init__(self, cfg: dict, root: Path):
+        p = pd.read_csv(root / cfg["particles"])
+        b = pd.read_csv(root / cfg["bonds"])
+        bl = pd.read_csv(root / cfg["bond_law"])
+        law = cfg["law"]
+        self.x = p[["x", "y", "z"]].to_numpy(float).copy()
+        self.x0 = self.x.copy()
+        self.r = p["r"].to_numpy(float)
+        self.n = len(self.r)
+        self.m = sphere_mass(self.r, law["density"])
+        self.v = np.zeros_like(self.x)
+        self.bi = b["i"].to_numpy(np.int64)
+        self.bj = b["j"].to_numpy(np.int64)
+        self.l0 = b["l0"].to_numpy(float)
+        self.kA = bl["kA"].to_numpy(float)
+        self.break_t = bl["break_tension"].to_numpy(float)
+        self.break_c = bl["break_compression"].to_numpy(float)
+        self.state = np.full(len(self.l0), INTACT, dtype=np.int8)
+        self.k_r = law["repulsion_stiffness"]
+        self.wall_k = law["wall_stiffness"] * wall_area(self.r)
+        self.platen = cfg["platens"]
+        self.skin = cfg["skin"]
+        self.max_radius = float(self.r.max()) if self.n else 0.0
+        self._build_neighbours()
+        self.top_force = self.bottom_force = 0.0
+        self.potential = 0.0
+
+    # ------------------------------------------------------------------ neighbour list
+    def _build_neighbours(self):
+        pairs = cKDTree(self.x).query_pairs(2 * self.max_radius + self.skin, output_type="ndarray")
+        if len(pairs):
+            d = np.linalg.norm(self.x[pairs[:, 1]] - self.x[pairs[:, 0]], axis=1)
+            pairs = pairs[d < self.r[pairs[:, 0]] + self.r[pairs[:, 1]] + self.skin]
+        self.pairs = pairs.reshape(-1, 2).astype(np.int64)
+        self.x_at_build = self.x.copy()
+
+    def _neighbours_valid(self) -> bool:
+        moved = np.max(np.sum((self.x - self.x_at_build) ** 2, axis=1)) if self.n else 0.0
+        return moved < (0.5 * self.skin) ** 2
+
+    # ------------------------------------------------------------------ forces
+    def platen_z(self, t: float) -> tuple[float, float]:
+        s = float(platen_travel(t, self.platen["motion"], self.platen["acceleration"], self.platen["velocity"]))
+        return self.platen["bottom_z0"] + s, self.platen["top_z0"] - s
+
+    def forces(self, t: float) -> np.ndarray:
+        f = np.zeros_like(self.x)
+        potential = 0.0
+
+        # bonds: break first, then the survivors act
+        live = np.flatnonzero(self.state == INTACT)
+        d = self.x[self.bj[live]] - self.x[self.bi[live]]
+        length = np.linalg.norm(d, axis=1)
+        ext = length - self.l0[live]
+        tension = ext >= self.break_t[live]
+        compression = -ext >= self.break_c[live]
+        self.state[live[tension]] = BROKEN_TENSION
+        self.state[live[compression]] = BROKEN_COMPRESSION
+        keep = ~(tension | compression)
+        live, d, length, ext = live[keep], d[keep], length[keep], ext[keep]
+        fb = (self.kA[live] * ext / length)[:, None] * d  # on i, toward j when stretched
+        np.add.at(f, self.bi[live], fb)
+        np.add.at(f, self.bj[live], -fb)
+        potential += 0.5 * float(np.sum(self.kA[live] * ext**2))
+
+        # repulsion between spheres without an intact bond
+        if not self._neighbours_valid():
+            self._build_neighbours()
+        if len(self.pairs):
+            i, j = self.pairs[:, 0], self.pairs[:, 1]
+            d = self.x[j] - self.x[i]
+            length = np.linalg.norm(d, axis=1)
+            overlap = self.r[i] + self.r[j] - length
+            touching = np.flatnonzero(overlap > 0)
+            if len(touching) and len(live):
+                bonded = np.isin(
+                    i[touching] * self.n + j[touching], self.bi[live] * self.n + self.bj[live]
+                )
+                touching = touching[~bonded]
+            if len(touching):
+                i, j, d, length, overlap = i[touching], j[touching], d[touching], length[touching], overlap[touching]
+                stiff = self.k_r * contact_area(self.r[i], self.r[j])
+                fr = (stiff * overlap / length)[:, None] * d
+                np.add.at(f, i, -fr)
+                np.add.at(f, j, fr)
+                potential += 0.5 * float(np.sum(stiff * overlap**2))
+
+        # platens, pushing only
+        zb, zt = self.platen_z(t)
+        self.bottom_force = self.top_force = 0.0
+        if self.platen["enabled"]:
+            z = self.x[:, 2]
+            pen_b = np.maximum(self.r - (z - zb), 0.0)
+            pen_t = np.maximum(self.r - (zt - z), 0.0)
+            fz_b, fz_t = self.wall_k * pen_b, self.wall_k * pen_t
+            f[:, 2] += fz_b - fz_t
+            self.bottom_force, self.top_force = float(fz_b.sum()), float(fz_t.sum())
+            potential += 0.5 * float(np.sum(self.wall_k * (pen_b**2 + pen_t**2)))
+        self.potential = potential
+        return f
+
+    def kinetic_energy(self) -> float:
+        return 0.5 * float(np.sum(self.m[:, None] * self.v**2))
+
+
+def run(cfg_path: Path) -> int:
+    cfg = json.loads(cfg_path.read_text())
+    root = cfg_path.parent
+    raw = root.parent / "raw"
+    raw.mkdir(exist_ok=True)
+    sim = BondedSpheres(cfg, root)
+    if cfg.get("initial_velocity_std", 0.0):
+        rng = np.random.default_rng(cfg.get("seed", 0))
+        sim.v = rng.normal(scale=cfg["initial_velocity_std"], size=sim.x.shape)
+        sim.v -= np.average(sim.v, axis=0, weights=sim.m)  # no drift of the centre of mass
+    dt, steps, every = cfg["dt"], cfg["steps"], cfg["every"]
+    snapshots = set(cfg["snapshots"])
+    integrator = cfg["integrator"]
+    rows = []
+    progress_every = max(1, steps // 100)
+
+    def record(step: int, t: float):
+        zb, zt = sim.platen_z(t)
+        counts = np.bincount(sim.state, minlength=3)
+        rows.append((step, t, sim.top_force, sim.bottom_force, zt - zb, counts[INTACT], counts[BROKEN_TENSION],
+                     counts[BROKEN_COMPRESSION], sim.kinetic_energy(), sim.potential))
+        if step in snapshots:
+            broken = sim.state != INTACT
+            per_particle = np.bincount(np.concatenate([sim.bi[broken], sim.bj[broken]]), minlength=sim.n)
+            np.savez(raw / f"snapshot_{step:06d}.npz", positions=sim.x, broken_bonds=per_particle, velocity=sim.v)
+
+    f = sim.forces(0.0)
+    for step in range(0, steps + 1):
+        t = step * dt
+        if step > 0:
+            if integrator == "velocity-verlet":
+                sim.v += (0.5 * dt / sim.m)[:, None] * f
+                sim.x += dt * sim.v
+                f = sim.forces(t)
+                sim.v += (0.5 * dt / sim.m)[:, None] * f
+            else:  # symplectic Euler as ESyS-Particle integrates: kick with the old force, then drift
+                sim.v += (dt / sim.m)[:, None] * f
+                sim.x += dt * sim.v
+                f = sim.forces(t)
+        if not np.isfinite(sim.x).all():
+            print(f"reference: positions are not finite at step {step}: blew up", file=sys.stderr)
+            _write_series(rows, raw)
+            return 3
+        if step % every == 0 or step == steps:
+            record(step, t)
+        if step % progress_every == 0:
+            (raw / "progress").write_text(str(step))
+    _write_series(rows, raw)
+    print(f"reference: {steps} steps done, {int(np.sum(sim.state == INTACT))} bonds intact")
+    return 0
+
+
+def _write_series(rows, raw: Path):
+    cols = ["step", "time_s", "top_force_N", "bottom_force_N", "platen_gap_m", "bonds_intact",
+            "bonds_broken_tension", "bonds_broken_compression", "kinetic_energy_J", "potential_energy_J"]
+    pd.DataFrame(rows, columns=cols).to_csv(raw / "series.csv", index=False, float_format="%.17g")
+
+
+if __name__ == "__main__":
+    if len(sys.argv) != 2:
+        sys.exit("usage: python -m demcross.adapters.reference_solver inputs/reference.json")
+    sys.exit(run(Path(sys.argv[1])))

@@ -1,0 +1,198 @@
+"""The `demcross` command line. Every user error exits 2 with one message, never a traceback."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import click
+
+from .errors import EXIT_INTERRUPTED, DemcrossError
+
+
+def _fail(exc: DemcrossError):
+    click.echo(f"error: {exc}", err=True)
+    sys.exit(exc.exit_code)
+
+
+class _Group(click.Group):
+    def invoke(self, ctx):
+        try:
+            return super().invoke(ctx)
+        except DemcrossError as exc:
+            _fail(exc)
+        except KeyboardInterrupt:
+            click.echo("interrupted", err=True)
+            sys.exit(EXIT_INTERRUPTED)
+
+
+@click.group(cls=_Group)
+@click.version_option(package_name="demcross")
+def main():
+    """Run the bonded cube crush of Nowicki's paper on several DEM engines and compare them."""
+
+
+scenario_arg = click.argument("scenario")
+set_opt = click.option("--set", "overrides", multiple=True, metavar="KEY.PATH=VALUE",
+                       help="override any scenario field, e.g. --set time.steps=200 (value is TOML)")
+
+
+@main.command()
+@scenario_arg
+@click.option("--engine", default="reference", show_default=True, help="reference, liggghts, yade or esys")
+@click.option("--out", type=click.Path(path_type=Path), required=True, help="run directory to create")
+@set_opt
+@click.option("--ranks", type=int, default=None, help="MPI ranks (engines that take them)")
+@click.option("--threads", type=int, default=None, help="threads (engines that take them)")
+@click.option("--timeout", type=float, default=None, help="kill the engine after this many seconds")
+@click.option("--force", is_flag=True, help="replace an existing run directory")
+@click.option("--allow-unstable", is_flag=True, help="run a dt above the stability limit (stability studies)")
+@click.option("--quiet", is_flag=True)
+def run(scenario, engine, out, overrides, ranks, threads, timeout, force, allow_unstable, quiet):
+    """Run SCENARIO (a TOML file or a preset name) on one engine into a new run directory."""
+    from .runner import RunRequest, execute
+    from .scenario import load_scenario
+
+    sc = load_scenario(scenario, list(overrides))
+    path = execute(RunRequest(
+        scenario=sc, engine=engine, out=out, force=force, ranks=ranks, threads=threads, timeout_s=timeout,
+        allow_unstable=allow_unstable, scenario_source=scenario, overrides=list(overrides), quiet=quiet,
+    ))
+    if not quiet:
+        click.echo(_summary_text(path))
+
+
+@main.command()
+def schema():
+    """Print the scenario's JSON Schema."""
+    from .scenario import json_schema
+
+    click.echo(json.dumps(json_schema(), indent=2))
+
+
+@main.command()
+def presets():
+    """List the scenarios shipped with demcross."""
+    from .scenario import load_scenario, preset_names
+
+    for name in preset_names():
+        click.echo(f"{name:16s} {load_scenario(name).description}")
+
+
+@main.command()
+@scenario_arg
+@set_opt
+@click.option("--out", type=click.Path(path_type=Path), default=None, help="folder for CSV + VTU export")
+@click.option("--json", "as_json", is_flag=True)
+def specimen(scenario, overrides, out, as_json):
+    """Build SCENARIO's specimen, print its statistics, optionally export it (CSV, VTU)."""
+    from .scenario import load_scenario
+    from .specimen import build_specimen
+
+    sp = build_specimen(load_scenario(scenario, list(overrides)))
+    stats = sp.statistics()
+    if out is not None:
+        sp.write_csv(out)
+        sp.write_vtu(out / "specimen.vtu")
+        stats["written"] = [str(out / n) for n in ("particles.csv", "bonds.csv", "specimen.vtu")]
+    if as_json:
+        click.echo(json.dumps(stats, indent=2))
+        return
+    r = stats["radius_m"]
+    click.echo(
+        f"particles          {stats['particles']}\n"
+        f"bonds              {stats['bonds']}\n"
+        f"mean coordination  {stats['mean_coordination']:.3f}\n"
+        f"porosity           {stats['porosity']:.4f} (against the {stats['porosity_reference']})\n"
+        f"radius (mm)        min {r['min']*1e3:.3f}  mean {r['mean']*1e3:.3f}  median {r['median']*1e3:.3f}"
+        f"  max {r['max']*1e3:.3f}\n"
+        f"diameters (mm)     {stats['diameter_histogram_mm']}\n"
+        f"hash               {stats['hash']}"
+    )
+    for w in stats.get("written", []):
+        click.echo(f"wrote {w}")
+
+
+def _summary_text(run_dir: Path) -> str:
+    meta = json.loads((Path(run_dir) / "run.json").read_text())
+    s = meta.get("summary", {})
+    t = meta.get("timings_s", {})
+    lines = [
+        f"run        {run_dir}",
+        f"status     {meta['status']}",
+        f"scenario   {meta['scenario']['name']}  ({meta['scenario_source']})",
+        f"engine     {meta['engine']['name']} {meta['engine'].get('version') or ''}",
+        f"specimen   {meta['specimen']['particles']} particles, {meta['specimen']['bonds']} bonds, "
+        f"hash {meta['specimen']['hash'][:12]}",
+        f"dt         {meta['stability']['dt_used']:.4g} s ({meta['stability']['dt_over_limit']:.3f} of the "
+        f"stability limit {meta['stability']['dt_limit']:.4g} s)",
+    ]
+    if s:
+        lines += [
+            f"bonds      {s['bonds_intact_first']} -> {s['bonds_intact_last']} intact",
+            f"forces     max top {s['max_top_force_N']:.4g} N, max bottom {s['max_bottom_force_N']:.4g} N",
+        ]
+    if t:
+        lines.append("time       " + ", ".join(f"{k} {v:.2f} s" for k, v in t.items()))
+    if meta.get("error"):
+        lines.append(f"error      {meta['error']}")
+    return "\n".join(lines)
+
+
+@main.command()
+@click.argument("run_dir", type=click.Path(path_type=Path))
+def show(run_dir):
+    """Print a summary of a run directory."""
+    from .errors import InputError
+
+    if not (run_dir / "run.json").is_file():
+        raise InputError(f"{run_dir}: not a run directory (no run.json)")
+    click.echo(_summary_text(run_dir))
+    if (run_dir / "dataset.parquet").is_file():
+        from . import dataset
+
+        df = dataset.read(run_dir)
+        click.echo(df.iloc[:: max(1, len(df) // 10)].to_string(index=False))
+
+
+@main.command()
+@click.option("--json", "as_json", is_flag=True)
+def engines(as_json):
+    """List the engines found here, their versions, and each adapter's fidelity to the paper's law."""
+    from .adapters import engine_names, get_adapter
+    from .scenario import load_scenario
+
+    sc = load_scenario("paper-literal")
+    report = []
+    for name in engine_names():
+        try:
+            adapter = get_adapter(name)
+        except DemcrossError as exc:
+            report.append({"name": name, "found": False, "detail": str(exc)})
+            continue
+        info = adapter.probe(adapter.default_profile())
+        report.append({**info.as_dict(), "supports": adapter.supports, "fidelity": adapter.fidelity_table(sc)})
+    if as_json:
+        click.echo(json.dumps(report, indent=2))
+        return
+    for e in report:
+        mark = "found  " if e["found"] else "missing"
+        click.echo(f"{e['name']:10s} {mark} {e.get('version') or ''}  {e.get('binary') or ''}  {e.get('detail', '')}")
+        for item in e.get("fidelity", []):
+            click.echo(f"    {item['part']:26s} {item['level']:13s} {item['how']}")
+
+
+@main.command()
+@click.option("--out", type=click.Path(path_type=Path), default=Path("results/reproduce"), show_default=True)
+@click.option("--force", is_flag=True, help="redo runs that already exist")
+def reproduce(out, force):
+    """The main job: the paper test on the reference engine, its dataset and a plot of figs. 16-17."""
+    from .reproduce import reproduce as run_reproduction
+
+    report = run_reproduction(out, force=force)
+    click.echo(f"wrote {report}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,50 @@
+"""Particle snapshots as VTU (ParaView), the one format every adapter converts its dumps to."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import meshio
+import numpy as np
+
+SNAPSHOT_DIR = "snapshots"
+
+
+def snapshot_name(step: int) -> str:
+    return f"step_{step:06d}.vtu"
+
+
+def write_particles_vtu(path: Path, positions, radii, point_data: dict | None = None) -> Path:
+    """Spheres as VTK vertices with a `radius` array (ParaView: Glyph, scale by radius)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    positions = np.asarray(positions, dtype=float)
+    n = len(positions)
+    data = {"radius": np.asarray(radii, dtype=float)}
+    for key, value in (point_data or {}).items():
+        data[key] = np.asarray(value)
+    mesh = meshio.Mesh(positions, [("vertex", np.arange(n).reshape(-1, 1))], point_data=data)
+    tmp = path.with_name(path.name + ".tmp")
+    mesh.write(tmp, file_format="vtu")
+    os.replace(tmp, path)
+    return path
+
+
+def read_particles_vtu(path: Path) -> tuple[np.ndarray, dict]:
+    mesh = meshio.read(path)
+    return np.asarray(mesh.points), {k: np.asarray(v) for k, v in mesh.point_data.items()}
+
+
+def write_snapshot(run_dir: Path, step: int, positions, radii, initial_positions, broken_bonds=None, extra=None):
+    """The common snapshot: radius, displacement from the start, broken bonds per particle."""
+    data = {"displacement": np.asarray(positions) - np.asarray(initial_positions)}
+    if broken_bonds is not None:
+        data["broken_bonds"] = np.asarray(broken_bonds, dtype=np.int32)
+    data.update(extra or {})
+    return write_particles_vtu(Path(run_dir) / SNAPSHOT_DIR / snapshot_name(step), positions, radii, data)
+
+
+def broken_bonds_per_particle(n: int, bonds: np.ndarray, broken_mask: np.ndarray) -> np.ndarray:
+    b = bonds[np.asarray(broken_mask, dtype=bool)]
+    return np.bincount(b.ravel(), minlength=n)
