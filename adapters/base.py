@@ -132,6 +132,10 @@ class Adapter(ABC):
     def default_profile(self) -> Profile:
         return Profile()
 
+    def build(self, force: bool = False) -> str:
+        """Build what the engine needs from source (cached); returns what was done. Most need nothing."""
+        return f"{self.name}: nothing to build"
+
     # ------------------------------------------------------------------ template side
     @abstractmethod
     def fidelity(self, scenario: Scenario, options: BaseModel | None = None) -> list[FidelityItem]:

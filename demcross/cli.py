@@ -184,6 +184,16 @@ def engines(as_json):
 
 
 @main.command()
+@click.argument("engine")
+@click.option("--force", is_flag=True, help="rebuild even if the cache has this build")
+def build(engine, force):
+    """Build an engine from source into the cache (LIGGGHTS with the project's styles)."""
+    from .adapters import get_adapter
+
+    click.echo(get_adapter(engine).build(force=force))
+
+
+@main.command()
 @click.option("--out", type=click.Path(path_type=Path), default=Path("results/reproduce"), show_default=True)
 @click.option("--force", is_flag=True, help="redo runs that already exist")
 def reproduce(out, force):

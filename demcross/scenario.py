@@ -40,9 +40,13 @@ class SpecimenSpec(_Strict):
     generator: Literal["esys-random-box"] | None = Field(
         None, description="packer that makes the spheres; or give `file`"
     )
-    file: Path | None = Field(None, description="CSV with columns x,y,z,r in metres (optional id)")
+    file: Path | None = Field(
+        None, description="CSV with columns x,y,z,r in metres (optional id; optional vx,vy,vz in m/s)"
+    )
     bonds_file: Path | None = Field(
-        None, description="CSV with columns i,j: row indices of the particle file; default: found by gap"
+        None,
+        description="CSV with columns i,j: row indices of the particle file (optional l0 in m: a bond "
+        "made pre-stretched or pre-compressed); default: found by gap",
     )
     box: tuple[float, float, float] = Field((0.05, 0.05, 0.05), description="m")
     radius: tuple[float, float] = Field((0.001, 0.005), description="m, min and max")

@@ -32,6 +32,7 @@ class Specimen:
     radii: np.ndarray  # (N,) m
     bonds: np.ndarray  # (M, 2) int row indices, i < j
     rest_lengths: np.ndarray  # (M,) m, l0
+    velocities: np.ndarray | None = None  # (N, 3) m/s initial velocities; None = at rest
     box: tuple[float, float, float] | None = None  # the packing box, for porosity
     origin: str = ""
     extra: dict = field(default_factory=dict)
@@ -43,12 +44,15 @@ class Specimen:
     @property
     def hash(self) -> str:
         h = hashlib.sha256()
-        for a in (
+        arrays = [
             self.positions.astype("<f8"),
             self.radii.astype("<f8"),
             self.bonds.astype("<i8"),
             self.rest_lengths.astype("<f8"),
-        ):
+        ]
+        if self.velocities is not None:
+            arrays.append(self.velocities.astype("<f8"))
+        for a in arrays:
             h.update(np.ascontiguousarray(a).tobytes())
         return h.hexdigest()
 
@@ -81,15 +85,20 @@ class Specimen:
 
     # ------------------------------------------------------------------ files engines read
     def write_csv(self, folder: Path) -> tuple[Path, Path]:
-        """particles.csv (id,x,y,z,r) and bonds.csv (i,j,l0): the files every adapter starts from."""
+        """particles.csv (id,x,y,z,r[,vx,vy,vz]) and bonds.csv (i,j,l0): what every adapter starts from."""
         folder.mkdir(parents=True, exist_ok=True)
         particles = folder / "particles.csv"
         bonds = folder / "bonds.csv"
         with open(particles, "w") as f:
-            f.write("id,x,y,z,r\n")
+            moving = self.velocities is not None
+            f.write("id,x,y,z,r,vx,vy,vz\n" if moving else "id,x,y,z,r\n")
             for k in range(self.n):
                 x, y, z = self.positions[k].tolist()
-                f.write(f"{self.ids[k]},{x!r},{y!r},{z!r},{float(self.radii[k])!r}\n")
+                row = f"{self.ids[k]},{x!r},{y!r},{z!r},{float(self.radii[k])!r}"
+                if moving:
+                    vx, vy, vz = self.velocities[k].tolist()
+                    row += f",{vx!r},{vy!r},{vz!r}"
+                f.write(row + "\n")
         with open(bonds, "w") as f:
             f.write("i,j,l0\n")
             for (i, j), l0 in zip(self.bonds.tolist(), self.rest_lengths.tolist()):
@@ -181,9 +190,13 @@ def read_particle_file(path: Path, label: str = "specimen.file"):
             f"{label}: {path.name} lacks column(s) {', '.join(missing)} "
             f"(needs a header row with x,y,z,r in metres; id optional); found {cols}"
         )
-    unknown = [c for c in cols if c not in ("id", "x", "y", "z", "r")]
+    allowed = ("id", "x", "y", "z", "r", "vx", "vy", "vz")
+    unknown = [c for c in cols if c not in allowed]
     if unknown:
-        raise InputError(f"{label}: {path.name} has unknown column(s) {unknown}; allowed: id,x,y,z,r")
+        raise InputError(f"{label}: {path.name} has unknown column(s) {unknown}; allowed: {','.join(allowed)}")
+    given_v = [c for c in ("vx", "vy", "vz") if c in cols]
+    if given_v and len(given_v) != 3:
+        raise InputError(f"{label}: {path.name} has {given_v} but initial velocities need all of vx,vy,vz")
     if len(df) == 0:
         raise InputError(f"{label}: {path.name} has no particle rows")
     xyz = np.column_stack([_numeric_column(df, c, path, label) for c in ("x", "y", "z")])
@@ -204,10 +217,12 @@ def read_particle_file(path: Path, label: str = "specimen.file"):
             raise InputError(f"{label}: {path.name} duplicate id {dup} on rows {rows}")
     else:
         ids = np.arange(len(r), dtype=np.int64)
-    return ids, xyz, r
+    v = np.column_stack([_numeric_column(df, c, path, label) for c in ("vx", "vy", "vz")]) if given_v else None
+    return ids, xyz, r, v
 
 
-def read_bond_file(path: Path, n: int, label: str = "specimen.bonds_file") -> np.ndarray:
+def read_bond_file(path: Path, n: int, label: str = "specimen.bonds_file"):
+    """Bonds (i<j, sorted) and their l0 when the file has an l0 column (else None: measured)."""
     df = _read_csv(path, label)
     df.columns = [str(c).strip() for c in df.columns]
     if not {"i", "j"} <= set(df.columns):
@@ -220,12 +235,19 @@ def read_bond_file(path: Path, n: int, label: str = "specimen.bonds_file") -> np
             )
         if i == j:
             raise InputError(f"{label}: {path.name} row {k + 2}: a particle cannot bond to itself ({int(i)})")
+    l0 = None
+    if "l0" in df.columns:
+        l0 = _numeric_column(df, "l0", path, label)
+        if (l0 <= 0).any():
+            k = int(np.flatnonzero(l0 <= 0)[0])
+            raise InputError(f"{label}: {path.name} row {k + 2} l0 = {l0[k]!r}: must be > 0")
     bonds = np.sort(ij.astype(np.int64), axis=1)
     uniq, inverse, counts = np.unique(bonds, axis=0, return_inverse=True, return_counts=True)
     if (counts > 1).any():
         k = int(np.flatnonzero(counts[inverse.ravel()] > 1)[1])
         raise InputError(f"{label}: {path.name} row {k + 2}: bond {tuple(bonds[k])} is listed twice")
-    return bonds[np.lexsort((bonds[:, 1], bonds[:, 0]))]
+    order = np.lexsort((bonds[:, 1], bonds[:, 0]))
+    return bonds[order], (None if l0 is None else l0[order])
 
 
 # ----------------------------------------------------------------------------- generators
@@ -289,15 +311,15 @@ def build_specimen(scenario: Scenario) -> Specimen:
     spec = scenario.specimen
     tol = spec.bond_tolerance
     if spec.file is not None:
-        ids, xyz, r = read_particle_file(Path(spec.file))
+        ids, xyz, r, v = read_particle_file(Path(spec.file))
         box, origin = None, str(spec.file)
     else:
         path = generated_particle_file(spec)
-        ids, xyz, r = read_particle_file(path, label=f"generated specimen {path.name}")
+        ids, xyz, r, v = read_particle_file(path, label=f"generated specimen {path.name}")
         box, origin = tuple(spec.box), f"{spec.generator} {list(spec.box)} {list(spec.radius)}"
     label = f"specimen ({origin})"
     pairs, _ = check_penetration(xyz, r, tol, label, ids)
-    bonds = read_bond_file(Path(spec.bonds_file), len(r)) if spec.bonds_file else pairs
+    bonds, l0 = read_bond_file(Path(spec.bonds_file), len(r)) if spec.bonds_file else (pairs, None)
     # The bond topology is that of the stated packing; a perturbation (ensembles) moves the centres
     # afterwards and l0 follows, so every realisation starts stress-free with the same bonds.
     xyz = perturb(xyz, spec.perturbation, spec.seed)
@@ -306,7 +328,8 @@ def build_specimen(scenario: Scenario) -> Specimen:
         positions=xyz,
         radii=r,
         bonds=bonds,
-        rest_lengths=rest_lengths(xyz, bonds),
+        rest_lengths=rest_lengths(xyz, bonds) if l0 is None else l0,
+        velocities=v,
         box=box,
         origin=origin,
     )
@@ -316,7 +339,9 @@ def read_specimen_folder(folder: Path) -> Specimen:
     """Read back the particles.csv / bonds.csv pair a run directory holds under inputs/."""
     p = pd.read_csv(folder / "particles.csv")
     b = pd.read_csv(folder / "bonds.csv")
+    moving = {"vx", "vy", "vz"} <= set(p.columns)
     return Specimen(
+        velocities=p[["vx", "vy", "vz"]].to_numpy(float) if moving else None,
         ids=p["id"].to_numpy(np.int64),
         positions=p[["x", "y", "z"]].to_numpy(float),
         radii=p["r"].to_numpy(float),

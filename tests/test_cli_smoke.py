@@ -1,15 +1,11 @@
 import json
-import subprocess
-import sys
 
-
-def demcross(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "demcross.cli", *args], capture_output=True, text=True, cwd=cwd)
+from helpers import demcross
 
 
 def test_smoke_run_writes_dataset_and_metadata(tmp_path):
     out = tmp_path / "run"
-    proc = demcross("run", "smoke", "--engine", "reference", "--out", str(out), "--quiet")
+    proc = demcross("run", "smoke", "--engine", "reference", "--out", out, "--quiet")
     assert proc.returncode == 0, proc.stderr
     meta = json.loads((out / "run.json").read_text())
     assert meta["status"] == "ok"
