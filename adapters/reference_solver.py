@@ -158,10 +158,11 @@ def run(cfg_path: Path) -> int:
         counts = np.bincount(sim.state, minlength=3)
         rows.append((step, t, sim.top_force, sim.bottom_force, zt - zb, counts[INTACT], counts[BROKEN_TENSION],
                      counts[BROKEN_COMPRESSION], sim.kinetic_energy(), sim.potential))
-        if step in snapshots:
-            broken = sim.state != INTACT
-            per_particle = np.bincount(np.concatenate([sim.bi[broken], sim.bj[broken]]), minlength=sim.n)
-            np.savez(raw / f"snapshot_{step:06d}.npz", positions=sim.x, broken_bonds=per_particle, velocity=sim.v)
+
+    def snapshot(step: int):
+        broken = sim.state != INTACT
+        per_particle = np.bincount(np.concatenate([sim.bi[broken], sim.bj[broken]]), minlength=sim.n)
+        np.savez(raw / f"snapshot_{step:06d}.npz", positions=sim.x, broken_bonds=per_particle, velocity=sim.v)
 
     f = sim.forces(0.0)
     for step in range(0, steps + 1):
@@ -182,6 +183,8 @@ def run(cfg_path: Path) -> int:
             return 3
         if step % every == 0 or step == steps:
             record(step, t)
+        if step in snapshots:
+            snapshot(step)
         if step % progress_every == 0:
             (raw / "progress").write_text(str(step))
     _write_series(rows, raw)

@@ -145,7 +145,9 @@ class TimeSpec(_Strict):
     dt: float | Literal["auto"] = Field(0.001, description='s, or "auto" (stability limit x safety)')
     steps: int = Field(100, gt=0)
     safety: float = Field(
-        0.5, gt=0, le=1, description='dt = safety x stability limit when dt = "auto"'
+        0.05, gt=0, le=1,
+        description='dt = safety x stability limit when dt = "auto"; 0.05 keeps velocity Verlet within 1e-3 '
+        "of energy conservation (tests/test_reference_law.py)",
     )
 
     @field_validator("dt")
