@@ -203,12 +203,12 @@ def read_particle_file(path: Path, label: str = "specimen.file"):
     r = _numeric_column(df, "r", path, label)
     if (r <= 0).any():
         row = int(np.flatnonzero(r <= 0)[0])
-        raise InputError(f"{label}: {path.name} row {row + 2} r = {r[row]!r}: radius must be > 0")
+        raise InputError(f"{label}: {path.name} row {row + 2} r = {float(r[row]):g}: radius must be > 0")
     if "id" in cols:
         raw = _numeric_column(df, "id", path, label)
         if not np.all(raw == np.round(raw)):
             row = int(np.flatnonzero(raw != np.round(raw))[0])
-            raise InputError(f"{label}: {path.name} row {row + 2} id = {raw[row]!r}: ids must be integers")
+            raise InputError(f"{label}: {path.name} row {row + 2} id = {float(raw[row]):g}: ids must be integers")
         ids = raw.astype(np.int64)
         uniq, counts = np.unique(ids, return_counts=True)
         if (counts > 1).any():
@@ -240,7 +240,7 @@ def read_bond_file(path: Path, n: int, label: str = "specimen.bonds_file"):
         l0 = _numeric_column(df, "l0", path, label)
         if (l0 <= 0).any():
             k = int(np.flatnonzero(l0 <= 0)[0])
-            raise InputError(f"{label}: {path.name} row {k + 2} l0 = {l0[k]!r}: must be > 0")
+            raise InputError(f"{label}: {path.name} row {k + 2} l0 = {float(l0[k]):g}: must be > 0")
     bonds = np.sort(ij.astype(np.int64), axis=1)
     uniq, inverse, counts = np.unique(bonds, axis=0, return_inverse=True, return_counts=True)
     if (counts > 1).any():
