@@ -1,0 +1,257 @@
+"""YADE 2023.02a: the paper's law through YADE's JCFpm (JointedCohesiveFrictionalPM) law.
+
+YADE has no law named after the paper's, but JCFpm, configured as below, is the paper's law. These are
+implementation details of JCFpm in this YADE version, not documented API, so each one is pinned by a
+two-particle test in tests/test_yade.py that fails loudly if a YADE upgrade changes it:
+
+* stiffness: with every body "on a joint" (opposite joint normals on every state) a pair's normal
+  stiffness is the mean jointNormalStiffness of the two materials times pi*min(r1,r2)^2 (pi*r^2 against
+  a box); shear stiffness is jointShearStiffness * the same area, set to 0. Spheres get k, platens
+  2*k_w - k, so sphere-sphere pairs get k*A and sphere-platen pairs k_w*pi*r^2.
+* bond force: the law pushes with kn*(penetration - initD); a bond gets initD = r1 + r2 - l0 from
+  inputs/bonds.csv (so F = kA*(l - l0) pulling, whatever the initial distance: pre-stretched bonds
+  work), and its interaction is marked as made before step 0, else the law resets initD to the
+  penetration it sees at its first step.
+* bonds only for the listed pairs: the interaction physics functor runs with
+  cohesiveTresholdIteration=0 (it bonds nothing by itself); the script creates one interaction per row
+  of bonds.csv and sets isCohesive, FnMax = kA*break_tension, FsMax = kA*break_compression.
+* tension break: the law breaks a cohesive pair when l - l0 > FnMax/kn and erases it.
+* compression break: its shear criterion |Fs| > FsMax + Fn*tan(phi) with Fs = 0 (no shear stiffness)
+  and tan(phi) = -1 set on each bond fires exactly when l0 - l > FsMax/kn; the pair stays, no longer
+  cohesive.
+* new contacts: the law gives a pair it meets for the first time initD = its first penetration, and a
+  bond broken in compression keeps l0 as reference. The contact fix (option `contact_fix`, on by
+  default) runs in a PyRunner between the interaction loop and the integrator: for every pair without
+  an intact bond whose reference is not true contact it replaces the force the law applied this step
+  by k_r*A*overlap (or the wall law) through O.forces.addF, sets initD = 0 and kn to the repulsion (or
+  wall) stiffness; from then on the law is exact for that pair by itself. This is exact and costs one
+  Python pass over the interactions per step (measured in docs/yade.md), which early contact detection
+  cannot avoid: a pair detected before it touches still needs its reference reset.
+* platens: fixed boxes far wider and as thick as the specimen, moved by setting state.vel so that
+  NewtonIntegrator lands each face exactly on the position demcross computed for the next step
+  (inputs/platen_path.csv, from demcross.law.platen_travel). A sphere whose centre passes the face is
+  still nearest to that face and is pushed out with r + depth, as the reference's plane does.
+* integrator: NewtonIntegrator (damping 0, gravity 0, rotations blocked) is a leapfrog; at step 0 the
+  script takes half a kick back (v(-1/2) = v0 - dt/2*F0/m), which makes it velocity Verlet exactly,
+  positions and all. Kinetic energy is reported at step boundaries from v(n) = v(n-1/2) + dt/2*F(n)/m,
+  the full-step velocity velocity Verlet has, so it compares with the reference directly.
+
+Run headless as `yade -jN -n -x inputs/crush.py` under Debian's Python (never imported here);
+OMP_WAIT_POLICY=passive because spinning OpenMP threads made -j2 several times slower than -j1 on a
+loaded 2-core machine. YADE exits 1 on an uncaught exception (mapped to an engine failure by the runner)
+and the script exits 3 when the run blows up. YADE has no guard against an unstable dt: the runner's
+stability check applies.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+import subprocess
+from typing import Literal
+
+import numpy as np
+import pandas as pd
+from pydantic import BaseModel, ConfigDict, Field
+
+from demcross.errors import EngineFailure, InputError
+from demcross.law import platen_travel
+from demcross.scenario import Scenario
+from demcross.snapshots import write_snapshot
+
+from .base import Adapter, EngineInfo, FidelityItem, Job, Level, Profile, render_template, which
+
+SCRIPT = "crush.py"
+SERIES_COLUMNS = ["step", "time_s", "top_force_N", "bottom_force_N", "platen_gap_m", "bonds_intact",
+                  "bonds_broken_tension", "bonds_broken_compression", "kinetic_energy_J"]
+# YADE's own start-up lines, on stdout and stderr, which cannot be switched off.
+BANNER = re.compile(
+    r"^(Welcome to Yade .*|Using python version: .*|XMLRPC info provider on .*|TCP python prompt on .*"
+    r"|Running script .*|\[\[ \^L clears screen.*)$"
+)
+
+
+class YadeOptions(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    contact_fix: Literal["exact", "none"] = Field(
+        "exact",
+        description="exact: new contacts and bonds broken in compression repel from true contact; "
+        "none: JCFpm as is (a new contact repels from its first penetration), to measure what the fix does",
+    )
+    platens: bool = Field(True, description="false: no platens at all (energy tests)")
+
+
+class YadeAdapter(Adapter):
+    name = "yade"
+    supports = {"ranks": False, "threads": True}
+    Options = YadeOptions
+
+    def default_profile(self) -> Profile:
+        return Profile(binary="yade")
+
+    def probe(self, profile: Profile) -> EngineInfo:
+        binary = which(profile.binary or "yade")
+        if binary is None:
+            return EngineInfo(self.name, False, detail="no `yade` on PATH (Debian package yade)")
+        try:
+            proc = subprocess.run([binary, "--version"], capture_output=True, text=True, timeout=60)
+        except (OSError, subprocess.TimeoutExpired) as exc:
+            return EngineInfo(self.name, False, binary=binary, detail=f"`yade --version` failed: {exc}")
+        found = re.search(r"Yade version:\s*(\S+)", proc.stdout + proc.stderr)
+        if proc.returncode != 0 or not found:
+            return EngineInfo(self.name, False, binary=binary, detail="`yade --version` gave no version")
+        return EngineInfo(self.name, True, version=found.group(1), binary=binary,
+                          detail="JCFpm law, driven by a generated script")
+
+    # ------------------------------------------------------------------ what the engine does
+    def fidelity(self, scenario: Scenario, options: YadeOptions | None = None) -> list[FidelityItem]:
+        options = options or YadeOptions()
+        fixed = options.contact_fix == "exact"
+        items = [
+            FidelityItem("bond_force", Level.EXACT,
+                         "JCFpm on joints: kn = k*pi*min(r)^2, force kn*(l - l0) along the centre line"),
+            FidelityItem("bond_rest_length", Level.EXACT,
+                         "initD = r1 + r2 - l0 from bonds.csv, kept (the interaction is marked as made before "
+                         "step 0): pre-stretched bonds are stress-free at their l0"),
+            FidelityItem("break_tension", Level.EXACT,
+                         "JCFpm breaks at l - l0 > FnMax/kn with FnMax = kA*break_tension (strictly greater, "
+                         "where the reference breaks at equality: differs only exactly at the threshold)"),
+            FidelityItem("break_compression", Level.EXACT,
+                         "JCFpm's shear criterion with Fs = 0, tan(phi) = -1, FsMax = kA*break_compression "
+                         "fires at l0 - l > break_compression (strictly greater, as for tension)"),
+            FidelityItem("bonded_pair_no_repulsion", Level.EXACT,
+                         "one interaction per pair: an intact bond's pair has no second, repulsive one"),
+            FidelityItem("platen_motion", Level.EXACT,
+                         "fixed boxes aimed by state.vel at the faces demcross computes for every step"),
+            FidelityItem("translations_only", Level.EXACT,
+                         "rotations blocked (blockedDOFs XYZ), shear stiffness 0, gravity 0, damping 0"),
+            FidelityItem("integrator", Level.EXACT,
+                         "NewtonIntegrator's leapfrog started with half a kick back at step 0 = velocity "
+                         "Verlet (all forces, then all positions); kinetic energy from full-step velocities"),
+        ]
+        if fixed:
+            items += [
+                FidelityItem("repulsion", Level.EXACT,
+                             "contact fix: the first step's force of a new contact is replaced by "
+                             "k_r*A*overlap and its reference set to true contact (initD = 0, kn = k_r*A)"),
+                FidelityItem("repulsion_after_break", Level.EXACT,
+                             "contact fix: in the step a bond breaks in compression its force becomes "
+                             "k_r*A*overlap and its reference true contact"),
+                FidelityItem("wall_law", Level.EXACT,
+                             "kn = k_w*pi*r^2 (mean joint stiffness of sphere and platen materials, then set "
+                             "exactly by the contact fix), one-sided: a centre past the face is pushed out"),
+            ]
+        else:
+            lag = ("JCFpm as is: a new contact starts from its first penetration pen0, so it pushes "
+                   "k_r*A*pen0 too little for as long as it lasts (one step's approach)")
+            items += [
+                FidelityItem("repulsion", Level.APPROXIMATED, lag + "; measured in docs/yade.md"),
+                FidelityItem("repulsion_after_break", Level.APPROXIMATED,
+                             "a bond broken in compression keeps l0 as reference: it pushes with kA*(l0 - l), "
+                             "break_compression less than the paper's k_r*A*overlap"),
+                FidelityItem("wall_law", Level.APPROXIMATED,
+                             "kn = k_w*pi*r^2 (to round-off), but a new platen contact starts from its first "
+                             "penetration like any new contact"),
+            ]
+        return items
+
+    def check(self, job: Job) -> list[str]:
+        law = job.scenario.law
+        if job.options.contact_fix == "none" and law.repulsion_stiffness != law.bond_stiffness:
+            raise InputError(
+                f"engines.yade.contact_fix = 'none' needs law.repulsion_stiffness = law.bond_stiffness "
+                f"(got {law.repulsion_stiffness:g} and {law.bond_stiffness:g}): without the fix JCFpm gives "
+                "every pair the bond stiffness"
+            )
+        return []
+
+    # ------------------------------------------------------------------ inputs
+    def write_inputs(self, job: Job) -> None:
+        sc, sp = job.scenario, job.specimen
+        steps = sc.time.steps
+        # One more face than steps: the integrator's last move (never recorded) still needs a target.
+        t = np.arange(steps + 2) * job.dt
+        travel = platen_travel(t, sc.loading.motion, sc.loading.acceleration, sc.loading.velocity)
+        z0_bottom, z0_top = job.platen_z0
+        pd.DataFrame({"step": np.arange(steps + 2), "bottom_z": z0_bottom + travel, "top_z": z0_top - travel}
+                     ).to_csv(job.inputs / "platen_path.csv", index=False, float_format="%.17g")
+        lo = (sp.positions - sp.radii[:, None]).min(axis=0)
+        hi = (sp.positions + sp.radii[:, None]).max(axis=0)
+        size = float(max(np.max(hi - lo), 2 * sp.radii.max()))
+        centre = 0.5 * (lo + hi)
+        values = {
+            "scenario_name": sc.name,
+            "dt": repr(job.dt),
+            "steps": steps,
+            "every": sc.output.every,
+            "snapshots": repr(sorted(sc.output.snapshots)),
+            "density": repr(sc.law.density),
+            "bond_stiffness": repr(sc.law.bond_stiffness),
+            "repulsion_stiffness": repr(sc.law.repulsion_stiffness),
+            "wall_stiffness": repr(sc.law.wall_stiffness),
+            "break_tension": _py_float(sc.law.break_distance("tension")),
+            "break_compression": _py_float(sc.law.break_distance("compression")),
+            "contact_fix": repr(job.options.contact_fix == "exact"),
+            "platens": repr(job.options.platens),
+            "platen_half_width": repr(50.0 * size),
+            "platen_half_thickness": repr(size),
+            "platen_centre_xy": repr((float(centre[0]), float(centre[1]))),
+        }
+        render_template("yade/crush.py", job.inputs / SCRIPT, values)
+
+    def command(self, job: Job):
+        profile = job.profile
+        argv = [profile.binary or "yade", f"-j{profile.threads}", "-n", "-x", f"inputs/{SCRIPT}"]
+        return argv, {"OMP_WAIT_POLICY": "passive", "OMP_NUM_THREADS": str(profile.threads)}
+
+    def progress(self, job: Job) -> int | None:
+        try:
+            return int((job.raw / "progress").read_text())
+        except (OSError, ValueError):
+            return None
+
+    def filter_log(self, text: str) -> str:
+        return "\n".join(line for line in text.splitlines() if not BANNER.match(line.strip()))
+
+    # ------------------------------------------------------------------ outputs
+    def read_outputs(self, job: Job) -> pd.DataFrame:
+        series = job.raw / "series.csv"
+        if not series.is_file():
+            raise EngineFailure(f"yade wrote no {series.name} (raw/{series.name})")
+        try:
+            df = pd.read_csv(series)
+        except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
+            raise EngineFailure(f"yade's raw/{series.name} is malformed: {exc}") from None
+        if list(df.columns) != SERIES_COLUMNS:
+            raise EngineFailure(f"yade's raw/{series.name} has columns {list(df.columns)}, expected {SERIES_COLUMNS}")
+        expected = job.scenario.output_steps()
+        if df["step"].tolist() != expected:
+            have = df["step"].tolist()
+            raise EngineFailure(
+                f"yade's raw/{series.name} is truncated or out of order: {len(have)} rows, steps "
+                f"{have[:3]}...{have[-3:]} where {len(expected)} rows ending at step {expected[-1]} were expected"
+            )
+        if not job.options.platens:
+            df["top_force_N"] = 0.0
+            df["bottom_force_N"] = 0.0
+        info = job.raw / "yade_info.json"
+        if info.is_file():
+            meta = json.loads(info.read_text())
+            job.engine_timings.update({k: v for k, v in meta.items() if k.startswith("yade_")})
+        for step in job.scenario.output.snapshots:
+            path = job.raw / f"snapshot_{step:06d}.csv"
+            if not path.is_file():
+                raise EngineFailure(f"yade wrote no snapshot for step {step} (raw/{path.name})")
+            snap = pd.read_csv(path)
+            if len(snap) != job.specimen.n:
+                raise EngineFailure(f"yade's raw/{path.name} has {len(snap)} rows for {job.specimen.n} spheres")
+            write_snapshot(job.run_dir, step, snap[["x", "y", "z"]].to_numpy(float), job.specimen.radii,
+                           job.specimen.positions, broken_bonds=snap["broken_bonds"].to_numpy(),
+                           extra={"velocity": snap[["vx", "vy", "vz"]].to_numpy(float)})
+        return df
+
+
+def _py_float(value: float) -> str:
+    """A float as Python source: "none" break distances become float('inf')."""
+    return "float('inf')" if math.isinf(value) else repr(float(value))
