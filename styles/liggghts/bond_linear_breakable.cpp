@@ -1,0 +1,220 @@
+/* ----------------------------------------------------------------------
+   demcross styles for LIGGGHTS-PUBLIC 3.8 (LAMMPS-derived)
+
+   SPDX-License-Identifier: GPL-2.0-or-later
+   This program is free software; you can redistribute it and/or modify it
+   under the terms of the GNU General Public License as published by the
+   Free Software Foundation; either version 2 of the License, or (at your
+   option) any later version. It is distributed WITHOUT ANY WARRANTY; see
+   the GNU General Public License for details.
+------------------------------------------------------------------------- */
+
+#include <cmath>
+#include <string.h>
+#include "bond_linear_breakable.h"
+#include "pair_linear_area.h"
+#include "atom.h"
+#include "neighbor.h"
+#include "comm.h"
+#include "force.h"
+#include "memory.h"
+#include "error.h"
+
+using namespace LAMMPS_NS;
+
+/* ---------------------------------------------------------------------- */
+
+BondLinearBreakable::BondLinearBreakable(LAMMPS *lmp) : Bond(lmp)
+{
+  k = 0.0;
+  break_tension = break_compression = INFINITY;
+  l0 = NULL;
+  n_broken_tension = n_broken_compression = 0.0;
+  contact = NULL;
+}
+
+BondLinearBreakable::~BondLinearBreakable()
+{
+  if (allocated) {
+    memory->destroy(setflag);
+    memory->destroy(l0);
+  }
+}
+
+/* ---------------------------------------------------------------------- */
+
+void BondLinearBreakable::compute(int eflag, int vflag)
+{
+  double ebond = 0.0;
+  if (eflag || vflag) ev_setup(eflag,vflag);
+  else evflag = 0;
+
+  double **x = atom->x;
+  double **f = atom->f;
+  double *radius = atom->radius;
+  int **bondlist = neighbor->bondlist;
+  const int nbondlist = neighbor->nbondlist;
+  const int nlocal = atom->nlocal;
+  const int newton_bond = force->newton_bond;
+
+  for (int n = 0; n < nbondlist; n++) {
+    const int type = bondlist[n][2];
+    if (type <= 0) continue;  // broken earlier in this neighbour-list period
+    const int i1 = bondlist[n][0];
+    const int i2 = bondlist[n][1];
+
+    const double delx = x[i1][0] - x[i2][0];
+    const double dely = x[i1][1] - x[i2][1];
+    const double delz = x[i1][2] - x[i2][2];
+    const double r = sqrt(delx*delx + dely*dely + delz*delz);
+    const double extension = r - l0[type];
+
+    // Broken before it acts, as the paper's law reads; the pair's repulsion
+    // applied this step then stands uncancelled.
+    if (extension >= break_tension) {
+      n_broken_tension += 1.0;
+      destroy_bond(n,i1,i2);
+      continue;
+    }
+    if (-extension >= break_compression) {
+      n_broken_compression += 1.0;
+      destroy_bond(n,i1,i2);
+      continue;
+    }
+
+    const double ri = radius[i1], rj = radius[i2];
+    const double rmin = ri < rj ? ri : rj;
+    const double kA = k * M_PI * rmin * rmin;
+    const double fmag = kA*extension + contact->repulsion(ri,rj,r);
+    const double fbond = r > 0.0 ? -fmag/r : 0.0;
+
+    if (newton_bond || i1 < nlocal) {
+      f[i1][0] += delx*fbond;
+      f[i1][1] += dely*fbond;
+      f[i1][2] += delz*fbond;
+    }
+    if (newton_bond || i2 < nlocal) {
+      f[i2][0] -= delx*fbond;
+      f[i2][1] -= dely*fbond;
+      f[i2][2] -= delz*fbond;
+    }
+    if (eflag) ebond = 0.5*kA*extension*extension;
+    if (evflag) ev_tally(i1,i2,nlocal,newton_bond,ebond,fbond,delx,dely,delz);
+  }
+}
+
+// For good: zeroed in this step's list and in the owning atom's bond table,
+// which the next neighbour-list build reads (it skips types <= 0).
+void BondLinearBreakable::destroy_bond(int n, int i1, int i2)
+{
+  neighbor->bondlist[n][2] = 0;
+  int *tag = atom->tag;
+  int *num_bond = atom->num_bond;
+  int **bond_atom = atom->bond_atom;
+  int **bond_type = atom->bond_type;
+  const int nlocal = atom->nlocal;
+  if (i1 < nlocal)
+    for (int m = 0; m < num_bond[i1]; m++)
+      if (bond_atom[i1][m] == tag[i2]) bond_type[i1][m] = 0;
+  if (i2 < nlocal)
+    for (int m = 0; m < num_bond[i2]; m++)
+      if (bond_atom[i2][m] == tag[i1]) bond_type[i2][m] = 0;
+}
+
+/* ---------------------------------------------------------------------- */
+
+void BondLinearBreakable::allocate()
+{
+  allocated = 1;
+  const int n = atom->nbondtypes;
+  memory->create(l0,n+1,"bond:l0");
+  memory->create(setflag,n+1,"bond:setflag");
+  for (int i = 1; i <= n; i++) setflag[i] = 0;
+}
+
+static double break_distance(LAMMPS_NS::Force *force, LAMMPS_NS::Error *error, const char *word)
+{
+  if (strcmp(word,"none") == 0) return INFINITY;
+  const double d = force->numeric(FLERR,word);
+  if (!(d > 0.0)) error->all(FLERR,"Illegal bond_style command");
+  return d;
+}
+
+void BondLinearBreakable::settings(int narg, char **arg)
+{
+  if (narg != 3) error->all(FLERR,"Illegal bond_style command");
+  k = force->numeric(FLERR,arg[0]);
+  if (k < 0.0) error->all(FLERR,"Illegal bond_style command");
+  break_tension = break_distance(force,error,arg[1]);
+  break_compression = break_distance(force,error,arg[2]);
+}
+
+void BondLinearBreakable::coeff(int narg, char **arg)
+{
+  if (narg != 2) error->all(FLERR,"Incorrect args for bond coefficients");
+  if (!allocated) allocate();
+  int ilo,ihi;
+  force->bounds(arg[0],atom->nbondtypes,ilo,ihi);
+  const double l0_one = force->numeric(FLERR,arg[1]);
+  int count = 0;
+  for (int i = ilo; i <= ihi; i++) {
+    l0[i] = l0_one;
+    setflag[i] = 1;
+    count++;
+  }
+  if (count == 0) error->all(FLERR,"Incorrect args for bond coefficients");
+}
+
+void BondLinearBreakable::init_style()
+{
+  contact = (PairLinearArea *) force->pair_match("linear/area",1);
+  if (contact == NULL)
+    error->all(FLERR,"Bond style linear/breakable requires pair style linear/area");
+  if (force->special_lj[1] != 1.0 || force->special_coul[1] != 1.0)
+    error->all(FLERR,"Bond style linear/breakable requires special_bonds lj/coul 1 1 1");
+  if (!force->newton_bond)
+    error->all(FLERR,"Bond style linear/breakable requires newton_bond on");
+  if (!atom->radius_flag)
+    error->all(FLERR,"Bond style linear/breakable requires atom attribute radius");
+}
+
+double BondLinearBreakable::equilibrium_distance(int i)
+{
+  return l0[i];
+}
+
+void BondLinearBreakable::write_restart(FILE *fp)
+{
+  fwrite(&k,sizeof(double),1,fp);
+  fwrite(&break_tension,sizeof(double),1,fp);
+  fwrite(&break_compression,sizeof(double),1,fp);
+  fwrite(&l0[1],sizeof(double),atom->nbondtypes,fp);
+}
+
+void BondLinearBreakable::read_restart(FILE *fp)
+{
+  allocate();
+  if (comm->me == 0) {
+    if (fread(&k,sizeof(double),1,fp) != 1 ||
+        fread(&break_tension,sizeof(double),1,fp) != 1 ||
+        fread(&break_compression,sizeof(double),1,fp) != 1 ||
+        fread(&l0[1],sizeof(double),atom->nbondtypes,fp) != (size_t) atom->nbondtypes)
+      error->one(FLERR,"Truncated restart file for bond style linear/breakable");
+  }
+  MPI_Bcast(&k,1,MPI_DOUBLE,0,world);
+  MPI_Bcast(&break_tension,1,MPI_DOUBLE,0,world);
+  MPI_Bcast(&break_compression,1,MPI_DOUBLE,0,world);
+  MPI_Bcast(&l0[1],atom->nbondtypes,MPI_DOUBLE,0,world);
+  for (int i = 1; i <= atom->nbondtypes; i++) setflag[i] = 1;
+}
+
+double BondLinearBreakable::single(int type, double rsq, int i, int j, double &fforce)
+{
+  const double r = sqrt(rsq);
+  const double extension = r - l0[type];
+  const double ri = atom->radius[i], rj = atom->radius[j];
+  const double rmin = ri < rj ? ri : rj;
+  const double kA = k * M_PI * rmin * rmin;
+  fforce = r > 0.0 ? -kA*extension/r : 0.0;
+  return 0.5*kA*extension*extension;
+}

@@ -1,0 +1,93 @@
+/* ----------------------------------------------------------------------
+   demcross styles for LIGGGHTS-PUBLIC 3.8 (LAMMPS-derived)
+
+   Bond style linear/breakable: the bond of Nowicki's bonded-particle law,
+   F = k * pi * min(ri,rj)^2 * (l - l0) along the centre line, l0 per bond
+   (one bond type per bond, its coefficient is l0), destroyed for good when
+   l - l0 reaches the tension break distance or l0 - l reaches the
+   compression break distance.
+
+   While a bond holds, it cancels the repulsion pair style linear/area applied
+   to the same pair, so the bond is the only force between its spheres; once
+   broken, the pair repels like any other.
+
+   SPDX-License-Identifier: GPL-2.0-or-later
+   This program is free software; you can redistribute it and/or modify it
+   under the terms of the GNU General Public License as published by the
+   Free Software Foundation; either version 2 of the License, or (at your
+   option) any later version. It is distributed WITHOUT ANY WARRANTY; see
+   the GNU General Public License for details.
+------------------------------------------------------------------------- */
+
+#ifdef BOND_CLASS
+
+BondStyle(linear/breakable,BondLinearBreakable)
+
+#else
+
+#ifndef LMP_BOND_LINEAR_BREAKABLE_H
+#define LMP_BOND_LINEAR_BREAKABLE_H
+
+#include <stdio.h>
+#include "bond.h"
+
+namespace LAMMPS_NS {
+
+class BondLinearBreakable : public Bond {
+ public:
+  BondLinearBreakable(class LAMMPS *);
+  virtual ~BondLinearBreakable();
+  virtual void compute(int, int);
+  void settings(int, char **);
+  void coeff(int, char **);
+  void init_style();
+  double equilibrium_distance(int);
+  void write_restart(FILE *);
+  void read_restart(FILE *);
+  double single(int, double, int, int, double &);
+
+  // Bonds this process has broken since the start; only meaningful summed
+  // over all processes (compute bond/counts does that).
+  double broken_in_tension() const { return n_broken_tension; }
+  double broken_in_compression() const { return n_broken_compression; }
+
+ protected:
+  double k;
+  double break_tension;
+  double break_compression;
+  double *l0;
+  double n_broken_tension;
+  double n_broken_compression;
+  class PairLinearArea *contact;
+
+  void allocate();
+  void destroy_bond(int n, int i1, int i2);
+};
+
+}
+
+#endif
+#endif
+
+/* ERROR/WARNING messages:
+
+E: Illegal bond_style command
+
+bond_style linear/breakable K TENSION COMPRESSION; TENSION and COMPRESSION
+are break distances (length) or "none".
+
+E: Bond style linear/breakable requires pair style linear/area
+
+The bond cancels the pair repulsion of its two spheres and needs to know it.
+
+E: Bond style linear/breakable requires special_bonds lj/coul 1 1 1
+
+A bonded pair must stay in the pair neighbour list so that it repels once
+its bond is broken.
+
+E: Bond style linear/breakable requires newton_bond on
+
+Each bond must be computed by one process only, or breaks would be counted
+twice.
+
+*/
