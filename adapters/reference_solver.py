@@ -58,6 +58,7 @@ class BondedSpheres:
         self._build_neighbours()
         self.top_force = self.bottom_force = 0.0
         self.potential = 0.0
+        self.max_penetration_ratio = 0.0
 
     # ------------------------------------------------------------------ neighbour list
     def _build_neighbours(self):
@@ -122,6 +123,7 @@ class BondedSpheres:
         # platens, pushing only
         zb, zt = self.platen_z(t)
         self.bottom_force = self.top_force = 0.0
+        self.max_penetration_ratio = 0.0
         if self.platen["enabled"]:
             z = self.x[:, 2]
             pen_b = np.maximum(self.r - (z - zb), 0.0)
@@ -129,6 +131,9 @@ class BondedSpheres:
             fz_b, fz_t = self.wall_k * pen_b, self.wall_k * pen_t
             f[:, 2] += fz_b - fz_t
             self.bottom_force, self.top_force = float(fz_b.sum()), float(fz_t.sum())
+            # above 1 a platen has passed a sphere's centre: the calibrated preset must stay below
+            if self.n:
+                self.max_penetration_ratio = float(np.max(np.maximum(pen_b, pen_t) / self.r))
             potential += 0.5 * float(np.sum(self.wall_k * (pen_b**2 + pen_t**2)))
         self.potential = potential
         return f
@@ -157,7 +162,7 @@ def run(cfg_path: Path) -> int:
         zb, zt = sim.platen_z(t)
         counts = np.bincount(sim.state, minlength=3)
         rows.append((step, t, sim.top_force, sim.bottom_force, zt - zb, counts[INTACT], counts[BROKEN_TENSION],
-                     counts[BROKEN_COMPRESSION], sim.kinetic_energy(), sim.potential))
+                     counts[BROKEN_COMPRESSION], sim.kinetic_energy(), sim.potential, sim.max_penetration_ratio))
 
     def snapshot(step: int):
         broken = sim.state != INTACT
@@ -194,7 +199,8 @@ def run(cfg_path: Path) -> int:
 
 def _write_series(rows, raw: Path):
     cols = ["step", "time_s", "top_force_N", "bottom_force_N", "platen_gap_m", "bonds_intact",
-            "bonds_broken_tension", "bonds_broken_compression", "kinetic_energy_J", "potential_energy_J"]
+            "bonds_broken_tension", "bonds_broken_compression", "kinetic_energy_J", "potential_energy_J",
+            "max_platen_penetration_ratio"]
     pd.DataFrame(rows, columns=cols).to_csv(raw / "series.csv", index=False, float_format="%.17g")
 
 
