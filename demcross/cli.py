@@ -195,13 +195,76 @@ def build(engine, force):
 
 @main.command()
 @click.option("--out", type=click.Path(path_type=Path), default=Path("results/reproduce"), show_default=True)
-@click.option("--force", is_flag=True, help="redo runs that already exist")
-def reproduce(out, force):
-    """The main job: the paper test on the reference engine, its dataset and a plot of figs. 16-17."""
+@click.option("--engine", "engines", multiple=True, help="only these engines (default: every installed one)")
+@click.option("--realisations", type=int, default=5, show_default=True, help="ensemble size per engine")
+@click.option("--preset", "presets", multiple=True, help="scenarios to run (default: paper-literal and paper)")
+@click.option("--cores", type=int, default=2, show_default=True, help="engine runs at once")
+@click.option("--profile", default=None, help="a profile under workflows/profiles, e.g. slurm")
+@click.option("--force", is_flag=True, help="redo every run, even finished ones")
+def reproduce(out, engines, realisations, presets, cores, profile, force):
+    """The main job: paper-literal and paper on every installed engine, and the comparison report."""
     from .reproduce import reproduce as run_reproduction
 
-    report = run_reproduction(out, force=force)
-    click.echo(f"wrote {report}")
+    report = run_reproduction(out, force=force, engines=list(engines) or None, realisations=realisations,
+                              presets=tuple(presets) or ("paper-literal", "paper"), cores=cores, profile=profile)
+    click.echo(f"report: {report.resolve()}")
+
+
+@main.command()
+@click.option("--out", type=click.Path(path_type=Path), default=Path("results/smoke"), show_default=True)
+@click.option("--engine", "engines", multiple=True, help="only these engines (default: every installed one)")
+@click.option("--realisations", type=int, default=3, show_default=True)
+def smoke(out, engines, realisations):
+    """CI smoke pipeline: every installed engine on the smoke preset, fails if an engine disagrees."""
+    from .reproduce import smoke as run_smoke
+
+    click.echo(f"report: {run_smoke(out, list(engines) or None, realisations).resolve()}")
+
+
+@main.command()
+@click.argument("run_dirs", nargs=-1, required=True, type=click.Path(path_type=Path))
+@click.option("--out", type=click.Path(path_type=Path), required=True, help="folder for report.html, summary.md")
+@click.option("--title", default="demcross comparison")
+@click.option("--specimen", "specimen_scenario", default=None, help="add a specimen-against-the-paper section")
+@click.option("--missing", multiple=True, help="an engine that is not installed (listed in the report)")
+@click.option("--check", is_flag=True, help="exit 1 when an engine is flagged")
+def compare(run_dirs, out, title, specimen_scenario, missing, check):
+    """Compare any set of run directories: curves, pictures, agreement metrics, fidelity, timings."""
+    from .validation.compare import compare as compare_runs, load_runs
+    from .validation.report import write_report
+
+    runs, failed = load_runs(run_dirs)
+    stats = None
+    if specimen_scenario:
+        from .scenario import load_scenario
+        from .specimen import build_specimen
+
+        stats = build_specimen(load_scenario(specimen_scenario)).statistics()
+    missing_engines = None
+    if missing:
+        from .reproduce import installed_engines
+
+        why = installed_engines()[1]
+        missing_engines = {m: why.get(m, "not installed") for m in missing}
+    report, summary = write_report(runs, failed, out, title=title, missing_engines=missing_engines,
+                                   specimen_stats=stats, milestones=_milestones())
+    click.echo(f"wrote {report} and {summary}")
+    if check:
+        flags = [f for r in compare_runs(runs).values() for f in r["flags"]]
+        if flags or failed:
+            for f in flags:
+                click.echo(f"flagged: {f}", err=True)
+            for f in failed:
+                click.echo(f"failed: {f['engine']} {f['scenario']} ({f['status']}): {f['path']}", err=True)
+            sys.exit(1)
+
+
+def _milestones():
+    try:
+        from .validation.milestones import evaluate
+    except ImportError:
+        return None
+    return evaluate
 
 
 if __name__ == "__main__":

@@ -1,52 +1,92 @@
-"""The main job: reproduce the paper test and write a report (for now: reference engine, one plot)."""
+"""The main job (`demcross reproduce`) and the smoke pipeline, as Snakemake workflows run as a child.
+
+Snakemake gives what a sweep of engine runs needs and users already run on clusters: finished runs are
+reused, an interrupted pipeline resumes, and a profile (workflows/profiles/slurm) runs it unchanged on
+SLURM. Its own progress lines ("N of M steps done") are what the user sees.
+"""
 
 from __future__ import annotations
 
-import json
+import shlex
+import subprocess
+import sys
+from importlib import resources
 from pathlib import Path
 
-from . import dataset
-from .runner import RunRequest, execute
-from .scenario import load_scenario
+from .errors import EngineFailure, Interrupted
+
+WORKFLOWS = "demcross.workflows"
 
 
-def run_or_reuse(preset: str, engine: str, out: Path, force: bool) -> Path:
-    """A finished run (status ok) is reused; anything else is run again."""
-    run_dir = out / "runs" / f"{preset}--{engine}"
-    meta = run_dir / "run.json"
-    if not force and meta.is_file() and json.loads(meta.read_text()).get("status") == "ok":
-        return run_dir
-    return execute(RunRequest(scenario=load_scenario(preset), engine=engine, out=run_dir, force=True,
-                              scenario_source=preset))
+def workflow_file(name: str) -> Path:
+    return Path(str(resources.files(WORKFLOWS) / name))
 
 
-def plot_bonds_and_forces(run_dirs: dict[str, Path], target: Path, title: str) -> Path:
-    import matplotlib
+def installed_engines() -> tuple[list[str], dict[str, str]]:
+    """Engines that answer their probe, and why the others are missing."""
+    from demcross.adapters import engine_names, get_adapter
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, (ax_b, ax_f) = plt.subplots(1, 2, figsize=(11, 4.2))
-    for label, run_dir in run_dirs.items():
-        df = dataset.read(run_dir)
-        ax_b.plot(df["step"], df["bonds_intact"], label=label)
-        ax_f.plot(df["step"], df["top_force_N"], label=f"{label} F1 (top)")
-        ax_f.plot(df["step"], df["bottom_force_N"], "--", label=f"{label} F2 (bottom)")
-    ax_b.set(xlabel="step", ylabel="intact bonds", title="intact bonds (paper fig. 16)")
-    ax_f.set(xlabel="step", ylabel="platen force [N]", title="platen forces (paper fig. 17)")
-    for ax in (ax_b, ax_f):
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
-    fig.suptitle(title)
-    fig.tight_layout()
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(target, dpi=120)
-    plt.close(fig)
-    return target
+    found, missing = [], {}
+    for name in engine_names():
+        try:
+            adapter = get_adapter(name)
+            info = adapter.probe(adapter.default_profile())
+        except Exception as exc:  # an adapter that cannot even load is reported, not fatal
+            found_ok, detail = False, str(exc)
+        else:
+            found_ok, detail = info.found, info.detail
+        if found_ok:
+            found.append(name)
+        else:
+            missing[name] = detail or "not found"
+    return found, missing
 
 
-def reproduce(out: Path, force: bool = False) -> Path:
-    out = Path(out)
-    run_dir = run_or_reuse("paper-literal", "reference", out, force)
-    return plot_bonds_and_forces({"reference": run_dir}, out / "paper-literal.png",
-                                 "paper-literal: the paper's stated numbers")
+def demcross_command() -> str:
+    return f"{shlex.quote(sys.executable)} -m demcross.cli"
+
+
+def run_workflow(snakefile: str, out: Path, config: dict, force: bool = False, cores: int = 2,
+                 profile: str | None = None) -> None:
+    out = Path(out).resolve()
+    out.mkdir(parents=True, exist_ok=True)
+    argv = [sys.executable, "-m", "snakemake", "-s", str(workflow_file(snakefile)), "--directory", str(out),
+            "--profile", str(workflow_file(f"profiles/{profile or 'local'}")), "--cores", str(cores),
+            "--resources", f"engine_runs={cores}", "--config",
+            *[f"{k}={v}" for k, v in {"demcross": demcross_command(), **config}.items()]]
+    if force:
+        argv.append("--forceall")
+    try:
+        proc = subprocess.run(argv)
+    except KeyboardInterrupt:
+        raise Interrupted("interrupted: finished runs are kept; run the same command again to resume") from None
+    if proc.returncode != 0:
+        raise EngineFailure(f"the {snakefile} pipeline failed (snakemake exit {proc.returncode}); "
+                            f"its log is under {out / '.snakemake' / 'log'}")
+
+
+def reproduce(out: Path, force: bool = False, engines: list[str] | None = None, realisations: int = 5,
+              presets: tuple[str, ...] = ("paper-literal", "paper"), cores: int = 2, profile: str | None = None) -> Path:
+    found, missing = installed_engines()
+    chosen = [e for e in (engines or found) if e in found]
+    for e in engines or []:
+        if e not in found:
+            print(f"demcross: engine {e} is not available ({missing.get(e, 'unknown')}): left out", file=sys.stderr)
+    if missing:
+        print("demcross: engines not installed: " + ", ".join(f"{k} ({v})" for k, v in missing.items()),
+              file=sys.stderr)
+    print(f"demcross: reproducing {', '.join(presets)} on {', '.join(chosen)}, {realisations} realisations each",
+          file=sys.stderr)
+    run_workflow("reproduce.smk", out, {
+        "engines": ",".join(chosen), "presets": ",".join(presets), "realisations": realisations,
+        "missing": ",".join(f"{k}" for k in missing),
+    }, force=force, cores=cores, profile=profile)
+    return Path(out) / "report.html"
+
+
+def smoke(out: Path, engines: list[str] | None = None, realisations: int = 3, cores: int = 2) -> Path:
+    found, missing = installed_engines()
+    chosen = [e for e in (engines or found) if e in found]
+    run_workflow("smoke.smk", out, {"engines": ",".join(chosen), "realisations": realisations}, force=True,
+                 cores=cores)
+    return Path(out) / "report.html"
