@@ -148,13 +148,12 @@ def repel_from_true_contact():
     reference set to true contact, after which the law itself is exact for that pair.
     Returns the number of intact bonds and the bond rows broken in compression this step.
     """
-    intact = 0
+    # Iterating O.interactions yields the real ones only; bonds are most of them, so skip them fast.
+    loose = [inter for inter in O.interactions if not inter.phys.isCohesive]
+    intact = O.interactions.countReal() - len(loose)
     compression_rows = []
-    for inter in O.interactions:
+    for inter in loose:
         phys = inter.phys
-        if phys.isCohesive:
-            intact += 1
-            continue
         key = (inter.id1, inter.id2)
         if key in intact_bonds:  # a bond the law broke this step while still touching: compression
             compression_rows.append(intact_bonds.pop(key))
@@ -191,13 +190,20 @@ def forget_bonds_broken_in_tension():
 
 
 def full_step_velocities():
-    # NewtonIntegrator is a leapfrog: state.vel is v(n - 1/2) here. Half a kick with this step's force
-    # gives v(n), the velocity velocity Verlet has at the step boundary.
+    """v(n) of every sphere and the kinetic energy with it.
+
+    NewtonIntegrator is a leapfrog: state.vel is v(n - 1/2) here. Half a kick with this step's force
+    gives v(n), the velocity velocity Verlet has at the step boundary.
+    """
     out = []
+    kinetic = 0.0
+    force = O.forces.f
     for k in range(n_spheres):
         st = O.bodies[k].state
-        out.append(st.vel + O.forces.f(k) * (0.5 * DT / st.mass))
-    return out
+        v = st.vel + force(k) * (0.5 * DT / st.mass)
+        kinetic += 0.5 * st.mass * v.squaredNorm()
+        out.append(v)
+    return out, kinetic
 
 
 def write_snapshot(step, velocities):
@@ -241,10 +247,7 @@ def after_forces():
             st = O.bodies[k].state
             st.vel = st.vel - O.forces.f(k) * (0.5 * DT / st.mass)
     if step % EVERY == 0 or step == STEPS or step in SNAPSHOTS:
-        velocities = full_step_velocities()
-        kinetic = 0.0
-        for k in range(n_spheres):
-            kinetic += 0.5 * O.bodies[k].state.mass * velocities[k].squaredNorm()
+        velocities, kinetic = full_step_velocities()
         if not math.isfinite(kinetic):
             print("yade: kinetic energy is not finite at step %d: the run blew up" % step, file=sys.stderr)
             write_series()
