@@ -68,7 +68,7 @@ SERIES_COLUMNS = ["step", "time_s", "top_force_N", "bottom_force_N", "platen_gap
 # YADE's own start-up lines, on stdout and stderr, which cannot be switched off.
 BANNER = re.compile(
     r"^(Welcome to Yade .*|Using python version: .*|XMLRPC info provider on .*|TCP python prompt on .*"
-    r"|Running script .*|\[\[ \^L clears screen.*)$"
+    r"|Running script .*)$"
 )
 
 
