@@ -30,6 +30,10 @@ from demcross.law import contact_area, platen_travel, sphere_mass, wall_area
 INTACT, BROKEN_TENSION, BROKEN_COMPRESSION = 0, 1, 2
 
 
+class BlowUp(Exception):
+    pass
+
+
 class BondedSpheres:
     def __init__(self, cfg: dict, root: Path):
         p = pd.read_csv(root / cfg["particles"])
@@ -52,9 +56,19 @@ class BondedSpheres:
         self.state = np.full(len(self.l0), INTACT, dtype=np.int8)
         self.k_r = law["repulsion_stiffness"]
         self.wall_k = law["wall_stiffness"] * wall_area(self.r)
+        # An emulated engine's per-sphere stiffnesses: a pair repels with the smaller of its two values.
+        self.pair_k = None
+        if cfg.get("particle_law"):
+            pl = pd.read_csv(root / cfg["particle_law"])
+            self.pair_k = pl["repulsion_k"].to_numpy(float)
+            self.wall_k = pl["wall_k"].to_numpy(float)
+        # An emulated engine that still applies a bond in the step it breaks (ESyS-Particle).
+        self.break_after_acting = bool(cfg.get("break_after_acting", False))
         self.platen = cfg["platens"]
         self.skin = cfg["skin"]
         self.max_radius = float(self.r.max()) if self.n else 0.0
+        extent = float(np.ptp(self.x, axis=0).max()) + 2 * self.max_radius if self.n else 1.0
+        self.escape_distance = 10.0 * extent
         self._build_neighbours()
         self.top_force = self.bottom_force = 0.0
         self.potential = 0.0
@@ -79,6 +93,11 @@ class BondedSpheres:
         return self.platen["bottom_z0"] + s, self.platen["top_z0"] - s
 
     def forces(self, t: float) -> np.ndarray:
+        if not np.isfinite(self.x).all():
+            raise BlowUp("positions are not finite")
+        escaped = np.flatnonzero(np.abs(self.x - self.x0).max(axis=1) > self.escape_distance)
+        if len(escaped):
+            raise BlowUp(f"sphere {escaped[0]} moved more than {self.escape_distance:.3g} m, ten specimen sizes")
         f = np.zeros_like(self.x)
         potential = 0.0
 
@@ -92,7 +111,8 @@ class BondedSpheres:
         self.state[live[tension]] = BROKEN_TENSION
         self.state[live[compression]] = BROKEN_COMPRESSION
         keep = ~(tension | compression)
-        live, d, length, ext = live[keep], d[keep], length[keep], ext[keep]
+        if not self.break_after_acting:
+            live, d, length, ext = live[keep], d[keep], length[keep], ext[keep]
         fb = (self.kA[live] * ext / length)[:, None] * d  # on i, toward j when stretched
         np.add.at(f, self.bi[live], fb)
         np.add.at(f, self.bj[live], -fb)
@@ -114,7 +134,8 @@ class BondedSpheres:
                 touching = touching[~bonded]
             if len(touching):
                 i, j, d, length, overlap = i[touching], j[touching], d[touching], length[touching], overlap[touching]
-                stiff = self.k_r * contact_area(self.r[i], self.r[j])
+                stiff = (self.k_r * contact_area(self.r[i], self.r[j]) if self.pair_k is None
+                         else np.minimum(self.pair_k[i], self.pair_k[j]))
                 fr = (stiff * overlap / length)[:, None] * d
                 np.add.at(f, i, -fr)
                 np.add.at(f, j, fr)
@@ -173,19 +194,20 @@ def run(cfg_path: Path) -> int:
     for step in range(0, steps + 1):
         t = step * dt
         if step > 0:
-            if integrator == "velocity-verlet":
-                sim.v += (0.5 * dt / sim.m)[:, None] * f
-                sim.x += dt * sim.v
-                f = sim.forces(t)
-                sim.v += (0.5 * dt / sim.m)[:, None] * f
-            else:  # symplectic Euler as ESyS-Particle integrates: kick with the old force, then drift
-                sim.v += (dt / sim.m)[:, None] * f
-                sim.x += dt * sim.v
-                f = sim.forces(t)
-        if not np.isfinite(sim.x).all():
-            print(f"reference: positions are not finite at step {step}: blew up", file=sys.stderr)
-            _write_series(rows, raw)
-            return 3
+            try:
+                if integrator == "velocity-verlet":
+                    sim.v += (0.5 * dt / sim.m)[:, None] * f
+                    sim.x += dt * sim.v
+                    f = sim.forces(t)
+                    sim.v += (0.5 * dt / sim.m)[:, None] * f
+                else:  # symplectic Euler as ESyS-Particle integrates: kick with the old force, then drift
+                    sim.v += (dt / sim.m)[:, None] * f
+                    sim.x += dt * sim.v
+                    f = sim.forces(t)
+            except BlowUp as exc:
+                print(f"reference: blew up at step {step}: {exc}", file=sys.stderr)
+                _write_series(rows, raw)
+                return 3
         if step % every == 0 or step == steps:
             record(step, t)
         if step in snapshots:

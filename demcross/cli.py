@@ -64,6 +64,22 @@ def run(scenario, engine, out, overrides, ranks, threads, timeout, force, allow_
 
 
 @main.command()
+@click.argument("run_dir", type=click.Path(path_type=Path))
+@click.option("--out", type=click.Path(path_type=Path), required=True, help="new run directory")
+@click.option("--force", is_flag=True)
+@click.option("--quiet", is_flag=True)
+def rerun(run_dir, out, force, quiet):
+    """Repeat a run exactly from its run.json and its own specimen files."""
+    from .runner import execute, rerun_request
+
+    req = rerun_request(run_dir, out, force)
+    req.quiet = quiet
+    path = execute(req)
+    if not quiet:
+        click.echo(_summary_text(path))
+
+
+@main.command()
 def schema():
     """Print the scenario's JSON Schema."""
     from .scenario import json_schema

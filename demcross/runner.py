@@ -163,7 +163,6 @@ def _kill_group(proc: subprocess.Popen) -> None:
 def execute(req: RunRequest) -> Path:
     """Run one scenario on one engine into req.out; returns the run directory."""
     from demcross.adapters import get_adapter
-    from demcross.adapters.base import Job
 
     t0 = time.perf_counter()
     adapter = get_adapter(req.engine)
@@ -182,7 +181,12 @@ def execute(req: RunRequest) -> Path:
     target = Path(req.out).resolve()
     if target.exists() and not req.force:
         raise InputError(f"--out {str(target)!r} already exists (use --force to replace it)")
-    target.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"--out {str(target)!r}: cannot create its parent folder: {exc.strerror}") from None
+    if not os.access(target.parent, os.W_OK):
+        raise InputError(f"--out {str(target)!r}: the folder {str(target.parent)!r} is not writable")
 
     specimen = build_specimen(req.scenario)
     scenario, limit = resolve_dt(req.scenario, specimen, req.allow_unstable)
@@ -190,6 +194,19 @@ def execute(req: RunRequest) -> Path:
     if not info.found:
         raise EngineFailure(f"engine {req.engine!r} is not available: {info.detail}")
     z0 = initial_platen_z(specimen.positions[:, 2], specimen.radii, scenario.loading.platen_gap)
+
+    try:
+        return _execute_locked(req, adapter, options, profile, target, specimen, scenario, limit, info, z0, t0)
+    except OSError as exc:
+        # disk full or a folder made read-only mid-run: the partial folder is gone, earlier runs untouched
+        raise EngineFailure(
+            f"could not write the run directory {str(target)!r}: {exc.strerror or exc} "
+            f"({getattr(exc, 'filename', '') or ''}); nothing was published"
+        ) from None
+
+
+def _execute_locked(req, adapter, options, profile, target, specimen, scenario, limit, info, z0, t0) -> Path:
+    from demcross.adapters.base import Job
 
     with run_lock(target):
         tmp = target.parent / f".{target.name}.partial-{os.getpid()}"
@@ -246,7 +263,11 @@ def execute(req: RunRequest) -> Path:
                 tail = "\n".join(adapter.filter_log(engine_text).strip().splitlines()[-15:])
                 raise EngineFailure(f"{req.engine} exited with code {rc}; last lines of its log:\n{tail}")
             t1 = time.perf_counter()
-            df = dataset.normalise(adapter.read_outputs(job))
+            try:
+                df = dataset.normalise(adapter.read_outputs(job))
+            except (ValueError, KeyError) as exc:
+                raise EngineFailure(f"{req.engine} output under raw/ is malformed: {exc}") from None
+            check_output_steps(df, scenario, req.engine)
             blowup = dataset.finite_or_blowup(df)
             if blowup:
                 raise EngineFailure(f"{req.engine} blew up: {blowup}")
@@ -259,7 +280,7 @@ def execute(req: RunRequest) -> Path:
             status, failure = STATUS_ENGINE_FAILURE, exc
         except KeyboardInterrupt:
             status, failure = STATUS_INTERRUPTED, Interrupted("interrupted (Ctrl-C): the engine was stopped")
-        except InputError:
+        except (InputError, OSError):
             shutil.rmtree(tmp, ignore_errors=True)
             raise
         meta["status"] = status
@@ -267,13 +288,55 @@ def execute(req: RunRequest) -> Path:
             meta["error"] = str(failure)
             log_lines.append(f"error: {failure}")
         meta.setdefault("timings_s", {"total": time.perf_counter() - t0})
-        (tmp / "log").write_text("\n".join(log_lines) + "\n")
-        write_json_atomic(tmp / "run.json", meta)
-        publish(tmp, target, req.force)
+        try:
+            (tmp / "log").write_text("\n".join(log_lines) + "\n")
+            write_json_atomic(tmp / "run.json", meta)
+            publish(tmp, target, req.force)
+        except OSError:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
     if failure is not None:
         failure.args = (f"{failure}\nrun directory (status {status}): {target}",)
         raise failure
     return target
+
+
+def check_output_steps(df, scenario: Scenario, engine: str) -> None:
+    """An engine that exits 0 but wrote fewer (or other) rows than asked for has failed."""
+    expected = scenario.output_steps()
+    got = df["step"].tolist()
+    if got != expected:
+        missing = sorted(set(expected) - set(got))
+        raise EngineFailure(
+            f"{engine} output is truncated or malformed: {len(got)} rows, expected {len(expected)}"
+            + (f"; first missing step {missing[0]}" if missing else "")
+        )
+
+
+def rerun_request(run_dir: Path, out: Path, force: bool = False) -> RunRequest:
+    """A request that repeats a finished run exactly, from its run.json and its own specimen files."""
+    from .scenario import validate
+
+    run_dir = Path(run_dir)
+    meta_path = run_dir / "run.json"
+    if not meta_path.is_file():
+        raise InputError(f"{run_dir}: not a run directory (no run.json)")
+    meta = json.loads(meta_path.read_text())
+    data = meta["scenario"]
+    inputs = (run_dir / "inputs").resolve()
+    data["specimen"] = {
+        "file": str(inputs / "particles.csv"),
+        "bonds_file": str(inputs / "bonds.csv"),
+        "bond_tolerance": data["specimen"]["bond_tolerance"],
+    }
+    scenario = validate(data, f"{meta_path}")
+    profile = meta.get("profile", {})
+    return RunRequest(
+        scenario=scenario, engine=meta["engine"]["name"], out=out, force=force,
+        ranks=profile.get("ranks"), threads=profile.get("threads"), timeout_s=profile.get("timeout_s"),
+        allow_unstable=meta.get("allow_unstable", False), scenario_source=f"rerun of {run_dir}",
+        overrides=meta.get("overrides", []),
+    )
 
 
 def summarise(df) -> dict:

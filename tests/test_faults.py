@@ -1,0 +1,174 @@
+"""Faults cost one run, never the data: each is injected into a real (reference) engine run."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from demcross.errors import EngineFailure
+from helpers import demcross, run_ok, write_scenario
+
+LONG = ["--set", "loading.velocity=1e-7", "--set", "time.steps=200000", "--set", "output.every=1000", "--set", "output.snapshots=[]"]
+
+
+def start(out: Path, *extra) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "demcross.cli", "run", "smoke", "--out", str(out), "--quiet",
+                             *LONG, *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def children(pid: int) -> list[int]:
+    found = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            found.append(int(stat.parent.name))
+    return found
+
+
+def wait_for_engine(proc: subprocess.Popen, out: Path) -> int:
+    deadline = time.time() + 60
+    while time.time() < deadline:
+        partial = list(out.parent.glob(f".{out.name}.partial-*/raw/progress"))
+        kids = children(proc.pid)
+        if partial and kids:
+            return kids[0]
+        time.sleep(0.1)
+    raise AssertionError("the engine never started")
+
+
+def alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+def status_of(out: Path) -> dict:
+    return json.loads((out / "run.json").read_text())
+
+
+def test_engine_killed_mid_run(tmp_path):
+    out = tmp_path / "run"
+    proc = start(out)
+    os.kill(wait_for_engine(proc, out), signal.SIGKILL)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 3
+    assert "exited with code -9" in err and "Traceback" not in err
+    meta = status_of(out)
+    assert meta["status"] == "engine-failure"
+    assert (out / "raw" / "engine.log").is_file() and (out / "log").is_file()
+    assert not (out / "dataset.parquet").exists() and not (out / "dataset.csv").exists()
+
+
+def test_engine_that_hangs_is_killed_at_the_timeout(tmp_path):
+    out = tmp_path / "run"
+    proc = start(out, "--timeout", "3")
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 3
+    assert "timeout of 3 s" in err
+    assert status_of(out)["status"] == "engine-failure"
+    assert not children(proc.pid)
+
+
+def test_ctrl_c_stops_the_engine_and_marks_the_run(tmp_path):
+    out = tmp_path / "run"
+    proc = start(out)
+    engine = wait_for_engine(proc, out)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert status_of(out)["status"] == "interrupted"
+    time.sleep(0.2)
+    assert not alive(engine), "the engine must not outlive an interrupted run"
+
+
+def test_blow_up_is_an_engine_failure_not_data(tmp_path):
+    out = tmp_path / "run"
+    proc = demcross("run", "smoke", "--out", out, "--quiet", "--allow-unstable", "--set", "time.dt=5.0",
+                    "--set", "time.steps=400")
+    assert proc.returncode == 3, proc.stderr
+    assert "blew up" in proc.stderr or "not finite" in proc.stderr
+    assert status_of(out)["status"] == "engine-failure"
+    assert not (out / "dataset.parquet").exists()
+
+
+def test_truncated_output_is_refused(tmp_path):
+    from demcross.runner import check_output_steps
+    from demcross.scenario import load_scenario
+
+    run_ok("smoke", "reference", tmp_path / "run")
+    df = pd.read_parquet(tmp_path / "run" / "dataset.parquet")
+    with pytest.raises(EngineFailure, match="truncated or malformed: 20 rows, expected 41; first missing step 200"):
+        check_output_steps(df.iloc[:20], load_scenario("smoke"), "reference")
+
+
+def test_out_under_a_file_is_invalid_input(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    proc = demcross("run", "smoke", "--out", blocker / "run")
+    assert proc.returncode == 2 and "cannot create its parent folder" in proc.stderr
+
+
+def digest(folder: Path) -> str:
+    h = hashlib.sha256()
+    for p in sorted(folder.rglob("*")):
+        if p.is_file():
+            h.update(p.relative_to(folder).as_posix().encode() + p.read_bytes())
+    return h.hexdigest()
+
+
+def test_disk_full_loses_nothing_already_written(tmp_path):
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    if os.geteuid() != 0 or subprocess.run(["mount", "-t", "tmpfs", "-o", "size=400k", "tmpfs", str(disk)]).returncode:
+        pytest.skip("needs root to mount a small tmpfs (CI runs as root)")
+    try:
+        sc = write_scenario(tmp_path / "tiny", [{"x": 0.0, "y": 0.0, "z": 0.0, "r": 0.001}], time={"steps": 5})
+        run_ok(sc, "reference", disk / "first")
+        before = digest(disk / "first")
+        proc = demcross("run", "paper-literal", "--out", disk / "second")  # its inputs alone exceed the disk
+        assert proc.returncode == 3, proc.stderr
+        assert "No space left" in proc.stderr and "Traceback" not in proc.stderr
+        assert digest(disk / "first") == before
+        assert sorted(p.name for p in disk.iterdir()) == ["first"]
+    finally:
+        subprocess.run(["umount", str(disk)])
+
+
+def test_second_run_into_the_same_directory_refuses(tmp_path):
+    out = tmp_path / "run"
+    first = start(out)
+    wait_for_engine(first, out)
+    second = demcross("run", "smoke", "--out", out, "--force", "--quiet")
+    first.kill()
+    first.communicate()
+    assert second.returncode == 2
+    assert "another run is writing there" in second.stderr
+
+
+def test_rerun_repeats_a_run_bitwise(tmp_path):
+    a, b = tmp_path / "a", tmp_path / "b"
+    run_ok("smoke", "reference", a, "--set", "specimen.perturbation=1e-8", "--set", "specimen.seed=4")
+    proc = demcross("rerun", a, "--out", b, "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    assert (a / "dataset.csv").read_bytes() == (b / "dataset.csv").read_bytes()
+    assert status_of(a)["specimen"]["hash"] == status_of(b)["specimen"]["hash"]
+
+
+def test_serial_runs_are_bitwise_reproducible(tmp_path):
+    run_ok("smoke", "reference", tmp_path / "a")
+    run_ok("smoke", "reference", tmp_path / "b")
+    assert (tmp_path / "a" / "dataset.csv").read_bytes() == (tmp_path / "b" / "dataset.csv").read_bytes()
