@@ -27,7 +27,7 @@ two-particle test in tests/test_yade.py that fails loudly if a YADE upgrade chan
   wall) stiffness; from then on the law is exact for that pair by itself. This is exact and costs one
   Python pass over the interactions per step (measured in docs/yade.md), which early contact detection
   cannot avoid: a pair detected before it touches still needs its reference reset.
-* platens: fixed boxes far wider and as thick as the specimen, moved by setting state.vel so that
+* platens: fixed boxes 100 specimen sizes wide and 2 thick, moved by setting state.vel so that
   NewtonIntegrator lands each face exactly on the position demcross computed for the next step
   (inputs/platen_path.csv, from demcross.law.platen_travel). A sphere whose centre passes the face is
   still nearest to that face and is pushed out with r + depth, as the reference's plane does.

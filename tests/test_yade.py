@@ -70,14 +70,17 @@ def assert_same_trajectories(tmp_path, steps, rtol=1e-9):
 
 
 def test_bond_force_is_kA_times_extension_in_tension_and_compression(tmp_path):
-    """JCFpm on joints: kn = k*pi*min(r)^2, rest length = bonds.csv's l0 (not the initial distance)."""
+    """JCFpm on joints: kn = k*pi*min(r)^2, rest length = bonds.csv's l0 (not the initial distance).
+
+    Unbreakable bonds ("none") exercise the infinite FnMax and FsMax the script gives them.
+    """
     l0_gap, stretch = R1 + R2 + 1e-5, 4e-5  # bonded across a gap, stretched
     l0_overlap, squeeze = R1 + R2 - 2e-5, 3e-5  # bonded while overlapping, compressed further
     particles = (pair_at(0.0, l0_gap + stretch) + pair_at(0.02, l0_overlap - squeeze)
                  + pair_at(0.04, R1 + R2, vx=(-1e-4, 1e-4)))  # touching, unbonded, flying apart
     bonds = [{"i": 0, "j": 1, "l0": l0_gap}, {"i": 2, "j": 3, "l0": l0_overlap}]
     steps = [0, 1, 2, 3, 10, 20, 30, 40, 50]
-    sc = write_scenario(tmp_path, particles, bonds, law={**LAW, "break_tension": 1e-3, "break_compression": 1e-3},
+    sc = write_scenario(tmp_path, particles, bonds, law={**LAW, "break_tension": "none", "break_compression": "none"},
                         time={"dt": DT, "steps": 50}, output={"every": 1, "snapshots": steps}, engines=NO_PLATENS)
     y, r = run_both(tmp_path, sc)
 

@@ -27,7 +27,7 @@ BREAK_TENSION = $break_tension  # m
 BREAK_COMPRESSION = $break_compression  # m
 CONTACT_FIX = $contact_fix  # True: new contacts and broken bonds repel from true contact
 PLATENS = $platens
-# A platen is a box far wider than the specimen and as thick as it: a sphere whose centre passes the
+# A platen is a box 100 specimen sizes wide and 2 thick: a sphere whose centre passes the
 # working face stays nearest to that face, so the box keeps pushing it out (never pulls it through).
 PLATEN_HALF_WIDTH = $platen_half_width  # m
 PLATEN_HALF_THICKNESS = $platen_half_thickness  # m
@@ -282,12 +282,14 @@ def write_series():
 
 
 setup_s = time.perf_counter() - wall_clock_start
-solve_start = time.perf_counter()
+solve_start, solve_cpu_start = time.perf_counter(), time.process_time()
 O.run(STEPS + 1, True)  # steps 0..STEPS: the last move is never recorded
-solve_s = time.perf_counter() - solve_start
+solve_s, solve_cpu_s = time.perf_counter() - solve_start, time.process_time() - solve_cpu_start
 write_series()
 with open(os.path.join(RAW, "yade_info.json"), "w") as f:
-    json.dump({"yade_setup_s": setup_s, "yade_solve_s": solve_s, "threads": O.numThreads,
+    # CPU time (all threads) as well as wall time: on a shared machine the wall time says little.
+    json.dump({"yade_setup_s": setup_s, "yade_solve_s": solve_s, "yade_solve_cpu_s": solve_cpu_s,
+               "threads": O.numThreads,
                "interactions_at_end": O.interactions.countReal(), "steps_run": O.iter}, f)
 print("yade: %d steps done, %d bonds intact (%d broken in tension, %d in compression)"
       % (STEPS, n_bonds - broken_tension - broken_compression, broken_tension, broken_compression))
