@@ -51,6 +51,7 @@ install_python_env() {
 setup() {
     install_system_packages
     install_python_env
+    "$VENV/bin/demcross" build liggghts
 }
 
 case "${1:-}" in

@@ -170,8 +170,6 @@ void BondLinearBreakable::init_style()
   contact = (PairLinearArea *) force->pair_match("linear/area",1);
   if (contact == NULL)
     error->all(FLERR,"Bond style linear/breakable requires pair style linear/area");
-  if (force->special_lj[1] != 1.0 || force->special_coul[1] != 1.0)
-    error->all(FLERR,"Bond style linear/breakable requires special_bonds lj/coul 1 1 1");
   if (!force->newton_bond)
     error->all(FLERR,"Bond style linear/breakable requires newton_bond on");
   if (!atom->radius_flag)

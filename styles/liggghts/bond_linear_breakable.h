@@ -80,11 +80,6 @@ E: Bond style linear/breakable requires pair style linear/area
 
 The bond cancels the pair repulsion of its two spheres and needs to know it.
 
-E: Bond style linear/breakable requires special_bonds lj/coul 1 1 1
-
-A bonded pair must stay in the pair neighbour list so that it repels once
-its bond is broken.
-
 E: Bond style linear/breakable requires newton_bond on
 
 Each bond must be computed by one process only, or breaks would be counted

@@ -17,6 +17,7 @@
 #include "force.h"
 #include "neighbor.h"
 #include "neigh_list.h"
+#include "neigh_request.h"
 #include "memory.h"
 #include "error.h"
 
@@ -65,9 +66,9 @@ void PairLinearArea::compute(int eflag, int vflag)
     const int jnum = numneigh[i];
 
     for (int jj = 0; jj < jnum; jj++) {
-      // Bonded pairs are listed too (special_bonds 1 1 1): the bond style
-      // cancels their repulsion while the bond holds, so that a broken bond's
-      // pair repels without rebuilding the special lists.
+      // Bonded pairs are listed too: the bond style cancels their repulsion
+      // while the bond holds, so that a broken bond's pair repels without
+      // rebuilding the special lists.
       const int j = jlist[jj] & NEIGHMASK;
       const double delx = xi - x[j][0];
       const double dely = yi - x[j][1];
@@ -138,7 +139,12 @@ void PairLinearArea::init_style()
 {
   if (!atom->radius_flag)
     error->all(FLERR,"Pair style linear/area requires atom attribute radius");
-  neighbor->request(this);
+  // A granular (size) list holds the pairs within ri+rj+skin only, not all
+  // within 2*max_radius+skin: no neighbour work beyond what contacts need.
+  // It also ignores special_bonds, so bonded pairs are always listed.
+  const int irequest = neighbor->request(this);
+  neighbor->requests[irequest]->half = 0;
+  neighbor->requests[irequest]->gran = 1;
 
   // Radii never change, so the largest one bounds every contact distance.
   double local_max = 0.0;

@@ -1,0 +1,336 @@
+"""The LIGGGHTS adapter: the paper's exact law through the project's own styles, compiled into LIGGGHTS.
+
+Stock LIGGGHTS 3.8.0 cannot express the law (no breakable bond; its granular pair acts on bonded pairs
+too; contact stiffness only per atom-type pair), so `demcross build liggghts` (adapters/liggghts_build.py)
+builds Debian's LIGGGHTS source with four styles from styles/liggghts/:
+
+  pair_style linear/area K_R          repulsion k_r*pi*min(ri,rj)^2*overlap, on a size-based (granular)
+                                      neighbour list: pairs within ri+rj+skin only
+  bond_style linear/breakable K T C   k*pi*min(ri,rj)^2*(l-l0), l0 per bond (one bond type per bond,
+                                      coefficient l0); broken for good (type 0) when l-l0 >= T or
+                                      l0-l >= C ("none" disables either), checked before the bond acts;
+                                      an intact bond cancels the repulsion linear/area gave its pair
+  fix platens                         two z-planes that only push, k_w*pi*r^2*penetration, also when a
+                                      centre has passed the platen; at s(t) = a*t^2/2 or v*t, t = step*dt
+  compute bond/counts                 intact, broken in tension, broken in compression (all ranks)
+
+The deck (templates/liggghts/deck.in) reads atoms and bonds from inputs/specimen.data, integrates
+translations only with fix nve (velocity Verlet: all forces, then all positions), and prints the dataset
+quantities as thermo output every output.every steps; snapshot steps cut the run into segments with a
+dump each (positions, velocities, forces and the intact bonds), converted to VTU afterwards.
+
+Fidelity, per part of the law: exact everywhere (see `fidelity()`); the two-particle tests in
+tests/test_liggghts.py check each claim against the formula and against the reference engine, serial and
+with 2 MPI ranks, and smoke/paper-literal are compared with the reference adapter.
+
+Binary: $DEMCROSS_LIGGGHTS (a user's own build, probed with a tiny deck that names any missing style),
+else the cached build for the current styles and patches.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from pydantic import BaseModel, ConfigDict, Field
+
+from demcross.errors import EngineFailure
+from demcross.scenario import Scenario
+from demcross.snapshots import broken_bonds_per_particle, write_snapshot
+
+from . import liggghts_build
+from .base import Adapter, EngineInfo, FidelityItem, Job, Level, Profile, render_template
+
+THERMO_COLUMNS = ["step", "bottom_force_N", "top_force_N", "bottom_z", "top_z", "bonds_intact",
+                  "bonds_broken_tension", "bonds_broken_compression", "kinetic_energy_J"]
+LOG = "log.liggghts"
+
+
+class LiggghtsOptions(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    skin: float | None = Field(None, gt=0, description="neighbour-list skin, m (default: half the smallest radius)")
+    platens: bool = Field(True, description="false: platens push with zero stiffness (free specimen tests)")
+
+
+def _number(x: float) -> str:
+    return repr(float(x))
+
+
+def _break_word(x: float) -> str:
+    return "none" if math.isinf(x) else _number(x)
+
+
+class LiggghtsAdapter(Adapter):
+    name = "liggghts"
+    supports = {"ranks": True, "threads": False}
+    Options = LiggghtsOptions
+
+    # ------------------------------------------------------------------ profile side
+    def probe(self, profile: Profile) -> EngineInfo:
+        user_binary = profile.binary or os.environ.get("DEMCROSS_LIGGGHTS")
+        if user_binary:
+            return self._probe_user_binary(user_binary)
+        binary = liggghts_build.built_binary()
+        if binary is None:
+            return EngineInfo(self.name, False, detail=(
+                f"no build for the current styles in {liggghts_build.install_dir()}: run `demcross build liggghts` "
+                "(or set DEMCROSS_LIGGGHTS to a LIGGGHTS binary that has the styles in styles/liggghts/)"))
+        return EngineInfo(self.name, True, version="LIGGGHTS-PUBLIC 3.8.0 + demcross styles", binary=str(binary),
+                          detail=f"cached build {binary.parent.parent.name}")
+
+    def _probe_user_binary(self, given: str) -> EngineInfo:
+        binary = shutil.which(given) or given
+        if not (os.path.isfile(binary) and os.access(binary, os.X_OK)):
+            return EngineInfo(self.name, False, binary=given, detail=f"DEMCROSS_LIGGGHTS={given}: not an executable")
+        with tempfile.TemporaryDirectory(prefix="demcross-liggghts-probe-") as tmp:
+            tmp = Path(tmp)
+            (tmp / "specimen.data").write_text(
+                "probe\n\n2 atoms\n1 bonds\n1 atom types\n1 bond types\n\n-0.01 0.01 xlo xhi\n"
+                "-0.01 0.01 ylo yhi\n-0.01 0.01 zlo zhi\n\nBond Coeffs\n\n1 0.002\n\nAtoms\n\n1 1 0 0 0 0.002 1000 1\n"
+                "2 1 0.002 0 0 0.002 1000 1\n\nBonds\n\n1 1 1 2\n")
+            styles = liggghts_build.REQUIRED_STYLES
+            deck = ["units si", "atom_style hybrid sphere molecular", "atom_modify map array", "boundary m m m",
+                    styles["pair_style linear/area"], styles["bond_style linear/breakable"],
+                    "read_data specimen.data", "pair_coeff * *", styles["fix platens"],
+                    styles["compute bond/counts"], "run 0"]
+            (tmp / "probe.in").write_text("\n".join(deck) + "\n")
+            try:
+                proc = subprocess.run([binary, "-in", "probe.in", "-log", "none"], cwd=tmp, capture_output=True,
+                                      text=True, timeout=60, stdin=subprocess.DEVNULL)
+            except (OSError, subprocess.TimeoutExpired) as exc:
+                return EngineInfo(self.name, False, binary=binary, detail=f"DEMCROSS_LIGGGHTS={given}: {exc}")
+        out = proc.stdout + proc.stderr
+        version = next((line.strip() for line in out.splitlines() if line.startswith("LIGGGHTS")), None)
+        if proc.returncode == 0 and "ERROR" not in out:
+            return EngineInfo(self.name, True, version=version, binary=binary, detail="DEMCROSS_LIGGGHTS")
+        kinds = {"Invalid pair style": "pair_style linear/area", "Invalid bond style": "bond_style linear/breakable",
+                 "Invalid fix style": "fix platens", "Invalid compute style": "compute bond/counts"}
+        missing = next((style for msg, style in kinds.items() if msg in out), None)
+        error = next((line.strip() for line in out.splitlines() if "ERROR" in line), out.strip()[-300:])
+        detail = (f"DEMCROSS_LIGGGHTS={given} lacks the required style `{missing}` (styles/liggghts/)" if missing
+                  else f"DEMCROSS_LIGGGHTS={given} failed the probe deck: {error}")
+        return EngineInfo(self.name, False, version=version, binary=binary, detail=detail)
+
+    def build(self, force: bool = False) -> str:
+        return liggghts_build.build(force)
+
+    # ------------------------------------------------------------------ template side
+    def fidelity(self, scenario: Scenario, options: LiggghtsOptions | None = None) -> list[FidelityItem]:
+        exact = Level.EXACT
+        return [
+            FidelityItem("bond_force", exact, "bond_style linear/breakable: k*pi*min(ri,rj)^2*(l-l0) along the "
+                         "centre line, equal and opposite (two-particle test: formula to 1e-9, serial and 2 ranks)"),
+            FidelityItem("bond_rest_length", exact, "l0 from the specimen, one bond type per bond whose "
+                         "coefficient is l0, written with 17 significant digits"),
+            FidelityItem("break_tension", exact, "broken for good (bond type 0) when l-l0 >= break_tension, "
+                         "checked before the bond acts; 'none' = never"),
+            FidelityItem("break_compression", exact, "broken for good when l0-l >= break_compression, checked "
+                         "before the bond acts; 'none' = never"),
+            FidelityItem("repulsion", exact, "pair_style linear/area: k_r*pi*min(ri,rj)^2*overlap from true "
+                         "contact, no tangential force, no history"),
+            FidelityItem("repulsion_after_break", exact, "a broken bond's pair stays in the neighbour list and "
+                         "its repulsion is no longer cancelled, from the step of the break on"),
+            FidelityItem("bonded_pair_no_repulsion", exact, "an intact bond cancels the repulsion linear/area "
+                         "applied to its pair (same formula, same step): round-off only"),
+            FidelityItem("wall_law", exact, "fix platens: k_w*pi*r^2*penetration along z, pushing only, also for "
+                         "a sphere whose centre has passed the platen"),
+            FidelityItem("platen_motion", exact, "fix platens places each platen at z0 +/- s(step*dt) when forces "
+                         "are computed, so exactly s(t) at every step boundary"),
+            FidelityItem("translations_only", exact, "fix nve integrates translations only; no friction, "
+                         "gravity or damping is defined"),
+            FidelityItem("integrator", exact, "velocity Verlet (fix nve): all forces, then all positions"),
+        ]
+
+    def write_inputs(self, job: Job) -> None:
+        sc, sp, opt = job.scenario, job.specimen, job.options
+        r = sp.radii
+        rmax = float(r.max())
+        skin = opt.skin or 0.5 * float(r.min())
+        longest_bond = float(sp.rest_lengths.max()) if len(sp.rest_lengths) else 0.0
+        break_t = sc.law.break_distance("tension")
+        reach = max(2.0 * rmax, longest_bond + min(break_t, 2.0 * rmax))
+        self._write_data(job)
+        motion = sc.loading.motion
+        values = {
+            "scenario_name": sc.name,
+            "comm_cutoff": _number(reach + skin),
+            "repulsion_stiffness": _number(sc.law.repulsion_stiffness),
+            "bond_stiffness": _number(sc.law.bond_stiffness),
+            "break_tension": _break_word(break_t),
+            "break_compression": _break_word(sc.law.break_distance("compression")),
+            "skin": _number(skin),
+            "dt": _number(job.dt),
+            "bottom_z0": _number(job.platen_z0[0]),
+            "top_z0": _number(job.platen_z0[1]),
+            "wall_stiffness": _number(sc.law.wall_stiffness if opt.platens else 0.0),
+            "motion": motion,
+            "rate": _number(sc.loading.acceleration if motion == "accelerate" else sc.loading.velocity),
+            "every": str(sc.output.every),
+            "run_commands": self._run_commands(sc),
+        }
+        render_template("liggghts/deck.in", job.inputs / "deck.in", values)
+
+    def _write_data(self, job: Job) -> None:
+        sp, sc = job.specimen, job.scenario
+        lo = (sp.positions - sp.radii[:, None]).min(axis=0)
+        hi = (sp.positions + sp.radii[:, None]).max(axis=0)
+        # The box only bounds the atoms (it shrink-wraps as they move): a box much larger than the
+        # specimen would cost neighbour bins for nothing.
+        margin = float(sp.radii.max())
+        lo, hi = lo - margin, hi + margin
+        n, m = sp.n, len(sp.bonds)
+        lines = [f"demcross specimen {sp.hash[:16]} (atom i = row i-1 of inputs/particles.csv; "
+                 "bond type b = row b-1 of inputs/bonds.csv, coefficient l0)", "",
+                 f"{n} atoms", f"{m} bonds", "1 atom types", f"{max(m, 1)} bond types", ""]
+        for axis, a, b in zip("xyz", lo, hi):
+            lines.append(f"{a!r} {b!r} {axis}lo {axis}hi")
+        lines += ["", "Bond Coeffs", ""]
+        if m:
+            lines += [f"{b + 1} {float(l0)!r}" for b, l0 in enumerate(sp.rest_lengths)]
+        else:  # LIGGGHTS wants one bond type with a coefficient even when there is no bond
+            lines.append("1 1.0")
+        lines += ["", "Atoms", ""]
+        density = _number(sc.law.density)
+        for k in range(n):
+            x, y, z = sp.positions[k].tolist()
+            lines.append(f"{k + 1} 1 {x!r} {y!r} {z!r} {2.0 * float(sp.radii[k])!r} {density} 1")
+        if sp.velocities is not None:
+            lines += ["", "Velocities", ""]
+            for k in range(n):
+                vx, vy, vz = sp.velocities[k].tolist()
+                lines.append(f"{k + 1} {vx!r} {vy!r} {vz!r} 0 0 0")
+        if m:
+            lines += ["", "Bonds", ""]
+            lines += [f"{b + 1} {b + 1} {i + 1} {j + 1}" for b, (i, j) in enumerate(sp.bonds.tolist())]
+        (job.inputs / "specimen.data").write_text("\n".join(lines) + "\n")
+
+    @staticmethod
+    def _run_commands(sc: Scenario) -> str:
+        out, done = [], 0
+        atom_format = '"%d' + " %.17g" * 9 + '"'
+        for s in sorted(set(sc.output.snapshots)):
+            every = max(s, 1)
+            out += [f"# snapshot at step {s}",
+                    f"dump            snap{s} all custom {every} raw/snapshot_*.txt id x y z vx vy vz fx fy fz",
+                    f"dump_modify     snap{s} sort id format {atom_format}",
+                    f"dump            bonds{s} all local {every} raw/bonds_*.txt c_intact[1] c_intact[2]",
+                    f'dump_modify     bonds{s} format "%.0f %.0f"',
+                    f"run             {s - done}",
+                    f"undump          snap{s}",
+                    f"undump          bonds{s}"]
+            done = s
+        if done < sc.time.steps or not out:
+            out.append(f"run             {sc.time.steps - done}")
+        return "\n".join(out)
+
+    def command(self, job: Job):
+        binary = self.probe(job.profile).binary
+        argv = [binary, "-in", "inputs/deck.in", "-log", f"raw/{LOG}", "-echo", "none"]
+        env = {}
+        if job.profile.ranks > 1:
+            mpirun = ["mpirun", "-np", str(job.profile.ranks)]
+            if job.profile.ranks > (os.cpu_count() or 1):
+                mpirun.append("--oversubscribe")
+            argv = mpirun + argv
+            env = {"OMPI_ALLOW_RUN_AS_ROOT": "1", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1"}
+        return argv, env
+
+    # ------------------------------------------------------------------ results
+    def progress(self, job: Job) -> int | None:
+        try:
+            with open(job.raw / LOG, "rb") as f:
+                f.seek(0, os.SEEK_END)
+                f.seek(max(0, f.tell() - 4096))
+                tail = f.read().decode(errors="replace").splitlines()
+        except OSError:
+            return None
+        for line in reversed(tail):
+            words = line.split()
+            if len(words) == len(THERMO_COLUMNS) and words[0].isdigit():
+                return int(words[0])
+        return None
+
+    def read_thermo(self, path: Path) -> pd.DataFrame:
+        if not path.is_file():
+            raise EngineFailure(f"liggghts wrote no {path.name}")
+        rows, in_block = {}, False
+        for line in path.read_text(errors="replace").splitlines():
+            words = line.split()
+            if words[:1] == ["Step"]:
+                in_block = True
+                continue
+            if words[:2] == ["Loop", "time"]:
+                in_block = False
+                continue
+            if not in_block or len(words) != len(THERMO_COLUMNS) or not words[0].isdigit():
+                continue
+            try:
+                values = [float(w) for w in words]
+            except ValueError:
+                continue
+            rows.setdefault(int(words[0]), values)  # each segment repeats its first step
+        if not rows:
+            raise EngineFailure(f"liggghts {path.name} holds no thermo rows")
+        return pd.DataFrame([rows[s] for s in sorted(rows)], columns=THERMO_COLUMNS)
+
+    def read_outputs(self, job: Job) -> pd.DataFrame:
+        sc = job.scenario
+        thermo = self.read_thermo(job.raw / LOG).set_index("step")
+        wanted = sc.output_steps()
+        missing = [s for s in wanted if s not in thermo.index]
+        if missing:
+            raise EngineFailure(f"liggghts raw/{LOG} lacks thermo rows for steps {missing[:5]} "
+                                f"(last step written: {int(thermo.index.max())}): truncated run")
+        t = thermo.loc[wanted]
+        df = pd.DataFrame({
+            "step": wanted,
+            "time_s": np.asarray(wanted, dtype=float) * job.dt,
+            "top_force_N": t["top_force_N"].to_numpy(),
+            "bottom_force_N": t["bottom_force_N"].to_numpy(),
+            "platen_gap_m": (t["top_z"] - t["bottom_z"]).to_numpy(),
+            "bonds_intact": t["bonds_intact"].round().astype("int64").to_numpy(),
+            "bonds_broken_tension": t["bonds_broken_tension"].round().astype("int64").to_numpy(),
+            "bonds_broken_compression": t["bonds_broken_compression"].round().astype("int64").to_numpy(),
+            "kinetic_energy_J": t["kinetic_energy_J"].to_numpy(),
+        })
+        for step in sc.output.snapshots:
+            self._convert_snapshot(job, step)
+        return df
+
+    def _convert_snapshot(self, job: Job, step: int) -> None:
+        sp = job.specimen
+        atoms_path, bonds_path = job.raw / f"snapshot_{step}.txt", job.raw / f"bonds_{step}.txt"
+        atoms = _dump_table(atoms_path, "ATOMS", 10)
+        if len(atoms) != sp.n:
+            raise EngineFailure(f"liggghts {atoms_path.name}: {len(atoms)} atoms, expected {sp.n}")
+        order = np.argsort(atoms[:, 0])
+        atoms = atoms[order]
+        intact = _dump_table(bonds_path, "ENTRIES", 2).astype(np.int64) - 1
+        key = lambda a, b: np.minimum(a, b) * sp.n + np.maximum(a, b)  # noqa: E731
+        still = np.isin(key(sp.bonds[:, 0], sp.bonds[:, 1]), key(intact[:, 0], intact[:, 1]))
+        broken = broken_bonds_per_particle(sp.n, sp.bonds, ~still)
+        write_snapshot(job.run_dir, step, atoms[:, 1:4], sp.radii, sp.positions, broken_bonds=broken,
+                       extra={"velocity": atoms[:, 4:7], "force": atoms[:, 7:10]})
+
+
+def _dump_table(path: Path, section: str, columns: int) -> np.ndarray:
+    """The numbers after 'ITEM: <section>' in a LAMMPS text dump, as an (n, columns) array."""
+    if not path.is_file():
+        raise EngineFailure(f"liggghts wrote no {path.name}")
+    lines = path.read_text().splitlines()
+    try:
+        count = int(lines[lines.index(next(x for x in lines if x.startswith("ITEM: NUMBER OF"))) + 1])
+        start = next(k for k, x in enumerate(lines) if x.startswith(f"ITEM: {section}")) + 1
+        table = np.array([[float(w) for w in x.split()] for x in lines[start:start + count]], dtype=float)
+    except (StopIteration, ValueError, IndexError):
+        raise EngineFailure(f"liggghts {path.name}: malformed dump") from None
+    table = table.reshape(-1, columns) if table.size or count == 0 else table
+    if table.shape != (count, columns):
+        raise EngineFailure(f"liggghts {path.name}: truncated dump ({table.shape[0]} of {count} rows)")
+    return table
