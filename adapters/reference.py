@@ -102,6 +102,13 @@ class ReferenceAdapter(Adapter):
             "initial_velocity_std": opt.initial_velocity_std,
             "seed": opt.seed,
         }
+        if opt.emulate == "esys":
+            from .esys import emulated_particle_law
+
+            emulated_particle_law(job.specimen, sc).to_csv(job.inputs / "particle_law.csv", index=False,
+                                                           float_format="%.17g")
+            cfg["particle_law"] = "particle_law.csv"
+            cfg["break_after_acting"] = True
         # json writes inf as Infinity, which json reads back: "none" break distances survive.
         (job.inputs / "reference.json").write_text(json.dumps(cfg, indent=2) + "\n")
 

@@ -1,0 +1,607 @@
+"""ESyS-Particle 2.3.5: the paper's own engine, with its deviations from the paper's text measured.
+
+ESyS-Particle cannot give every bond its own stiffness k*pi*min(ri,rj)^2: its interaction groups carry
+one stiffness (and, for bonds, one break ratio) each. So the spheres are sorted into radius classes and
+the bonds into groups, and each group gets the value that keeps its worst relative error smallest.
+The rule lives in `esys_model` and nowhere else: the adapter writes it into the script, and
+`emulated_bond_law` / `emulated_particle_law` hand the same numbers to the reference adapter
+(`[engines.reference] emulate = "esys"`), which is then the like-for-like oracle for this engine.
+
+How each part of the law is expressed (what is approximate is measured in docs/esys.md):
+
+* radius classes: `bins` classes with geometric edges between the smallest and largest radius (one
+  class per distinct radius when there are no more than `bins`, which makes everything below exact for
+  a one-radius specimen). A sphere of class c gets the particle tag 2^(c+1) - 1 ("thermometer" code),
+  so that ESyS's tag/mask test can select "exactly class c" and "class c or larger".
+* bonds: NRotShortBondPrms, rest length = the initial distance (the specimen's l0; a bond whose l0
+  differs from its initial distance cannot be expressed and is refused), F = K*(l - l0). A bond goes to
+  the group (class of its smaller sphere, rest-length bin): `break_bins` geometric bins of l0 within
+  each class. Each group's K is k*pi*rho^2 with rho^2 chosen so that the relative stiffness error of its
+  bonds lies in +-e, e as small as possible (K = 2ab/(a+b) for true stiffnesses in [a, b]); its
+  breakDistance ratio is break_tension / L with L the mid-range of its rest lengths (ESyS breaks at
+  l - l0 > ratio*l0, relative, and only in tension).
+* repulsion: one NRotElasticPrms group per class c (scaling off: F = K*overlap from true contact),
+  for pairs whose smaller sphere is of class c (tags: first exactly c, second c or larger), K from the
+  class's radius range as above; an exclusion per bond group keeps repulsion off bonded pairs while the
+  bond holds. A pair whose bond broke joins its repulsion group at ESyS's next neighbour rebuild; the
+  Verlet distance is kept below half the shortest approach a broken pair needs to touch again, which
+  forces that rebuild before it can: repulsion after a break is then exact.
+* platens: two ESyS walls (infinite planes) with NRotElasticWallPrms per wall and class. ESyS applies
+  3.141592654*r*K*penetration (its own pi), so K = k_w*pi/3.141592654*R with R from the class's radius
+  range. A centre that passes the wall is pushed back with r + depth, as the reference's plane does.
+  The script moves each wall before each step to the height demcross computed for it
+  (demcross.law.platen_travel), and forces a neighbour rebuild when the walls have moved far enough that
+  a sphere could meet one without being listed near it (ESyS does not rebuild for moving walls).
+* what ESyS cannot do: break a bond in compression (unsupported: compressed bonds keep pushing with
+  the bond stiffness and never break; `check` warns), and it applies a bond's force once more in the
+  step its extension passes the break, removing it at the start of the next step.
+* time stepping: ESyS's step m removes the bonds that broke in step m-1, computes all forces from the
+  positions of step m-1, then integrates v += F/m*dt, x += v*dt (symplectic Euler). The dataset's step
+  n therefore takes positions and kinetic energy after call n, platen forces from call n+1 (walls at
+  step n's heights) and intact-bond counts after call n+2: the script runs steps+2 calls.
+* particles are created with one `createParticles` call (exact masses from demcross.law.sphere_mass);
+  measured against `createParticle` per sphere and a geometry-file read in docs/esys.md.
+
+Run as `mpirun -np W+1 esysparticle inputs/crush.py` (one master, W workers = `--ranks`) under
+Debian's Python, never imported here.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import shutil
+import subprocess
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+from pydantic import BaseModel, ConfigDict, Field
+
+from demcross.errors import EngineFailure, InputError
+from demcross.law import contact_area, platen_travel, sphere_mass, wall_area
+from demcross.scenario import Scenario
+from demcross.snapshots import write_snapshot
+from demcross.specimen import Specimen, rest_lengths
+
+from .base import Adapter, EngineInfo, FidelityItem, Job, Level, Profile, render_template, which
+
+SCRIPT = "crush.py"
+# The value of pi ESyS-Particle's elastic wall interaction (EWallInteraction.hpp) multiplies by.
+ESYS_PI = 3.141592654
+# Tags are 32-bit ints and class c uses bits c and c+1.
+MAX_CLASSES = 30
+# A bond whose l0 differs from its initial distance by more than this (relative) is pre-stretched.
+REST_LENGTH_TOLERANCE = 1e-9
+DEFAULT_BINS = 8
+DEFAULT_BREAK_BINS = 4
+# ESyS's own console lines that say nothing about this run.
+BANNER = re.compile(
+    r"^(CSubLatticeControler::initMPI\(\)|slave started at local/global rank .*|constructing FieldMaster for .*"
+    r"|----TIME STEP: .*----|-+ ?$)"
+)
+
+
+class EsysOptions(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    bins: int = Field(DEFAULT_BINS, ge=1, le=MAX_CLASSES,
+                      description="radius classes: bond stiffness bins by min(ri,rj), repulsion and wall classes")
+    break_bins: int = Field(DEFAULT_BREAK_BINS, ge=1, le=64,
+                            description="rest-length bins per radius class, for the relative break ratio")
+    verlet_distance: float | None = Field(
+        None, gt=0, description="m; default 0.2 x smallest radius, capped so repulsion after a break is exact")
+    grid_spacing: float | None = Field(None, gt=0, description="m; default max(2.5 rmax, 2 rmax + verlet distance)")
+    platens: bool = Field(True, description="false: no walls at all (two-particle and energy tests)")
+    break_fix: bool = Field(
+        True, description="true: an empty first group takes the pair list ESyS hands out after bond breaks "
+        "(else contacts between spheres whose bonds broke in the same step repel twice until the next rebuild)")
+
+
+# ----------------------------------------------------------------------------- the binning rule
+
+
+@dataclass
+class EsysModel:
+    """What ESyS will really be given, and what each bond and sphere will really feel."""
+
+    particle_class: np.ndarray  # (N,) radius class of each sphere
+    class_tag: np.ndarray  # (C,) particle tag of each class
+    class_exact_mask: np.ndarray  # (C,) mask selecting exactly the class
+    class_at_least_mask: np.ndarray  # (C,) mask selecting the class and larger ones
+    class_repulsion_k: np.ndarray  # (C,) N/m, NRotElasticPrms normalK
+    class_wall_k: np.ndarray  # (C,) NRotElasticWallPrms normalK (ESyS multiplies by ESYS_PI*r)
+    bond_group: np.ndarray  # (M,) group (= connection tag) of each bond
+    group_class: np.ndarray  # (G,) radius class of the smaller sphere of the group's bonds
+    group_k: np.ndarray  # (G,) N/m
+    group_break_ratio: np.ndarray  # (G,) l - l0 > ratio * l0 breaks; inf when nothing breaks
+    initial_distance: np.ndarray  # (M,) what ESyS takes as rest length
+
+    # per bond / per sphere, as ESyS applies them
+    @property
+    def bond_k(self) -> np.ndarray:
+        return self.group_k[self.bond_group]
+
+    @property
+    def bond_break_tension(self) -> np.ndarray:
+        return self.group_break_ratio[self.bond_group] * self.initial_distance
+
+    @property
+    def particle_repulsion_k(self) -> np.ndarray:
+        """A pair repels with the smaller of its two spheres' values (its smaller sphere's class)."""
+        return self.class_repulsion_k[self.particle_class]
+
+    def particle_wall_k(self, radii) -> np.ndarray:
+        # the product in ESyS's order: (3.141592654 * r) * K
+        return (ESYS_PI * np.asarray(radii)) * self.class_wall_k[self.particle_class]
+
+
+def _classes(values: np.ndarray, bins: int) -> np.ndarray:
+    """Class of each value: geometric bins, or one class per distinct value when there are few; no empty class."""
+    distinct = np.unique(values)
+    if len(distinct) <= bins:
+        cls = np.searchsorted(distinct, values)
+    else:
+        edges = np.geomspace(distinct[0], distinct[-1], bins + 1)
+        cls = np.clip(np.searchsorted(edges, values, side="right") - 1, 0, bins - 1)
+    return np.unique(cls, return_inverse=True)[1].reshape(-1)
+
+
+def _minimax_ratio_value(lo: float, hi: float) -> float:
+    """The value V that keeps V/x - 1 within +-e, e smallest, for every x in [lo, hi]."""
+    return 2.0 * lo * hi / (lo + hi)
+
+
+def esys_options(scenario: Scenario) -> EsysOptions:
+    from pydantic import ValidationError
+
+    try:
+        return EsysOptions.model_validate(scenario.engines.get("esys", {}))
+    except ValidationError as exc:
+        from demcross.scenario import format_validation_error
+
+        raise InputError(format_validation_error("engines.esys", exc)) from None
+
+
+def esys_model(specimen: Specimen, scenario: Scenario, options: EsysOptions | None = None) -> EsysModel:
+    """THE binning rule: radius classes, bond groups and the one value each group gets."""
+    options = options or esys_options(scenario)
+    law = scenario.law
+    r = specimen.radii
+    cls = _classes(r, options.bins)
+    n_classes = int(cls.max()) + 1
+    c = np.arange(n_classes)
+    tag = (1 << (c + 1)) - 1
+    exact_mask = (1 << c) | (1 << (c + 1))
+    at_least_mask = 1 << c
+    r_lo = np.array([r[cls == k].min() for k in c])
+    r_hi = np.array([r[cls == k].max() for k in c])
+    # pairs whose smaller sphere is in class k have min(r) in the class's radius range
+    repulsion_k = law.repulsion_stiffness * np.array(
+        [_minimax_ratio_value(lo, hi) for lo, hi in zip(wall_area(r_lo), wall_area(r_hi))])
+    wall_k = law.wall_stiffness * (math.pi / ESYS_PI) * np.array(
+        [_minimax_ratio_value(lo, hi) for lo, hi in zip(r_lo, r_hi)])
+
+    b = specimen.bonds
+    dist = rest_lengths(specimen.positions, b)
+    group = np.zeros(len(b), dtype=np.int64)
+    group_class, group_k, group_ratio = [], [], []
+    if len(b):
+        area = contact_area(r[b[:, 0]], r[b[:, 1]])
+        bond_class = np.minimum(cls[b[:, 0]], cls[b[:, 1]])
+        d_t = law.break_distance("tension")
+        for k in range(n_classes):
+            members = np.flatnonzero(bond_class == k)
+            if not len(members):
+                continue
+            sub = _classes(dist[members], options.break_bins)
+            for s in range(int(sub.max()) + 1):
+                mine = members[sub == s]
+                group[mine] = len(group_k)
+                group_class.append(k)
+                group_k.append(law.bond_stiffness * _minimax_ratio_value(area[mine].min(), area[mine].max()))
+                mid = 0.5 * (dist[mine].min() + dist[mine].max())
+                group_ratio.append(math.inf if math.isinf(d_t) else d_t / mid)
+    return EsysModel(
+        particle_class=cls, class_tag=tag, class_exact_mask=exact_mask, class_at_least_mask=at_least_mask,
+        class_repulsion_k=repulsion_k, class_wall_k=wall_k, bond_group=group,
+        group_class=np.array(group_class, dtype=np.int64), group_k=np.array(group_k, dtype=float),
+        group_break_ratio=np.array(group_ratio, dtype=float), initial_distance=dist,
+    )
+
+
+def binning_errors(specimen: Specimen, scenario: Scenario, model: EsysModel) -> dict[str, float]:
+    """Largest relative deviation of what ESyS applies from the paper's law, per part, on this specimen."""
+    law, r, b = scenario.law, specimen.radii, specimen.bonds
+    out = {}
+    if len(b):
+        true_k = law.bond_stiffness * contact_area(r[b[:, 0]], r[b[:, 1]])
+        out["bond_stiffness"] = float(np.max(np.abs(model.bond_k / true_k - 1.0)))
+        d_t = law.break_distance("tension")
+        out["break_tension"] = 0.0 if math.isinf(d_t) else float(np.max(np.abs(model.bond_break_tension / d_t - 1.0)))
+    rk = model.particle_repulsion_k
+    out["repulsion_stiffness"] = float(np.max(np.abs(rk / (law.repulsion_stiffness * wall_area(r)) - 1.0)))
+    out["wall_stiffness"] = float(np.max(np.abs(model.particle_wall_k(r) / (law.wall_stiffness * wall_area(r)) - 1.0)))
+    return out
+
+
+# ----------------------------------------------------------------------------- the reference's emulation
+
+
+def emulated_bond_law(specimen: Specimen, scenario: Scenario) -> pd.DataFrame:
+    """Per bond: the stiffness and tension break distance ESyS really applies; it never breaks in compression."""
+    model = esys_model(specimen, scenario)
+    return pd.DataFrame({
+        "kA": model.bond_k,
+        "break_tension": model.bond_break_tension,
+        "break_compression": np.full(len(specimen.bonds), math.inf),
+    })
+
+
+def emulated_particle_law(specimen: Specimen, scenario: Scenario) -> pd.DataFrame:
+    """Per sphere: repulsion stiffness (a pair takes the smaller of its two values) and wall stiffness, N/m."""
+    model = esys_model(specimen, scenario)
+    return pd.DataFrame({
+        "repulsion_k": model.particle_repulsion_k,
+        "wall_k": model.particle_wall_k(specimen.radii),
+    })
+
+
+def emulated_law_note(scenario: Scenario) -> dict[str, str]:
+    o = esys_options(scenario)
+    binned = f"{o.bins} radius classes"
+    return {
+        "bond_force": f"one stiffness per bond group ({binned} of min(ri,rj) x {o.break_bins} rest-length bins)",
+        "break_tension": "relative: breaks at l - l0 > ratio*l0, one ratio per bond group",
+        "break_compression": "never: ESyS bonds break in tension only",
+        "repulsion": f"one stiffness per radius class of the smaller sphere ({binned})",
+        "wall_law": f"3.141592654*r*K with one K per radius class ({binned})",
+    }
+
+
+# ----------------------------------------------------------------------------- the adapter
+
+
+class EsysAdapter(Adapter):
+    name = "esys"
+    supports = {"ranks": True, "threads": False}
+    Options = EsysOptions
+
+    def default_profile(self) -> Profile:
+        return Profile(binary="esysparticle")
+
+    def probe(self, profile: Profile) -> EngineInfo:
+        binary = which(profile.binary or "esysparticle")
+        if binary is None:
+            return EngineInfo(self.name, False, detail="no `esysparticle` on PATH (Debian package esys-particle)")
+        if which("mpirun") is None:
+            return EngineInfo(self.name, False, binary=binary, detail="no `mpirun` on PATH (openmpi-bin)")
+        version = None
+        try:
+            proc = subprocess.run(["dpkg-query", "-W", "-f", "${Version}", "esys-particle"],
+                                  capture_output=True, text=True, timeout=30)
+            version = proc.stdout.strip() or None
+        except (OSError, subprocess.TimeoutExpired):
+            pass
+        return EngineInfo(self.name, True, version=version, binary=binary,
+                          detail="driven by a generated script under mpirun (1 master + workers)")
+
+    # ------------------------------------------------------------------ what the engine does
+    def fidelity(self, scenario: Scenario, options: EsysOptions | None = None) -> list[FidelityItem]:
+        o = options or EsysOptions()
+        bins = f"bins = {o.bins}, break_bins = {o.break_bins}"
+        return [
+            FidelityItem("bond_force", Level.APPROXIMATED,
+                         f"NRotShortBondPrms F = K*(l - l0) with one K per bond group ({bins}): K = k*pi*rho^2 "
+                         "keeps each group's relative stiffness error within +-e, e smallest; on the paper "
+                         "specimen e = 7.6% (max), 2.4% (mean) with the defaults; exact for one radius. Each "
+                         "run's own maximum is in run.json warnings; effect on forces in docs/esys.md"),
+            FidelityItem("bond_rest_length", Level.EXACT,
+                         "NRotShortBondPrms takes the initial distance, which is the specimen's l0 (a bond made "
+                         "pre-stretched, l0 != initial distance, is refused)"),
+            FidelityItem("break_tension", Level.APPROXIMATED,
+                         f"ESyS breaks at l - l0 > ratio*l0, one ratio per bond group ({bins}): ratio = "
+                         "break_tension / mid-range l0 of the group, so the break distance is within +-e of "
+                         "the paper's (paper specimen, defaults: 5.9% max, 1.9% mean; exact for one bond "
+                         "length); the bond still acts in the step it passes the break and is removed at the "
+                         "start of the next"),
+            FidelityItem("break_compression", Level.UNSUPPORTED,
+                         "no ESyS bond breaks in compression: a compressed bond keeps pushing with its bond "
+                         "stiffness and still holds in tension (a warning when the scenario asks for it)"),
+            FidelityItem("repulsion", Level.APPROXIMATED,
+                         f"NRotElasticPrms (scaling off) F = K*overlap from true contact, one K per radius class "
+                         f"of the smaller sphere (bins = {o.bins}), selected by particle tags: paper specimen, "
+                         "defaults: within 20% (max)"),
+            FidelityItem("repulsion_after_break", Level.EXACT,
+                         "a broken pair joins its repulsion group at the next neighbour rebuild, and the Verlet "
+                         "distance is kept below half the approach it needs to touch again, which forces that "
+                         "rebuild first"),
+            FidelityItem("bonded_pair_no_repulsion", Level.EXACT,
+                         "createExclusion(bond group, repulsion group of its class) for every bond group"),
+            FidelityItem("wall_law", Level.APPROXIMATED,
+                         f"NRotElasticWallPrms: 3.141592654*r*K*penetration with one K per radius class "
+                         f"(bins = {o.bins}): within 10% (max) on the paper specimen; pushes back a centre "
+                         "past the wall"),
+            FidelityItem("platen_motion", Level.EXACT,
+                         "moveWallBy before every step to the height demcross computed for it, with a forced "
+                         "neighbour rebuild whenever the walls have moved far enough to meet unlisted spheres"),
+            FidelityItem("translations_only", Level.EXACT,
+                         "NRotSphere (no rotational DOF), no friction (NRotElastic), no gravity, no damping"),
+            FidelityItem("integrator", Level.EXACT,
+                         "all forces, then all velocities and positions: symplectic Euler v += F/m dt, "
+                         "x += v dt (first order in positions against the reference's velocity Verlet)"),
+        ]
+
+    def check(self, job: Job) -> list[str]:
+        sc, sp = job.scenario, job.specimen
+        warnings = []
+        if len(sp.bonds):
+            dist = rest_lengths(sp.positions, sp.bonds)
+            off = np.abs(sp.rest_lengths - dist) > REST_LENGTH_TOLERANCE * dist
+            if off.any():
+                k = int(np.flatnonzero(off)[0])
+                i, j = (int(x) for x in sp.bonds[k])
+                raise InputError(
+                    f"specimen.bonds_file: bond ({i}, {j}) has l0 = {float(sp.rest_lengths[k])!r} m but its spheres "
+                    f"start {float(dist[k])!r} m apart: ESyS-Particle's bonds (NRotShortBondPrms) take the initial distance as "
+                    f"rest length, so a pre-stretched or pre-compressed bond cannot be expressed "
+                    f"({int(off.sum())} such bonds)"
+                )
+        if sc.law.break_compression != "none":
+            warnings.append(
+                f"law.break_compression = {sc.law.break_compression}: ESyS-Particle bonds never break in "
+                "compression; compressed bonds keep pushing with the bond stiffness and hold in tension"
+            )
+        model = esys_model(sp, sc, job.options)
+        errors = binning_errors(sp, sc, model)
+        approx = {k: v for k, v in errors.items() if v > 1e-9}
+        if approx:
+            listed = ", ".join(f"{k} {100 * v:.3g}%" for k, v in approx.items())
+            warnings.append(
+                f"ESyS-Particle groups: {len(model.class_tag)} radius classes, {len(model.group_k)} bond groups "
+                f"(engines.esys.bins = {job.options.bins}, break_bins = {job.options.break_bins}); largest "
+                f"deviation from the paper's law: {listed}"
+            )
+        return warnings
+
+    # ------------------------------------------------------------------ inputs
+    def neighbour_settings(self, job: Job, model: EsysModel) -> tuple[float, float, float]:
+        """Verlet distance, grid spacing and how far the walls may move between forced rebuilds, m."""
+        sp, o = job.specimen, job.options
+        r = sp.radii
+        verlet = o.verlet_distance or 0.2 * float(r.min())
+        if len(sp.bonds):
+            ratio = model.group_break_ratio[model.bond_group]
+            if np.isfinite(ratio).any():
+                b = sp.bonds
+                # approach a broken pair needs to touch again: its break extension plus its initial gap
+                approach = model.bond_break_tension + model.initial_distance - r[b[:, 0]] - r[b[:, 1]]
+                cap = 0.45 * float(np.min(approach[np.isfinite(approach)]))
+                if o.verlet_distance is not None and o.verlet_distance > cap:
+                    raise InputError(
+                        f"engines.esys.verlet_distance = {o.verlet_distance:g}: must stay below {cap:g} m (0.45 x "
+                        "the shortest approach a broken bond's pair needs to touch again), else a broken pair "
+                        "could touch before ESyS lists it for repulsion"
+                    )
+                verlet = min(verlet, cap)
+        rmax = float(r.max())
+        grid = o.grid_spacing or max(2.5 * rmax, 2.0 * rmax + verlet)
+        if grid < 2.0 * rmax + verlet:
+            raise InputError(
+                f"engines.esys.grid_spacing = {grid:g}: must be at least 2 x largest radius + Verlet distance "
+                f"= {2 * rmax + verlet:g} m"
+            )
+        # a sphere not listed near a wall was at least `grid` from it and has moved less than verlet/2
+        wall_travel = 0.9 * (grid - rmax - 0.5 * verlet)
+        return verlet, grid, wall_travel
+
+    def write_inputs(self, job: Job) -> None:
+        sc, sp, o = job.scenario, job.specimen, job.options
+        model = esys_model(sp, sc, o)
+        verlet, grid, wall_travel = self.neighbour_settings(job, model)
+        steps = sc.time.steps
+
+        particles = pd.DataFrame({
+            "id": np.arange(sp.n), "x": sp.positions[:, 0], "y": sp.positions[:, 1], "z": sp.positions[:, 2],
+            "r": sp.radii, "mass": sphere_mass(sp.radii, sc.law.density),
+            "tag": model.class_tag[model.particle_class],
+        })
+        if sp.velocities is not None:
+            for k, axis in enumerate("xyz"):
+                particles[f"v{axis}"] = sp.velocities[:, k]
+        particles.to_csv(job.inputs / "esys_particles.csv", index=False, float_format="%.17g")
+        pd.DataFrame({"i": sp.bonds[:, 0], "j": sp.bonds[:, 1], "tag": model.bond_group}).to_csv(
+            job.inputs / "esys_bonds.csv", index=False)
+
+        # Calls run to steps+2 and call m places the walls at step m-1: heights for steps 0..steps+1.
+        t = np.arange(steps + 2) * job.dt
+        travel = platen_travel(t, sc.loading.motion, sc.loading.acceleration, sc.loading.velocity)
+        z0_bottom, z0_top = job.platen_z0
+        pd.DataFrame({"step": np.arange(steps + 2), "bottom_z": z0_bottom + travel, "top_z": z0_top - travel}
+                     ).to_csv(job.inputs / "platen_path.csv", index=False, float_format="%.17g")
+
+        lo = (sp.positions - sp.radii[:, None]).min(axis=0)
+        hi = (sp.positions + sp.radii[:, None]).max(axis=0)
+        # room for spheres squeezed out sideways; along z the walls bound them
+        margin = 0.5 * float(np.max(hi - lo)) + 2.0 * grid
+        dmin = [float(lo[0] - margin), float(lo[1] - margin), float(min(lo[2], z0_bottom) - 2.0 * grid)]
+        dmax = [float(hi[0] + margin), float(hi[1] + margin), float(max(hi[2], z0_top) + 2.0 * grid)]
+
+        classes = ",\n    ".join(
+            f"({int(model.class_tag[c])}, {int(model.class_exact_mask[c])}, {int(model.class_at_least_mask[c])}, "
+            f"{float(model.class_repulsion_k[c])!r}, {float(model.class_wall_k[c])!r})"
+            for c in range(len(model.class_tag)))
+        groups = ",\n    ".join(
+            f"({g}, {int(model.group_class[g])}, {float(model.group_k[g])!r}, {_py_float(model.group_break_ratio[g])})"
+            for g in range(len(model.group_k)))
+        values = {
+            "scenario_name": sc.name,
+            "workers": job.profile.ranks,
+            "dt": repr(job.dt),
+            "steps": steps,
+            "every": sc.output.every,
+            "output_steps": repr(sc.output_steps()),
+            "snapshots": repr(sorted(set(sc.output.snapshots))),
+            "grid_spacing": repr(grid),
+            "verlet_distance": repr(verlet),
+            "domain_min": repr(dmin),
+            "domain_max": repr(dmax),
+            "platens": repr(o.platens),
+            "wall_travel_before_rebuild": repr(wall_travel),
+            "sink_break_pairs": repr(o.break_fix),
+            "classes": f"[\n    {classes},\n]",
+            "bond_groups": f"[\n    {groups},\n]" if groups else "[]",
+        }
+        render_template("esys/crush.py", job.inputs / SCRIPT, values)
+
+    def command(self, job: Job):
+        workers = job.profile.ranks
+        argv = ["mpirun", "--oversubscribe", "-np", str(workers + 1), job.profile.binary or "esysparticle",
+                f"inputs/{SCRIPT}"]
+        env = {}
+        if os.geteuid() == 0:
+            env = {"OMPI_ALLOW_RUN_AS_ROOT": "1", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1"}
+        return argv, env
+
+    def progress(self, job: Job) -> int | None:
+        try:
+            return int((job.raw / "progress").read_text())
+        except (OSError, ValueError):
+            return None
+
+    def filter_log(self, text: str) -> str:
+        return "\n".join(line for line in text.splitlines() if not BANNER.match(line.strip()))
+
+    # ------------------------------------------------------------------ outputs
+    def read_outputs(self, job: Job) -> pd.DataFrame:
+        sc, sp = job.scenario, job.specimen
+        steps = sc.output_steps()
+        info = _read_json(job.raw / "esys_info.json")
+        job.engine_timings.update({k: v for k, v in info.items() if k.endswith("_s")})
+        if info.get("particles_at_end") != sp.n:
+            raise EngineFailure(
+                f"esys: {info.get('particles_at_end')} of {sp.n} particles left at the end (raw/esys_info.json): "
+                "spheres left ESyS's spatial domain"
+            )
+        forces = _read_table(job.raw / "platen_forces.csv", ["step", "top_wall_fz", "bottom_wall_fz", "top_wall_z",
+                                                             "bottom_wall_z"], steps)
+        energy = _read_savers(job, "kinetic_energy", steps)
+        model = esys_model(sp, sc, job.options)
+        intact = np.zeros(len(steps), dtype=np.int64)
+        for g in range(len(model.group_k)):
+            intact += np.rint(_read_savers(job, f"bonds_intact_{g}", steps)).astype(np.int64)
+        total = len(sp.bonds)
+        df = pd.DataFrame({
+            "step": steps,
+            "time_s": np.asarray(steps, dtype=float) * job.dt,
+            # getWallForce gives the force the wall applies to the spheres: up from the bottom wall
+            "top_force_N": -forces["top_wall_fz"].to_numpy(float),
+            "bottom_force_N": forces["bottom_wall_fz"].to_numpy(float),
+            "platen_gap_m": (forces["top_wall_z"] - forces["bottom_wall_z"]).to_numpy(float),
+            "bonds_intact": intact,
+            "bonds_broken_tension": total - intact,
+            "bonds_broken_compression": np.zeros(len(steps), dtype=np.int64),
+            "kinetic_energy_J": energy,
+        })
+        if not job.options.platens:
+            df["platen_gap_m"] = job.platen_z0[1] - job.platen_z0[0] - 2.0 * platen_travel(
+                df["time_s"].to_numpy(), sc.loading.motion, sc.loading.acceleration, sc.loading.velocity)
+        for n in sc.output.snapshots:
+            self._snapshot(job, model, n)
+        return df
+
+    def _snapshot(self, job: Job, model: EsysModel, n: int) -> None:
+        sp = job.specimen
+        path = job.raw / f"snapshot_{n:06d}.csv"
+        if not path.is_file():
+            raise EngineFailure(f"esys wrote no snapshot for step {n} (raw/{path.name})")
+        snap = pd.read_csv(path)
+        if len(snap) != sp.n or snap["id"].tolist() != list(range(sp.n)):
+            raise EngineFailure(f"esys: raw/{path.name} has {len(snap)} rows for {sp.n} spheres")
+        intact_pairs = []
+        for g in range(len(model.group_k)):
+            raw = _saver_file(job, f"bonds_intact_snapshot_{n:06d}_{g}")
+            intact_pairs.append(_read_id_pairs(raw))
+        intact = np.concatenate(intact_pairs) if intact_pairs else np.zeros((0, 2), dtype=np.int64)
+        key = sp.bonds[:, 0] * sp.n + sp.bonds[:, 1]
+        intact_key = np.sort(intact, axis=1) @ np.array([sp.n, 1]) if len(intact) else np.zeros(0, dtype=np.int64)
+        broken = ~np.isin(key, intact_key)
+        per_particle = np.bincount(sp.bonds[broken].ravel(), minlength=sp.n) if len(sp.bonds) else np.zeros(sp.n)
+        write_snapshot(job.run_dir, n, snap[["x", "y", "z"]].to_numpy(float), sp.radii, sp.positions,
+                       broken_bonds=per_particle, extra={"velocity": snap[["vx", "vy", "vz"]].to_numpy(float)})
+
+
+# ----------------------------------------------------------------------------- raw-file readers
+
+
+def _py_float(value: float) -> str:
+    return "float('inf')" if math.isinf(value) else repr(float(value))
+
+
+def _read_json(path) -> dict:
+    if not path.is_file():
+        raise EngineFailure(f"esys wrote no raw/{path.name}: the script did not finish")
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise EngineFailure(f"esys: raw/{path.name} is malformed: {exc}") from None
+
+
+def _read_table(path, columns: list[str], steps: list[int]) -> pd.DataFrame:
+    if not path.is_file():
+        raise EngineFailure(f"esys wrote no raw/{path.name}")
+    try:
+        df = pd.read_csv(path)
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
+        raise EngineFailure(f"esys: raw/{path.name} is malformed: {exc}") from None
+    if list(df.columns) != columns:
+        raise EngineFailure(f"esys: raw/{path.name} has columns {list(df.columns)}, expected {columns}")
+    if df["step"].tolist() != steps:
+        have = df["step"].tolist()
+        raise EngineFailure(
+            f"esys: raw/{path.name} is truncated or out of order: {len(have)} rows where {len(steps)} rows "
+            f"ending at step {steps[-1]} were expected"
+        )
+    return df
+
+
+def _read_column(path) -> np.ndarray:
+    if not path.is_file():
+        raise EngineFailure(f"esys wrote no raw/{path.name}")
+    try:
+        return np.atleast_1d(np.loadtxt(path, dtype=float))
+    except ValueError as exc:
+        raise EngineFailure(f"esys: raw/{path.name} is malformed: {exc}") from None
+
+
+def _read_savers(job: Job, stem: str, steps: list[int]) -> np.ndarray:
+    """One value per output step from a SUM saver (every `every` steps) and its companion for the last step."""
+    path = job.raw / f"{stem}.dat"
+    values = list(_read_column(path))
+    if steps[-1] % job.scenario.output.every:
+        values += list(_read_column(job.raw / f"{stem}_last.dat"))
+    if len(values) != len(steps):
+        raise EngineFailure(f"esys: raw/{path.name} (and its _last file) has {len(values)} rows, expected {len(steps)}")
+    return np.asarray(values, dtype=float)
+
+
+def _saver_file(job: Job, stem: str):
+    """ESyS names RAW_WITH_ID saver files itself, from the given name and the time step."""
+    found = sorted(job.raw.glob(f"{stem}*"))
+    if not found:
+        raise EngineFailure(f"esys wrote no raw/{stem}*.dat (bond list for a snapshot)")
+    return found[0]
+
+
+def _read_id_pairs(path) -> np.ndarray:
+    rows = []
+    for line in path.read_text().splitlines():
+        words = line.split()
+        if not words:
+            continue
+        try:
+            rows.append((int(words[0]), int(words[1])))
+        except (ValueError, IndexError):
+            raise EngineFailure(f"esys: raw/{path.name} line {line!r} is not 'id1 id2 ...'") from None
+    return np.array(rows, dtype=np.int64).reshape(-1, 2)
