@@ -1,0 +1,363 @@
+"""LIGGGHTS with the project's styles: the paper's law checked pair by pair, serial and with 2 MPI ranks.
+
+Every engine run here is the real binary built by `demcross build liggghts` (the session fixture builds
+it into the user's cache when it is missing) and takes a few seconds at most.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from helpers import demcross, run_ok, write_scenario
+
+from demcross.adapters import liggghts_build
+from demcross.law import contact_area, wall_area
+from demcross.snapshots import read_particles_vtu
+from demcross.specimen import cache_dir
+
+# conftest points DEMCROSS_CACHE at a per-test folder; the LIGGGHTS build lives in the real cache.
+REAL_CACHE = str(cache_dir())
+RANKS = [1, 2]
+
+
+@pytest.fixture(scope="session")
+def liggghts_binary() -> str:
+    saved = os.environ.get("DEMCROSS_CACHE")
+    os.environ["DEMCROSS_CACHE"] = REAL_CACHE
+    try:
+        liggghts_build.build()
+        binary = liggghts_build.built_binary()
+    finally:
+        if saved is None:
+            os.environ.pop("DEMCROSS_CACHE", None)
+        else:
+            os.environ["DEMCROSS_CACHE"] = saved
+    assert binary is not None
+    return str(binary)
+
+
+@pytest.fixture
+def liggghts(liggghts_binary, monkeypatch):
+    monkeypatch.setenv("DEMCROSS_LIGGGHTS", liggghts_binary)
+    return liggghts_binary
+
+
+def snapshot(run: Path, step: int) -> tuple[np.ndarray, dict]:
+    return read_particles_vtu(run / "snapshots" / f"step_{step:06d}.vtu")
+
+
+def ranks_args(ranks: int) -> list[str]:
+    return ["--ranks", str(ranks)] if ranks > 1 else []
+
+
+# ----------------------------------------------------------------------------- bond force
+
+
+K, K_R, K_W = 1000.0, 3000.0, 2000.0  # distinct, so that a wrong law shows
+
+
+def bond_pairs_scenario(folder: Path) -> Path:
+    """Two bonded pairs far apart: one stretched, one compressed while its spheres overlap."""
+    particles = [
+        {"x": 0.0, "y": 0.0, "z": 0.0, "r": 0.002}, {"x": 0.0032, "y": 0.0, "z": 0.0, "r": 0.001},
+        {"x": 0.03, "y": 0.0, "z": 0.0, "r": 0.0015}, {"x": 0.03, "y": 0.0, "z": 0.0026, "r": 0.0015},
+    ]
+    bonds = [{"i": 0, "j": 1, "l0": 0.0030}, {"i": 2, "j": 3, "l0": 0.0029}]
+    return write_scenario(
+        folder, particles, bonds, specimen={"bond_tolerance": 1e-3},  # overlaps up to 1 mm are allowed
+        law={"bond_stiffness": K, "repulsion_stiffness": K_R, "wall_stiffness": K_W,
+             "break_tension": 1e-3, "break_compression": 1e-3},
+        loading={"platen_gap": 0.05, "motion": "velocity", "velocity": 1e-6},
+        time={"dt": 0.001, "steps": 40}, output={"every": 10, "snapshots": [0, 40]},
+    )
+
+
+@pytest.mark.engine("liggghts")
+@pytest.mark.parametrize("ranks", RANKS)
+def test_bond_force_is_k_area_extension_in_tension_and_compression(tmp_path, liggghts, ranks):
+    scenario = bond_pairs_scenario(tmp_path / "case")
+    run = tmp_path / "liggghts"
+    df = run_ok(scenario, "liggghts", run, *ranks_args(ranks))
+    x, data = snapshot(run, 0)
+    force = data["force"]
+    for i, j, ri, rj, l0 in ((0, 1, 0.002, 0.001, 0.0030), (2, 3, 0.0015, 0.0015, 0.0029)):
+        d = x[j] - x[i]
+        length = np.linalg.norm(d)
+        expected = K * contact_area(ri, rj) * (length - l0) * d / length  # on i, toward j when stretched
+        assert np.allclose(force[i], expected, rtol=1e-9, atol=0), (force[i], expected)
+        assert np.allclose(force[j], -expected, rtol=1e-9, atol=0)
+    # the compressed pair overlaps by 0.4 mm: the repulsion K_R*A*0.4e-3 must be absent
+    assert x[3][2] - x[2][2] < 0.003
+    assert (df["bonds_intact"] == 2).all()
+
+    reference = tmp_path / "reference"
+    ref = run_ok(scenario, "reference", reference)
+    xr, _ = snapshot(reference, 40)
+    xl, _ = snapshot(run, 40)
+    x0, _ = snapshot(run, 0)
+    moved = np.abs(xr - x0).max()
+    assert moved > 1e-7  # the bonds did move the spheres
+    assert np.abs(xl - xr).max() <= 1e-9 * moved
+    assert np.allclose(df["kinetic_energy_J"].astype(float), ref["kinetic_energy_J"].astype(float), rtol=1e-9, atol=0)
+
+
+# ----------------------------------------------------------------------------- breaks
+
+
+def at_and_below(length: float, distance: float, sign: int) -> tuple[float, float]:
+    """Rest lengths l0 whose extension sign*(length-l0) is >= distance, and the next one that is below."""
+    l0 = length - sign * distance
+    step = -sign * math.inf
+    while sign * (length - l0) < distance:  # nudge until the floating-point extension reaches it
+        l0 = math.nextafter(l0, step)
+    beyond = l0
+    while sign * (length - beyond) >= distance:
+        beyond = math.nextafter(beyond, -step)
+    assert sign * (length - l0) >= distance > sign * (length - beyond)
+    return l0, beyond
+
+
+def break_scenario(folder: Path) -> tuple[Path, dict]:
+    """Four pairs at rest: tension at / just below break, compression at / just below break (overlapping)."""
+    bt, bc = 4e-4, 3e-4
+    r = 0.001
+    stretched, squeezed = 0.0025, 0.0017  # centre distances; the squeezed pairs overlap by 0.3 mm
+    t_at, t_below = at_and_below(stretched, bt, +1)
+    c_at, c_below = at_and_below(squeezed, bc, -1)
+    particles, bonds = [], []
+    for k, (length, l0) in enumerate(((stretched, t_at), (stretched, t_below), (squeezed, c_at), (squeezed, c_below))):
+        # along x from x = 0, so that the centre distance is exactly `length` in floating point
+        y = 0.02 * k
+        particles += [{"x": 0.0, "y": y, "z": 0.0, "r": r}, {"x": length, "y": y, "z": 0.0, "r": r}]
+        bonds.append({"i": 2 * k, "j": 2 * k + 1, "l0": l0})
+    path = write_scenario(
+        folder, particles, bonds, specimen={"bond_tolerance": 1e-3},
+        law={"bond_stiffness": K, "repulsion_stiffness": K_R, "wall_stiffness": K_W,
+             "break_tension": bt, "break_compression": bc},
+        loading={"platen_gap": 0.05, "motion": "velocity", "velocity": 1e-6},
+        time={"dt": 0.001, "steps": 20}, output={"every": 1, "snapshots": [0, 20]},
+    )
+    return path, {"r": r, "squeezed": squeezed, "c_below": c_below, "t_below": t_below, "stretched": stretched}
+
+
+@pytest.mark.engine("liggghts")
+@pytest.mark.parametrize("ranks", RANKS)
+def test_bonds_break_exactly_at_each_distance_and_then_repel(tmp_path, liggghts, ranks):
+    scenario, geo = break_scenario(tmp_path / "case")
+    run = tmp_path / "liggghts"
+    df = run_ok(scenario, "liggghts", run, *ranks_args(ranks))
+    first = df.iloc[0]
+    # at the break distance: broken before acting; one floating-point step short: intact
+    assert (first["bonds_intact"], first["bonds_broken_tension"], first["bonds_broken_compression"]) == (2, 1, 1)
+    assert (df["bonds_intact"] == 2).all()  # the survivors relax back, never reach the break again
+
+    x, data = snapshot(run, 0)
+    f = data["force"][:, 0]
+    r, squeezed = geo["r"], geo["squeezed"]
+    area = contact_area(r, r)
+    assert f[0] == 0.0 and f[1] == 0.0  # broken in tension, apart: no force at all
+    assert math.isclose(f[2], K * area * (geo["stretched"] - geo["t_below"]), rel_tol=1e-9)
+    # broken in compression: the pair now repels, from the step of the break
+    assert math.isclose(f[4], -K_R * area * (2 * r - squeezed), rel_tol=1e-9)
+    assert math.isclose(f[5], K_R * area * (2 * r - squeezed), rel_tol=1e-9)
+    # intact in compression: the bond alone, no repulsion although the spheres overlap
+    assert math.isclose(f[6], K * area * (squeezed - geo["c_below"]), rel_tol=1e-9)
+    assert broken_per_particle(data).tolist() == [1, 1, 0, 0, 1, 1, 0, 0]
+
+    ref = run_ok(scenario, "reference", tmp_path / "reference")
+    for col in ("bonds_intact", "bonds_broken_tension", "bonds_broken_compression"):
+        assert (df[col] == ref[col]).all(), col
+    xl, _ = snapshot(run, 20)
+    xr, _ = snapshot(tmp_path / "reference", 20)
+    assert np.abs(xl - xr).max() <= 1e-9 * np.abs(xr - x).max()
+
+
+def broken_per_particle(data: dict) -> np.ndarray:
+    return np.asarray(data["broken_bonds"]).astype(int)
+
+
+# ----------------------------------------------------------------------------- platens
+
+
+def platen_scenario(folder: Path) -> Path:
+    """Two free spheres flying into the platens fast enough that their centres pass the platen planes."""
+    r = 0.001
+    particles = [{"x": 0.0, "y": 0.0, "z": 0.0, "r": r, "vx": 0.0, "vy": 0.0, "vz": -0.1},
+                 {"x": 0.004, "y": 0.0, "z": 0.004, "r": r, "vx": 0.0, "vy": 0.0, "vz": 0.08}]
+    return write_scenario(
+        folder, particles, [],
+        law={"bond_stiffness": K, "repulsion_stiffness": K_R, "wall_stiffness": K_W},
+        loading={"platen_gap": 0.0, "motion": "accelerate", "acceleration": 0.01},
+        time={"dt": 0.001, "steps": 60}, output={"every": 1, "snapshots": [25, 60]},
+    )
+
+
+@pytest.mark.engine("liggghts")
+@pytest.mark.parametrize("ranks", RANKS)
+def test_platens_push_only_even_past_the_centre_and_move_exactly(tmp_path, liggghts, ranks):
+    scenario = platen_scenario(tmp_path / "case")
+    run = tmp_path / "liggghts"
+    df = run_ok(scenario, "liggghts", run, *ranks_args(ranks))
+    ref = run_ok(scenario, "reference", tmp_path / "reference")
+
+    # platen positions: exactly s(t) = a t^2 / 2 at every step boundary (gap shrinks by 2 s)
+    t = df["time_s"].to_numpy()
+    gap0 = df["platen_gap_m"].iloc[0]
+    assert np.allclose(df["platen_gap_m"], gap0 - 2 * 0.5 * 0.01 * t**2, rtol=0, atol=1e-15)
+    assert np.array_equal(df["platen_gap_m"].to_numpy(), ref["platen_gap_m"].to_numpy())
+
+    # at step 25 both centres have passed their platen: still pushed back, by k_w*pi*r^2*penetration
+    x, data = snapshot(run, 25)
+    r = 0.001
+    z_bottom = (0.0 - r) + 0.5 * 0.01 * (25 * 0.001) ** 2
+    z_top = (0.004 + r) - 0.5 * 0.01 * (25 * 0.001) ** 2
+    assert x[0, 2] < z_bottom and x[1, 2] > z_top
+    fz = data["force"][:, 2]
+    assert math.isclose(fz[0], K_W * wall_area(r) * (r - (x[0, 2] - z_bottom)), rel_tol=1e-9)
+    assert math.isclose(fz[1], -K_W * wall_area(r) * (r - (z_top - x[1, 2])), rel_tol=1e-9)
+    assert math.isclose(df["bottom_force_N"].iloc[25], fz[0], rel_tol=1e-9)
+    assert math.isclose(df["top_force_N"].iloc[25], -fz[1], rel_tol=1e-9)
+
+    # by step 60 both have bounced back (pushed, never pulled through)
+    _, late = snapshot(run, 60)
+    assert late["velocity"][0, 2] > 0 and late["velocity"][1, 2] < 0
+    for col in ("top_force_N", "bottom_force_N", "kinetic_energy_J"):
+        a, b = df[col].astype(float).to_numpy(), ref[col].astype(float).to_numpy()
+        assert np.abs(a - b).max() <= 1e-9 * np.abs(b).max(), col
+
+
+# ----------------------------------------------------------------------------- whole specimens
+
+
+def compare(a: pd.DataFrame, b: pd.DataFrame) -> dict:
+    out = {}
+    for col in ("top_force_N", "bottom_force_N", "kinetic_energy_J"):
+        x, y = a[col].astype(float).to_numpy(), b[col].astype(float).to_numpy()
+        out[col] = float(np.abs(x - y).max() / max(np.abs(y).max(), 1e-300))
+    for col in ("bonds_intact", "bonds_broken_tension", "bonds_broken_compression"):
+        out[col] = int(np.abs(a[col].astype(int).to_numpy() - b[col].astype(int).to_numpy()).max())
+    return out
+
+
+@pytest.mark.engine("liggghts")
+def test_smoke_matches_reference_and_two_ranks_match_one(tmp_path, liggghts):
+    serial = run_ok("smoke", "liggghts", tmp_path / "l1")
+    parallel = run_ok("smoke", "liggghts", tmp_path / "l2", "--ranks", "2")
+    ref = run_ok("smoke", "reference", tmp_path / "ref")
+    assert serial["bonds_intact"].iloc[-1] < serial["bonds_intact"].iloc[0]  # the smoke test does break bonds
+    vs_ref, vs_ranks = compare(serial, ref), compare(parallel, serial)
+    print("smoke liggghts vs reference:", vs_ref, "\nsmoke 2 ranks vs 1:", vs_ranks)
+    for d in (vs_ref, vs_ranks):
+        assert d["bonds_intact"] == d["bonds_broken_tension"] == d["bonds_broken_compression"] == 0
+        assert d["top_force_N"] < 1e-9 and d["bottom_force_N"] < 1e-9 and d["kinetic_energy_J"] < 1e-9
+
+
+# ----------------------------------------------------------------------------- build and probe
+
+
+def test_build_key_follows_every_input(tmp_path, monkeypatch):
+    key = liggghts_build.build_key()
+    copy = tmp_path / "styles"
+    copy.mkdir()
+    for p in liggghts_build.style_files():
+        (copy / p.name).write_bytes(p.read_bytes())
+    monkeypatch.setattr(liggghts_build, "STYLES", copy)
+    assert liggghts_build.build_key() == key
+    (copy / "fix_platens.cpp").write_text((copy / "fix_platens.cpp").read_text() + "\n// changed\n")
+    assert liggghts_build.build_key() != key
+    monkeypatch.setattr(liggghts_build, "CMAKE_FLAGS", ("-DCMAKE_BUILD_TYPE=Debug",))
+    assert liggghts_build.base_key() != key
+
+
+@pytest.mark.engine("liggghts")
+def test_second_build_does_nothing(liggghts_binary, monkeypatch):
+    import time
+
+    monkeypatch.setenv("DEMCROSS_CACHE", REAL_CACHE)
+    start = time.perf_counter()
+    proc = demcross("build", "liggghts")
+    assert proc.returncode == 0, proc.stderr
+    assert "up to date" in proc.stdout + proc.stderr
+    assert time.perf_counter() - start < 20
+
+
+@pytest.mark.engine("liggghts")
+def test_failed_build_names_the_step_and_the_log(tmp_path, monkeypatch, liggghts_binary):
+    from demcross.errors import EngineFailure
+
+    # the source tarball is taken from the real cache so that nothing is downloaded
+    source = Path(REAL_CACHE) / "liggghts" / "source" / liggghts_build.ORIG_TARBALL
+    (tmp_path / "cache" / "liggghts" / "source").mkdir(parents=True)
+    shutil.copy(source, tmp_path / "cache" / "liggghts" / "source" / source.name)
+    monkeypatch.setenv("DEMCROSS_CACHE", str(tmp_path / "cache"))
+    patches = tmp_path / "patches"
+    patches.mkdir()
+    (patches / "broken.patch").write_text("--- a/src/nothing.cpp\n+++ b/src/nothing.cpp\n@@ -1 +1 @@\n-x\n+y\n")
+    monkeypatch.setattr(liggghts_build, "PATCHES", patches)
+    with pytest.raises(EngineFailure) as exc:
+        liggghts_build.build()
+    message = str(exc.value)
+    assert "apply patches" in message and "build.log" in message
+    log = Path(message.split("full log: ")[1])
+    assert log.is_file() and "nothing.cpp" in log.read_text()
+
+
+def test_probe_names_the_missing_style(tmp_path, monkeypatch):
+    from demcross.adapters import get_adapter
+
+    fake = tmp_path / "liggghts"
+    fake.write_text("#!/bin/sh\necho 'LIGGGHTS (Version LIGGGHTS-PUBLIC 3.8.0)'\n"
+                    "echo 'ERROR: Invalid bond style (force.cpp:300)'\nexit 1\n")
+    fake.chmod(0o755)
+    monkeypatch.setenv("DEMCROSS_LIGGGHTS", str(fake))
+    adapter = get_adapter("liggghts")
+    info = adapter.probe(adapter.default_profile())
+    assert not info.found
+    assert "bond_style linear/breakable" in info.detail
+
+    monkeypatch.setenv("DEMCROSS_LIGGGHTS", str(tmp_path / "nowhere"))
+    assert "not an executable" in adapter.probe(adapter.default_profile()).detail
+
+
+@pytest.mark.engine("liggghts")
+def test_probe_accepts_our_build_as_a_user_binary(liggghts):
+    from demcross.adapters import get_adapter
+
+    adapter = get_adapter("liggghts")
+    info = adapter.probe(adapter.default_profile())
+    assert info.found, info.detail
+    assert "LIGGGHTS-PUBLIC 3.8.0" in info.version
+
+
+def test_bad_option_is_an_input_error(tmp_path):
+    scenario = bond_pairs_scenario(tmp_path / "case")
+    proc = demcross("run", scenario, "--engine", "liggghts", "--out", tmp_path / "out", "--set",
+                    "engines.liggghts.skin=-1")
+    assert proc.returncode == 2, proc.stderr
+    assert "skin" in proc.stderr and "Traceback" not in proc.stderr
+
+
+@pytest.mark.engine("liggghts")
+def test_truncated_log_is_an_engine_failure(tmp_path, liggghts):
+    from types import SimpleNamespace
+
+    from demcross.adapters import get_adapter
+    from demcross.errors import EngineFailure
+    from demcross.scenario import load_scenario
+
+    scenario = bond_pairs_scenario(tmp_path / "case")
+    run = tmp_path / "liggghts"
+    run_ok(scenario, "liggghts", run)
+    log = run / "raw" / "log.liggghts"
+    lines = log.read_text().splitlines()
+    cut = next(k for k, line in enumerate(lines) if line.split()[:1] == ["20"])
+    log.write_text("\n".join(lines[:cut]) + "\n")
+    job = SimpleNamespace(scenario=load_scenario(scenario), raw=run / "raw", dt=0.001, run_dir=tmp_path / "x")
+    with pytest.raises(EngineFailure, match="lacks thermo rows for steps \\[20"):
+        get_adapter("liggghts").read_outputs(job)
