@@ -189,7 +189,7 @@ class LiggghtsAdapter(Adapter):
                  "bond type b = row b-1 of inputs/bonds.csv, coefficient l0)", "",
                  f"{n} atoms", f"{m} bonds", "1 atom types", f"{max(m, 1)} bond types", ""]
         for axis, a, b in zip("xyz", lo, hi):
-            lines.append(f"{a!r} {b!r} {axis}lo {axis}hi")
+            lines.append(f"{float(a)!r} {float(b)!r} {axis}lo {axis}hi")
         lines += ["", "Bond Coeffs", ""]
         if m:
             lines += [f"{b + 1} {float(l0)!r}" for b, l0 in enumerate(sp.rest_lengths)]

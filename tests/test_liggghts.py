@@ -124,18 +124,24 @@ def at_and_below(length: float, distance: float, sign: int) -> tuple[float, floa
 
 
 def break_scenario(folder: Path) -> tuple[Path, dict]:
-    """Four pairs at rest: tension at / just below break, compression at / just below break (overlapping)."""
+    """Four pairs at rest on the x axis: tension at the break distance, compression at it (overlapping),
+    tension and compression one floating-point step short of it.
+
+    With 2 ranks LAMMPS cuts the box in x at its middle, which falls inside the third pair's bond:
+    that bond crosses the two subdomains.
+    """
     bt, bc = 4e-4, 3e-4
     r = 0.001
     stretched, squeezed = 0.0025, 0.0017  # centre distances; the squeezed pairs overlap by 0.3 mm
-    t_at, t_below = at_and_below(stretched, bt, +1)
-    c_at, c_below = at_and_below(squeezed, bc, -1)
-    particles, bonds = [], []
-    for k, (length, l0) in enumerate(((stretched, t_at), (stretched, t_below), (squeezed, c_at), (squeezed, c_below))):
-        # along x from x = 0, so that the centre distance is exactly `length` in floating point
-        y = 0.02 * k
-        particles += [{"x": 0.0, "y": y, "z": 0.0, "r": r}, {"x": length, "y": y, "z": 0.0, "r": r}]
-        bonds.append({"i": 2 * k, "j": 2 * k + 1, "l0": l0})
+    starts = (0.0, 0.015, 0.03, 0.06)
+    kinds = ((stretched, +1, "at"), (squeezed, -1, "at"), (stretched, +1, "below"), (squeezed, -1, "below"))
+    particles, bonds, lengths = [], [], []
+    for k, (x, (length, sign, which)) in enumerate(zip(starts, kinds)):
+        particles += [{"x": x, "y": 0.0, "z": 0.0, "r": r}, {"x": x + length, "y": 0.0, "z": 0.0, "r": r}]
+        actual = (x + length) - x  # the centre distance both engines compute from these positions
+        at, below = at_and_below(actual, bt if sign > 0 else bc, sign)
+        bonds.append({"i": 2 * k, "j": 2 * k + 1, "l0": at if which == "at" else below})
+        lengths.append(actual)
     path = write_scenario(
         folder, particles, bonds, specimen={"bond_tolerance": 1e-3},
         law={"bond_stiffness": K, "repulsion_stiffness": K_R, "wall_stiffness": K_W,
@@ -143,7 +149,7 @@ def break_scenario(folder: Path) -> tuple[Path, dict]:
         loading={"platen_gap": 0.05, "motion": "velocity", "velocity": 1e-6},
         time={"dt": 0.001, "steps": 20}, output={"every": 1, "snapshots": [0, 20]},
     )
-    return path, {"r": r, "squeezed": squeezed, "c_below": c_below, "t_below": t_below, "stretched": stretched}
+    return path, {"r": r, "lengths": lengths, "l0": [b["l0"] for b in bonds], "mid_bond_x": (0.03, 0.03 + stretched)}
 
 
 @pytest.mark.engine("liggghts")
@@ -157,18 +163,25 @@ def test_bonds_break_exactly_at_each_distance_and_then_repel(tmp_path, liggghts,
     assert (first["bonds_intact"], first["bonds_broken_tension"], first["bonds_broken_compression"]) == (2, 1, 1)
     assert (df["bonds_intact"] == 2).all()  # the survivors relax back, never reach the break again
 
+    if ranks == 2:
+        log = (run / "raw" / "log.liggghts").read_text()
+        assert "2 by 1 by 1 MPI processor grid" in log  # cut in x, through the third pair's bond
+
     x, data = snapshot(run, 0)
     f = data["force"][:, 0]
-    r, squeezed = geo["r"], geo["squeezed"]
+    r, (l_t, l_c, l_t2, l_c2), l0 = geo["r"], geo["lengths"], geo["l0"]
     area = contact_area(r, r)
     assert f[0] == 0.0 and f[1] == 0.0  # broken in tension, apart: no force at all
-    assert math.isclose(f[2], K * area * (geo["stretched"] - geo["t_below"]), rel_tol=1e-9)
     # broken in compression: the pair now repels, from the step of the break
-    assert math.isclose(f[4], -K_R * area * (2 * r - squeezed), rel_tol=1e-9)
-    assert math.isclose(f[5], K_R * area * (2 * r - squeezed), rel_tol=1e-9)
+    assert math.isclose(f[2], -K_R * area * (2 * r - l_c), rel_tol=1e-9)
+    assert math.isclose(f[3], K_R * area * (2 * r - l_c), rel_tol=1e-9)
+    # intact in tension, across the two subdomains with 2 ranks
+    assert math.isclose(f[4], K * area * (l_t2 - l0[2]), rel_tol=1e-9)
+    assert math.isclose(f[5], -K * area * (l_t2 - l0[2]), rel_tol=1e-9)
     # intact in compression: the bond alone, no repulsion although the spheres overlap
-    assert math.isclose(f[6], K * area * (squeezed - geo["c_below"]), rel_tol=1e-9)
-    assert broken_per_particle(data).tolist() == [1, 1, 0, 0, 1, 1, 0, 0]
+    assert math.isclose(f[6], K * area * (l_c2 - l0[3]), rel_tol=1e-9)
+    assert f[6] < 0
+    assert broken_per_particle(data).tolist() == [1, 1, 1, 1, 0, 0, 0, 0]
 
     ref = run_ok(scenario, "reference", tmp_path / "reference")
     for col in ("bonds_intact", "bonds_broken_tension", "bonds_broken_compression"):
