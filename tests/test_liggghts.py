@@ -271,6 +271,20 @@ def test_smoke_matches_reference_and_two_ranks_match_one(tmp_path, liggghts):
         assert d["top_force_N"] < 1e-9 and d["bottom_force_N"] < 1e-9 and d["kinetic_energy_J"] < 1e-9
 
 
+@pytest.mark.engine("liggghts")
+def test_paper_literal_matches_reference(tmp_path, liggghts):
+    lig = run_ok("paper-literal", "liggghts", tmp_path / "l1")
+    ref = run_ok("paper-literal", "reference", tmp_path / "ref")
+    d = compare(lig, ref)
+    print("paper-literal liggghts vs reference:", d)
+    assert lig["bonds_intact"].iloc[-1] == 10350  # the paper's numbers break nothing (notes/paper.md)
+    assert lig["top_force_N"].iloc[-1] > 1e-6  # but the platens do push
+    assert d["bonds_intact"] == d["bonds_broken_tension"] == d["bonds_broken_compression"] == 0
+    assert d["top_force_N"] < 1e-9 and d["bottom_force_N"] < 1e-9 and d["kinetic_energy_J"] < 1e-9
+    for step in (10, 50, 75, 100):
+        assert (tmp_path / "l1" / "snapshots" / f"step_{step:06d}.vtu").is_file()
+
+
 # ----------------------------------------------------------------------------- build and probe
 
 
