@@ -80,6 +80,31 @@ def rerun(run_dir, out, force, quiet):
 
 
 @main.command()
+@scenario_arg
+@set_opt
+@click.option("--json", "as_json", is_flag=True)
+def stability(scenario, overrides, as_json):
+    """The stable time step of SCENARIO's specimen: eigenvalue limit and simple estimates."""
+    from .scenario import load_scenario
+    from .specimen import build_specimen
+    from .stability import stability_limit
+
+    sc = load_scenario(scenario, list(overrides))
+    sp = build_specimen(sc)
+    limit = stability_limit(sp.positions, sp.radii, sp.bonds, sc.law).as_dict()
+    limit["dt_auto"] = sc.time.safety * limit["dt_limit"]
+    if as_json:
+        click.echo(json.dumps(limit, indent=2))
+        return
+    click.echo(
+        f"stability limit 2/omega_max   {limit['dt_limit']:.5g} s  (largest eigenvalue of M^-1 K, sparse solver)\n"
+        f"Gershgorin bound              {limit['dt_gershgorin']:.5g} s  (never above the limit)\n"
+        f"single-spring estimate        {limit['dt_single_spring']:.5g} s  (min 2*sqrt(m/sum k) per sphere)\n"
+        f"dt = \"auto\"                  {limit['dt_auto']:.5g} s  (safety {sc.time.safety})"
+    )
+
+
+@main.command()
 def schema():
     """Print the scenario's JSON Schema."""
     from .scenario import json_schema
