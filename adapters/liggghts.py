@@ -238,7 +238,10 @@ class LiggghtsAdapter(Adapter):
             if job.profile.ranks > (os.cpu_count() or 1):
                 mpirun.append("--oversubscribe")
             argv = mpirun + argv
-            env = {"OMPI_ALLOW_RUN_AS_ROOT": "1", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1"}
+            # A rank waiting for a message yields its core instead of spinning: on a loaded 2-core box
+            # the spinning made 2 ranks 4-5x slower than 1 (docs/liggghts.md).
+            env = {"OMPI_ALLOW_RUN_AS_ROOT": "1", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1",
+                   "OMPI_MCA_mpi_yield_when_idle": "1"}
         return argv, env
 
     # ------------------------------------------------------------------ results
