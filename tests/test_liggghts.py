@@ -191,6 +191,23 @@ def test_bonds_break_exactly_at_each_distance_and_then_repel(tmp_path, liggghts,
     assert np.abs(xl - xr).max() <= 1e-9 * np.abs(xr - x).max()
 
 
+@pytest.mark.engine("liggghts")
+def test_break_none_never_breaks(tmp_path, liggghts):
+    particles = [{"x": 0.0, "y": 0.0, "z": 0.0, "r": 0.001}, {"x": 0.006, "y": 0.0, "z": 0.0, "r": 0.001},
+                 {"x": 0.02, "y": 0.0, "z": 0.0, "r": 0.001}, {"x": 0.0215, "y": 0.0, "z": 0.0, "r": 0.001}]
+    bonds = [{"i": 0, "j": 1, "l0": 0.002}, {"i": 2, "j": 3, "l0": 0.0035}]  # 4 mm stretched, 2 mm squeezed
+    scenario = write_scenario(
+        tmp_path / "case", particles, bonds, specimen={"bond_tolerance": 1e-3},
+        law={"break_tension": "none", "break_compression": "none"},
+        loading={"platen_gap": 0.05, "motion": "velocity", "velocity": 1e-6},
+        time={"dt": 0.001, "steps": 10}, output={"every": 5},
+    )
+    df = run_ok(scenario, "liggghts", tmp_path / "run")
+    deck = (tmp_path / "run" / "inputs" / "deck.in").read_text()
+    assert "bond_style      linear/breakable 1000.0 none none" in deck
+    assert (df["bonds_intact"] == 2).all() and (df["bonds_broken_tension"] == 0).all()
+
+
 def broken_per_particle(data: dict) -> np.ndarray:
     return np.asarray(data["broken_bonds"]).astype(int)
 
