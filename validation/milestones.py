@@ -1,0 +1,145 @@
+"""The paper's narrative (Nowicki, section 3, figures 14-16) as measurable milestones on a dataset.
+
+The narrative: at step 10 the platens reach the specimen and nothing visible happens; bond destruction
+starts at step 50 with fragments and chips; at step 75 a large part of the bonds is destroyed; at step
+100 the specimen is completely crushed. Each milestone is the first output step at which a quantity of
+the normalised dataset crosses a threshold, with a target step and a tolerance; docs/calibration.md
+says why each threshold is what it is. Any engine's dataset can be checked:
+
+    from demcross.validation.milestones import evaluate
+    result = evaluate(df)            # df = demcross.dataset.read(run_dir)
+    result["all_ok"], result["milestones"]["breaking_starts"]["step"]
+
+The thresholds are relative (to the bond count at step 0 and to the run's own peak platen force), so
+they do not depend on an engine's force scale or on the specimen's size.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+CONTACT_FORCE_FRACTION = 0.01  # of the run's peak mean platen force, on both platens at once
+
+
+@dataclass(frozen=True)
+class Milestone:
+    name: str
+    narrative: str  # the paper's words (translated)
+    quantity: str  # "platen_force" or "broken_fraction"
+    threshold: float  # fraction of the peak mean platen force, or of the bonds at step 0
+    target_step: int
+    tolerance: int  # steps either side of the target (the run ends at the last step)
+
+    def window(self) -> tuple[int, int]:
+        return self.target_step - self.tolerance, self.target_step + self.tolerance
+
+
+# The paper shows images at steps 10, 50, 75 and 100. An event it places at one of the later images is
+# accepted while it lies nearer to that image than to the neighbouring one: half their 25-step spacing.
+IMAGE_TOLERANCE = 12
+
+MILESTONES: tuple[Milestone, ...] = (
+    Milestone("contact", "step 10: the platens reach the specimen; only the particles touching them move",
+              "platen_force", CONTACT_FORCE_FRACTION, 10, 3),
+    Milestone("breaking_starts", "step 50: destruction of bonds starts, fragments and chips appear",
+              "broken_fraction", 0.01, 50, IMAGE_TOLERANCE),
+    Milestone("large_part_broken", "step 75: a large part of the bonds is destroyed, temporary columns form",
+              "broken_fraction", 0.25, 75, IMAGE_TOLERANCE),
+    Milestone("crushed", "step 100: the specimen is completely crushed",
+              "broken_fraction", 0.50, 100, IMAGE_TOLERANCE),
+)
+
+
+def broken_fraction(df: pd.DataFrame, n_bonds: int | None = None) -> pd.Series:
+    """Fraction of the initial bonds that are no longer intact, per row."""
+    intact = df["bonds_intact"].astype("float64")
+    n = float(n_bonds if n_bonds is not None else intact.iloc[0])
+    if not n > 0:
+        raise ValueError("the specimen has no bonds: the bond milestones are undefined")
+    return 1.0 - intact / n
+
+
+def _first_step(steps: np.ndarray, mask: np.ndarray) -> int | None:
+    hit = np.flatnonzero(mask)
+    return int(steps[hit[0]]) if len(hit) else None
+
+
+def milestone_step(df: pd.DataFrame, m: Milestone, n_bonds: int | None = None) -> int | None:
+    """First step at which milestone m is reached, None if never (or undefined, e.g. no bond counts)."""
+    steps = df["step"].to_numpy()
+    if m.quantity == "platen_force":
+        top = df["top_force_N"].to_numpy(float)
+        bottom = df["bottom_force_N"].to_numpy(float)
+        peak = float(np.nanmax(0.5 * (top + bottom)))
+        if not peak > 0:
+            return None
+        return _first_step(steps, np.minimum(top, bottom) >= m.threshold * peak)
+    if m.quantity == "broken_fraction":
+        if df["bonds_intact"].isna().any():
+            return None
+        return _first_step(steps, broken_fraction(df, n_bonds).to_numpy() >= m.threshold)
+    raise ValueError(f"unknown milestone quantity {m.quantity!r}")
+
+
+def evaluate(df: pd.DataFrame, n_bonds: int | None = None, milestones=MILESTONES) -> dict:
+    """Each milestone's step, target window and verdict; plus the broken fraction at the paper's images.
+
+    n_bonds: bonds at the start (default: bonds_intact of the first row).
+    """
+    out = {}
+    for m in milestones:
+        step = milestone_step(df, m, n_bonds)
+        lo, hi = m.window()
+        out[m.name] = {**asdict(m), "step": step, "window": [lo, hi],
+                       "ok": step is not None and lo <= step <= hi}
+    fractions = {}
+    if not df["bonds_intact"].isna().any():
+        frac = broken_fraction(df, n_bonds)
+        by_step = dict(zip(df["step"].astype(int), frac))
+        fractions = {int(s): float(by_step[s]) for s in (10, 50, 75, 100) if s in by_step}
+        first_break = _first_step(df["step"].to_numpy(), frac.to_numpy() > 0)
+    else:
+        first_break = None
+    return {
+        "milestones": out,
+        "all_ok": all(v["ok"] for v in out.values()),
+        "first_break_step": first_break,
+        "broken_fraction_at": fractions,
+    }
+
+
+def max_penetration_ratio(run_dir: Path) -> float | None:
+    """Deepest platen penetration / that sphere's radius over the run, where the engine reports it.
+
+    The reference solver writes it per step in raw/series.csv; above 1 a platen passed a sphere's centre.
+    """
+    series = Path(run_dir) / "raw" / "series.csv"
+    if not series.is_file():
+        return None
+    df = pd.read_csv(series)
+    if "max_platen_penetration_ratio" not in df.columns:
+        return None
+    return float(df["max_platen_penetration_ratio"].max())
+
+
+def evaluate_run(run_dir: Path) -> dict:
+    """evaluate() on a finished run directory, with the bond count from run.json."""
+    run_dir = Path(run_dir)
+    meta = json.loads((run_dir / "run.json").read_text())
+    df = pd.read_parquet(run_dir / "dataset.parquet")
+    result = evaluate(df, meta.get("specimen", {}).get("bonds"))
+    result["max_penetration_ratio"] = max_penetration_ratio(run_dir)
+    return result
+
+
+def summary_line(result: dict) -> str:
+    parts = []
+    for name, m in result["milestones"].items():
+        mark = "ok" if m["ok"] else "MISS"
+        parts.append(f"{name} {m['step']} ({m['window'][0]}-{m['window'][1]}) {mark}")
+    return "; ".join(parts)
