@@ -197,6 +197,8 @@ class YadeAdapter(Adapter):
             "platen_half_width": repr(50.0 * size),
             "platen_half_thickness": repr(size),
             "platen_centre_xy": repr((float(centre[0]), float(centre[1]))),
+            # the reference solver's blow-up criterion: a sphere ten specimen sizes from its start
+            "escape_distance": repr(10.0 * (float(np.ptp(sp.positions, axis=0).max()) + 2 * float(sp.radii.max()))),
         }
         render_template("yade/crush.py", job.inputs / SCRIPT, values)
 

@@ -278,6 +278,19 @@ def test_run_directory_is_rerunnable_by_hand_and_its_log_has_no_banners(smoke_ru
     proc = subprocess.run(["sh", "inputs/rerun.sh"], cwd=copy, capture_output=True, text=True)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert (copy / "raw" / "series.csv").read_text() == (run / "raw" / "series.csv").read_text()
+    # an uncaught exception in the script makes YADE exit 1 (the runner turns any non-zero code into exit 3)
+    (copy / "inputs" / "particles.csv").unlink()
+    proc = subprocess.run(["sh", "inputs/rerun.sh"], cwd=copy, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 1 and "particles.csv" in proc.stdout + proc.stderr
+
+
+def test_a_blow_up_is_an_engine_failure_naming_the_step(tmp_path):
+    # 30 times the stable dt: YADE itself would carry on; the script stops at the first output step after
+    proc = demcross("run", "smoke", "--engine", "yade", "--out", tmp_path / "run", "--quiet", "--allow-unstable",
+                    "--set", "time.dt=1.0")
+    assert proc.returncode == 3, proc.stderr
+    assert "blew up at step 10" in proc.stderr and "ten specimen sizes" in proc.stderr
+    assert json.loads((tmp_path / "run" / "run.json").read_text())["status"] == "engine-failure"
 
 
 @pytest.mark.slow

@@ -32,6 +32,8 @@ PLATENS = $platens
 PLATEN_HALF_WIDTH = $platen_half_width  # m
 PLATEN_HALF_THICKNESS = $platen_half_thickness  # m
 PLATEN_CENTRE_XY = $platen_centre_xy  # m
+# A sphere farther than this from where it started means the run blew up (the reference's criterion).
+ESCAPE_DISTANCE = $escape_distance  # m
 
 # Paths are relative to the run directory, the working directory yade is started in.
 HERE = "inputs"
@@ -70,6 +72,7 @@ def on_joint(body):
 
 
 radius = []
+start = []
 for p in particles:  # bodies in the specimen's order: body id == row index
     b = utils.sphere((float(p["x"]), float(p["y"]), float(p["z"])), float(p["r"]), material=sphere_mat)
     on_joint(b)
@@ -77,6 +80,7 @@ for p in particles:  # bodies in the specimen's order: body id == row index
     if "vx" in p:
         b.state.vel = (float(p["vx"]), float(p["vy"]), float(p["vz"]))
     radius.append(float(p["r"]))
+    start.append(Vector3(b.state.pos))
     O.bodies.append(b)
 n_spheres = len(radius)
 
@@ -203,7 +207,19 @@ def full_step_velocities():
         v = st.vel + force(k) * (0.5 * DT / st.mass)
         kinetic += 0.5 * st.mass * v.squaredNorm()
         out.append(v)
+        if not (st.pos - start[k]).maxAbsCoeff() <= ESCAPE_DISTANCE:  # also catches NaN
+            blew_up("sphere %d moved more than %.3g m, ten specimen sizes" % (k, ESCAPE_DISTANCE))
     return out, kinetic
+
+
+blow_up = []
+
+
+def blew_up(reason):
+    # sys.exit inside a PyRunner hangs YADE: stop the loop here and exit from the main script.
+    if not blow_up:
+        blow_up.append("yade: blew up at step %d: %s" % (O.iter, reason))
+    O.pause()
 
 
 def write_snapshot(step, velocities):
@@ -249,9 +265,9 @@ def after_forces():
     if step % EVERY == 0 or step == STEPS or step in SNAPSHOTS:
         velocities, kinetic = full_step_velocities()
         if not math.isfinite(kinetic):
-            print("yade: kinetic energy is not finite at step %d: the run blew up" % step, file=sys.stderr)
-            write_series()
-            sys.exit(3)
+            blew_up("the kinetic energy is not finite")
+        if blow_up:
+            return
         top = O.forces.f(platen_ids[1])[2] if PLATENS else 0.0
         bottom = -O.forces.f(platen_ids[0])[2] if PLATENS else 0.0
         zb, zt = platen_faces()
@@ -286,6 +302,9 @@ solve_start, solve_cpu_start = time.perf_counter(), time.process_time()
 O.run(STEPS + 1, True)  # steps 0..STEPS: the last move is never recorded
 solve_s, solve_cpu_s = time.perf_counter() - solve_start, time.process_time() - solve_cpu_start
 write_series()
+if blow_up:
+    print(blow_up[0], file=sys.stderr)
+    sys.exit(3)
 with open(os.path.join(RAW, "yade_info.json"), "w") as f:
     # CPU time (all threads) as well as wall time: on a shared machine the wall time says little.
     json.dump({"yade_setup_s": setup_s, "yade_solve_s": solve_s, "yade_solve_cpu_s": solve_cpu_s,
