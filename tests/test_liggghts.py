@@ -302,6 +302,17 @@ def test_paper_literal_matches_reference(tmp_path, liggghts):
         assert (tmp_path / "l1" / "snapshots" / f"step_{step:06d}.vtu").is_file()
 
 
+@pytest.mark.engine("liggghts")
+def test_calibrated_paper_preset_matches_reference_while_bonds_break(tmp_path, liggghts):
+    lig = run_ok("paper", "liggghts", tmp_path / "l1")
+    ref = run_ok("paper", "reference", tmp_path / "ref")
+    d = compare(lig, ref)
+    print("paper liggghts vs reference:", d)
+    assert lig["bonds_intact"].iloc[-1] < 0.9 * lig["bonds_intact"].iloc[0]  # a crush, many bonds break
+    assert d["bonds_intact"] == d["bonds_broken_tension"] == d["bonds_broken_compression"] == 0
+    assert d["top_force_N"] < 1e-9 and d["bottom_force_N"] < 1e-9 and d["kinetic_energy_J"] < 1e-9
+
+
 # ----------------------------------------------------------------------------- build and probe
 
 
