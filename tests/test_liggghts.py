@@ -303,14 +303,16 @@ def test_paper_literal_matches_reference(tmp_path, liggghts):
 
 
 @pytest.mark.engine("liggghts")
-def test_calibrated_paper_preset_matches_reference_while_bonds_break(tmp_path, liggghts):
+def test_calibrated_paper_preset_matches_reference_and_two_ranks_while_bonds_break(tmp_path, liggghts):
     lig = run_ok("paper", "liggghts", tmp_path / "l1")
     ref = run_ok("paper", "reference", tmp_path / "ref")
     d = compare(lig, ref)
-    print("paper liggghts vs reference:", d)
+    two = compare(run_ok("paper", "liggghts", tmp_path / "l2", "--ranks", "2"), lig)
+    print("paper liggghts vs reference:", d, "\npaper 2 ranks vs 1:", two)
     assert lig["bonds_intact"].iloc[-1] < 0.9 * lig["bonds_intact"].iloc[0]  # a crush, many bonds break
-    assert d["bonds_intact"] == d["bonds_broken_tension"] == d["bonds_broken_compression"] == 0
-    assert d["top_force_N"] < 1e-9 and d["bottom_force_N"] < 1e-9 and d["kinetic_energy_J"] < 1e-9
+    for diff in (d, two):
+        assert diff["bonds_intact"] == diff["bonds_broken_tension"] == diff["bonds_broken_compression"] == 0
+        assert diff["top_force_N"] < 1e-9 and diff["bottom_force_N"] < 1e-9 and diff["kinetic_energy_J"] < 1e-9
 
 
 # ----------------------------------------------------------------------------- build and probe
