@@ -94,7 +94,10 @@ if PLATENS:
         on_joint(b)
         platen_ids.append(O.bodies.append(b))
 
-law = Law2_ScGeom_JCFpmPhys_JointedCohesiveFrictionalPM(neverErase=False)
+# With the contact fix the law never erases a pair (neverErase): a pair that parts keeps its interaction,
+# with no force while apart, so the only new interactions are new contacts and the number of real
+# interactions tells, at no cost, whether a step made any (see after_forces).
+law = Law2_ScGeom_JCFpmPhys_JointedCohesiveFrictionalPM(neverErase=CONTACT_FIX)
 O.engines = [
     ForceResetter(),
     InsertionSortCollider([Bo1_Sphere_Aabb(), Bo1_Box_Aabb()]),
@@ -143,24 +146,27 @@ def pair_stiffness(inter):
     return REPULSION_STIFFNESS * math.pi * r * r
 
 
-def repel_from_true_contact():
-    """Correct this step's force of every pair without an intact bond whose reference is not contact.
+def pass_over_unbonded_pairs():
+    """Find the bonds the law broke, and (contact fix) repel every unbonded pair from true contact.
 
     The law gives a new contact initD = its first penetration (so its first force is 0 instead of
-    k_r*A*overlap) and keeps l0 as the reference of a bond broken in compression (so it pushes with the
-    bond's kA*(l0 - l)). Here the force the law applied this step is replaced by the paper's and the
-    reference set to true contact, after which the law itself is exact for that pair.
-    Returns the number of intact bonds and the bond rows broken in compression this step.
+    k_r*A*overlap) and keeps l0 as the reference of a bond broken in either way (a bond broken in
+    compression pushes with the bond's kA*(l0 - l)). Here the force the law applied this step is
+    replaced by the paper's and the reference set to true contact, after which the law itself is exact
+    for that pair. Returns the number of intact bonds and the bond rows broken in tension and in
+    compression since the last pass.
     """
     # Iterating O.interactions yields the real ones only; bonds are most of them, so skip them fast.
     loose = [inter for inter in O.interactions if not inter.phys.isCohesive]
     intact = O.interactions.countReal() - len(loose)
-    compression_rows = []
+    tension_rows, compression_rows = [], []
     for inter in loose:
         phys = inter.phys
         key = (inter.id1, inter.id2)
-        if key in intact_bonds:  # a bond the law broke this step while still touching: compression
-            compression_rows.append(intact_bonds.pop(key))
+        row = intact_bonds.pop(key, None)
+        if row is not None:  # broken since the last pass: stretched apart, or pushed together
+            stretched = inter.geom.penetrationDepth - phys.initD < 0.0
+            (tension_rows if stretched else compression_rows).append(row)
         if not CONTACT_FIX:
             continue
         wanted_kn = pair_stiffness(inter)
@@ -178,12 +184,12 @@ def repel_from_true_contact():
             O.forces.addF(inter.id1, geom.normal * (-delta))
         phys.initD = 0.0
         phys.kn = wanted_kn
-    return intact, compression_rows
+    return intact, tension_rows, compression_rows
 
 
 def forget_bonds_broken_in_tension():
-    # The law erases a bond broken in tension; find which, so that the pair meeting again later is
-    # seen as a new contact and not as a bond breaking in compression.
+    # Without the contact fix the law erases a bond broken in tension; find which, so that the pair
+    # meeting again later is seen as a new contact and not as a bond breaking in compression.
     rows = []
     for key in list(intact_bonds):
         i, j = key
@@ -246,17 +252,31 @@ def platen_faces():
     return (zb, zt)
 
 
+last_seen = [-1, -1]  # real interactions and cracks the law had counted at the last pass
+passes = [0]
+
+
+def pass_needed(step):
+    if not CONTACT_FIX:  # only to count bonds
+        return step % EVERY == 0 or step == STEPS or step in SNAPSHOTS
+    # Nothing erases an interaction (neverErase), so a new contact raises the count of real ones; a
+    # break raises the law's crack counters (unsynchronised between threads, but a break always
+    # changes them). Steps with neither need no pass: every pair already repels from true contact.
+    return step == 0 or [O.interactions.countReal(), law.nbTensCracks + law.nbShearCracks] != last_seen
+
+
 def after_forces():
     global broken_tension, broken_compression
     step = O.iter
-    if CONTACT_FIX or step % EVERY == 0 or step == STEPS or step in SNAPSHOTS:
-        intact, compression_rows = repel_from_true_contact()
+    if pass_needed(step):
+        intact, tension_rows, compression_rows = pass_over_unbonded_pairs()
+        passes[0] += 1
+        last_seen[:] = [O.interactions.countReal(), law.nbTensCracks + law.nbShearCracks]
+        if n_bonds - intact - broken_compression - len(compression_rows) > broken_tension + len(tension_rows):
+            tension_rows += forget_bonds_broken_in_tension()
+        broken_tension += len(tension_rows)
         broken_compression += len(compression_rows)
-        broken_rows.update(compression_rows)
-        if n_bonds - intact - broken_compression > broken_tension:
-            tension_rows = forget_bonds_broken_in_tension()
-            broken_tension += len(tension_rows)
-            broken_rows.update(tension_rows)
+        broken_rows.update(tension_rows + compression_rows)
     if step == 0:
         # Leapfrog starts from v(-1/2): half a kick back makes the run velocity Verlet's from any start.
         for k in range(n_spheres):
@@ -308,7 +328,7 @@ if blow_up:
 with open(os.path.join(RAW, "yade_info.json"), "w") as f:
     # CPU time (all threads) as well as wall time: on a shared machine the wall time says little.
     json.dump({"yade_setup_s": setup_s, "yade_solve_s": solve_s, "yade_solve_cpu_s": solve_cpu_s,
-               "threads": O.numThreads,
+               "threads": O.numThreads, "steps_with_a_pass": passes[0],
                "interactions_at_end": O.interactions.countReal(), "steps_run": O.iter}, f)
 print("yade: %d steps done, %d bonds intact (%d broken in tension, %d in compression)"
       % (STEPS, n_bonds - broken_tension - broken_compression, broken_tension, broken_compression))
