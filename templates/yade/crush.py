@@ -83,6 +83,10 @@ for p in particles:  # bodies in the specimen's order: body id == row index
     start.append(Vector3(b.state.pos))
     O.bodies.append(b)
 n_spheres = len(radius)
+# Looked up once: the per-output-step loop over the spheres is the dearest part of the script.
+sphere_states = [O.bodies[k].state for k in range(n_spheres)]
+half_kick = [0.5 * DT / st.mass for st in sphere_states]
+half_mass = [0.5 * st.mass for st in sphere_states]
 
 platen_ids = []
 if PLATENS:
@@ -208,10 +212,9 @@ def full_step_velocities():
     out = []
     kinetic = 0.0
     force = O.forces.f
-    for k in range(n_spheres):
-        st = O.bodies[k].state
-        v = st.vel + force(k) * (0.5 * DT / st.mass)
-        kinetic += 0.5 * st.mass * v.squaredNorm()
+    for k, st in enumerate(sphere_states):
+        v = st.vel + force(k) * half_kick[k]
+        kinetic += half_mass[k] * v.squaredNorm()
         out.append(v)
         if not (st.pos - start[k]).maxAbsCoeff() <= ESCAPE_DISTANCE:  # also catches NaN
             blew_up("sphere %d moved more than %.3g m, ten specimen sizes" % (k, ESCAPE_DISTANCE))
