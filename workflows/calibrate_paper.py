@@ -228,14 +228,63 @@ def write_rows(rows: list[dict], out: Path, name: str) -> None:
     (out / f"{name}.md").write_text(markdown_table(rows))
 
 
+# The shipped preset, rerun from its TOML, and two variants that show how much the milestones depend on
+# the integration: ESyS-Particle's symplectic Euler instead of velocity Verlet, and half the time step.
+PRESET_CHECKS = {
+    "paper preset": [],
+    "symplectic Euler": ['engines.reference.integrator="symplectic-euler"'],
+    "dt / 2": ["time.dt=0.0005", "time.steps=200", "output.snapshots=[20, 100, 150, 200]"],
+}
+
+
+def check_preset(out: Path) -> list[dict]:
+    import pandas as pd
+
+    from demcross.validation.milestones import evaluate, max_penetration_ratio
+
+    rows = []
+    for label, sets in PRESET_CHECKS.items():
+        run_dir = out / "preset" / label.replace(" ", "-").replace("/", "half")
+        t0 = time.perf_counter()
+        execute(RunRequest(scenario=load_scenario("paper", sets), engine="reference", out=run_dir,
+                           force=True, quiet=True, scenario_source="paper", overrides=sets))
+        wall = time.perf_counter() - t0
+        meta = json.loads((run_dir / "run.json").read_text())
+        df = pd.read_parquet(run_dir / "dataset.parquet")
+        stride = round(DT / meta["scenario"]["time"]["dt"])  # steps per step of the paper
+        if stride > 1:  # back to the paper's step numbers
+            df = df[df["step"] % stride == 0].assign(step=lambda d: d["step"] // stride).reset_index(drop=True)
+        result = evaluate(df, meta["specimen"]["bonds"])
+        rows.append({"check": label, **{m.name: result["milestones"][m.name]["step"] for m in MILESTONES},
+                     "broken_75": round(result["broken_fraction_at"][75], 4),
+                     "broken_100": round(result["broken_fraction_at"][100], 4),
+                     "max_pen_ratio": round(max_penetration_ratio(run_dir), 3),
+                     "peak_top_force_N": float(f"{df['top_force_N'].max():.3g}"),
+                     "peak_bottom_force_N": float(f"{df['bottom_force_N'].max():.3g}"),
+                     "all_ok": result["all_ok"], "dt_over_limit": round(meta["stability"]["dt_over_limit"], 3),
+                     "solve_s": round(meta["timings_s"]["solve"], 2), "wall_s": round(wall, 2)})
+    return rows
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("out", type=Path, help="folder for the runs and the result tables")
     ap.add_argument("--stage", choices=[*STAGES, "all"], default="all")
     ap.add_argument("--jobs", type=int, default=1, help="runs at once (each is one process)")
+    ap.add_argument("--check-preset", action="store_true",
+                    help="only rerun the shipped `paper` preset and its integration variants")
     args = ap.parse_args(argv)
     out = args.out.resolve()
     out.mkdir(parents=True, exist_ok=True)
+    if args.check_preset:
+        checks = check_preset(out)
+        head = list(checks[0])
+        table = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        table += ["| " + " | ".join("-" if r[h] is None else str(r[h]) for h in head) + " |" for r in checks]
+        (out / "preset-checks.md").write_text("\n".join(table) + "\n")
+        print("\n".join(table))
+        (out / "preset-checks.json").write_text(json.dumps(checks, indent=2) + "\n")
+        return 0 if checks[0]["all_ok"] else 1
     stages = list(STAGES) if args.stage == "all" else [args.stage]
     t0 = time.perf_counter()
     rows = run_all([c for s in stages for c in grid(s)], out, args.jobs)
