@@ -24,9 +24,11 @@ two-particle test in tests/test_yade.py that fails loudly if a YADE upgrade chan
   default) runs in a PyRunner between the interaction loop and the integrator: for every pair without
   an intact bond whose reference is not true contact it replaces the force the law applied this step
   by k_r*A*overlap (or the wall law) through O.forces.addF, sets initD = 0 and kn to the repulsion (or
-  wall) stiffness; from then on the law is exact for that pair by itself. This is exact and costs one
-  Python pass over the interactions per step (measured in docs/yade.md), which early contact detection
-  cannot avoid: a pair detected before it touches still needs its reference reset.
+  wall) stiffness; from then on the law is exact for that pair by itself. The law runs with
+  neverErase, so nothing removes an interaction: the pass runs only on steps where the count of real
+  interactions (a new contact) or the law's crack counters (a break) changed; that made the fix free on
+  paper-literal (measured in docs/yade.md). Early contact detection cannot replace it: a pair detected
+  before it touches still needs its reference reset.
 * platens: fixed boxes 100 specimen sizes wide and 2 thick, moved by setting state.vel so that
   NewtonIntegrator lands each face exactly on the position demcross computed for the next step
   (inputs/platen_path.csv, from demcross.law.platen_travel). A sphere whose centre passes the face is
