@@ -75,12 +75,19 @@ ESYS_PI = 3.141592654
 MAX_CLASSES = 30
 # A bond whose l0 differs from its initial distance by more than this (relative) is pre-stretched.
 REST_LENGTH_TOLERANCE = 1e-9
-DEFAULT_BINS = 8
+# Chosen from the measured trade-off in docs/esys.md (paper specimen crushed, ESyS worker CPU time against
+# the deviation from the paper's law): 12 classes halve the platen-force error of 8 for ~13% more CPU;
+# more classes cost more and gain little; 4 rest-length bins as good as 8.
+DEFAULT_BINS = 12
 DEFAULT_BREAK_BINS = 4
-# ESyS's own console lines that say nothing about this run.
+# ESyS's own console lines that say nothing about this run, and mpirun's boxed notice when a process
+# exits non-zero (the script's traceback comes before it).
 BANNER = re.compile(
     r"^(CSubLatticeControler::initMPI\(\)|slave started at local/global rank .*|constructing FieldMaster for .*"
-    r"|----TIME STEP: .*----|-+ ?$)"
+    r"|----TIME STEP: .*----|-+|Primary job +terminated normally, but \d+ process returned"
+    r"|a non-zero exit code\. Per user-direction, the job has been aborted\."
+    r"|mpirun detected that one or more processes exited with non-zero status, thus causing"
+    r"|the job to be terminated\. The first process to do so was:|Process name: .*|Exit code: +\d+)$"
 )
 
 
@@ -253,7 +260,8 @@ def emulated_law_note(scenario: Scenario) -> dict[str, str]:
     binned = f"{o.bins} radius classes"
     return {
         "bond_force": f"one stiffness per bond group ({binned} of min(ri,rj) x {o.break_bins} rest-length bins)",
-        "break_tension": "relative: breaks at l - l0 > ratio*l0, one ratio per bond group",
+        "break_tension": "relative: breaks at l - l0 > ratio*l0, one ratio per bond group; the bond still acts "
+                         "in the step it passes the break",
         "break_compression": "never: ESyS bonds break in tension only",
         "repulsion": f"one stiffness per radius class of the smaller sphere ({binned})",
         "wall_law": f"3.141592654*r*K with one K per radius class ({binned})",
@@ -294,35 +302,38 @@ class EsysAdapter(Adapter):
         return [
             FidelityItem("bond_force", Level.APPROXIMATED,
                          f"NRotShortBondPrms F = K*(l - l0) with one K per bond group ({bins}): K = k*pi*rho^2 "
-                         "keeps each group's relative stiffness error within +-e, e smallest; on the paper "
-                         "specimen e = 7.6% (max), 2.4% (mean) with the defaults; exact for one radius. Each "
-                         "run's own maximum is in run.json warnings; effect on forces in docs/esys.md"),
+                         "keeps each group's relative stiffness error within +-e, e smallest; paper specimen, "
+                         "defaults: 13.3% max, 6.6% mean (exact for one radius; each run's maximum is in its "
+                         "run.json warnings). With repulsion and walls binned alike it moves the paper crush's "
+                         "platen forces by 0.7% of their peak and its intact bonds by 19 of 10350 (docs/esys.md)"),
             FidelityItem("bond_rest_length", Level.EXACT,
                          "NRotShortBondPrms takes the initial distance, which is the specimen's l0 (a bond made "
                          "pre-stretched, l0 != initial distance, is refused)"),
             FidelityItem("break_tension", Level.APPROXIMATED,
                          f"ESyS breaks at l - l0 > ratio*l0, one ratio per bond group ({bins}): ratio = "
                          "break_tension / mid-range l0 of the group, so the break distance is within +-e of "
-                         "the paper's (paper specimen, defaults: 5.9% max, 1.9% mean; exact for one bond "
+                         "the paper's (paper specimen, defaults: 13.8% max, 5.7% mean; exact for one bond "
                          "length); the bond still acts in the step it passes the break and is removed at the "
                          "start of the next"),
             FidelityItem("break_compression", Level.UNSUPPORTED,
                          "no ESyS bond breaks in compression: a compressed bond keeps pushing with its bond "
-                         "stiffness and still holds in tension (a warning when the scenario asks for it)"),
+                         "stiffness and still holds in tension (a warning when the scenario asks for it); "
+                         "effect on smoke and the paper crush in docs/esys.md"),
             FidelityItem("repulsion", Level.APPROXIMATED,
                          f"NRotElasticPrms (scaling off) F = K*overlap from true contact, one K per radius class "
                          f"of the smaller sphere (bins = {o.bins}), selected by particle tags: paper specimen, "
-                         "defaults: within 20% (max)"),
+                         "defaults: within 13.3%"),
             FidelityItem("repulsion_after_break", Level.EXACT,
                          "a broken pair joins its repulsion group at the next neighbour rebuild, and the Verlet "
                          "distance is kept below half the approach it needs to touch again, which forces that "
-                         "rebuild first"),
+                         "rebuild first (ESyS's own after-break pair list, which duplicates contacts, is "
+                         "diverted to an empty group)"),
             FidelityItem("bonded_pair_no_repulsion", Level.EXACT,
                          "createExclusion(bond group, repulsion group of its class) for every bond group"),
             FidelityItem("wall_law", Level.APPROXIMATED,
                          f"NRotElasticWallPrms: 3.141592654*r*K*penetration with one K per radius class "
-                         f"(bins = {o.bins}): within 10% (max) on the paper specimen; pushes back a centre "
-                         "past the wall"),
+                         f"(bins = {o.bins}): within 6.7% (max, 3.3% mean) on the paper specimen; pushes back a "
+                         "centre past the wall"),
             FidelityItem("platen_motion", Level.EXACT,
                          "moveWallBy before every step to the height demcross computed for it, with a forced "
                          "neighbour rebuild whenever the walls have moved far enough to meet unlisted spheres"),
@@ -459,9 +470,11 @@ class EsysAdapter(Adapter):
         workers = job.profile.ranks
         argv = ["mpirun", "--oversubscribe", "-np", str(workers + 1), job.profile.binary or "esysparticle",
                 f"inputs/{SCRIPT}"]
-        env = {}
+        # Idle MPI processes (the master, mostly) yield the CPU instead of spinning: on a loaded 2-core
+        # machine this cut the wall time of paper-literal by a third (docs/esys.md).
+        env = {"OMPI_MCA_mpi_yield_when_idle": "1"}
         if os.geteuid() == 0:
-            env = {"OMPI_ALLOW_RUN_AS_ROOT": "1", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1"}
+            env.update({"OMPI_ALLOW_RUN_AS_ROOT": "1", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1"})
         return argv, env
 
     def progress(self, job: Job) -> int | None:
@@ -478,7 +491,7 @@ class EsysAdapter(Adapter):
         sc, sp = job.scenario, job.specimen
         steps = sc.output_steps()
         info = _read_json(job.raw / "esys_info.json")
-        job.engine_timings.update({k: v for k, v in info.items() if k.endswith("_s")})
+        job.engine_timings.update({k: v for k, v in info.items() if k.endswith("_s") and v is not None})
         if info.get("particles_at_end") != sp.n:
             raise EngineFailure(
                 f"esys: {info.get('particles_at_end')} of {sp.n} particles left at the end (raw/esys_info.json): "

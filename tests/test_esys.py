@@ -320,3 +320,39 @@ def test_smoke_matches_the_emulated_reference_to_round_off(tmp_path):
     xm, dm = positions(tmp_path / "emulated", 400)
     assert np.max(np.abs(xe - xm)) < 1e-14
     assert (de["broken_bonds"] == dm["broken_bonds"]).all()
+
+
+@pytest.mark.engine("esys")
+def test_script_failure_ends_the_mpi_job_and_truncated_output_is_refused(tmp_path):
+    """An exception on ESyS's master must end the job (its workers would otherwise wait for ever), and a
+    truncated raw file is an engine failure naming that file."""
+    import subprocess
+
+    from demcross.adapters import get_adapter
+    from demcross.adapters.base import Job, Profile
+    from demcross.errors import EngineFailure
+    from demcross.scenario import validate
+    from demcross.specimen import read_specimen_folder
+
+    particles = [{"x": 0.0, "y": 0.0, "z": 0.0, "r": 0.001}, {"x": 0.002, "y": 0.0, "z": 0.0, "r": 0.001}]
+    sc = scenario(tmp_path, particles, [{"i": 0, "j": 1}], time={"dt": 0.001, "steps": 5})
+    out = tmp_path / "run"
+    run_ok(sc, "esys", out)
+
+    adapter = get_adapter("esys")
+    meta = json.loads((out / "run.json").read_text())
+    scen = validate(meta["scenario"])
+    job = Job(scenario=scen, specimen=read_specimen_folder(out / "inputs"), run_dir=out, profile=Profile(),
+              platen_z0=(meta["platen_z0_m"]["bottom"], meta["platen_z0_m"]["top"]),
+              options=adapter.parse_options(scen))
+    assert len(adapter.read_outputs(job)) == 6
+    forces = out / "raw" / "platen_forces.csv"
+    forces.write_text("\n".join(forces.read_text().splitlines()[:-2]) + "\n")
+    with pytest.raises(EngineFailure, match="platen_forces.csv"):
+        adapter.read_outputs(job)
+
+    (out / "inputs" / "esys_bonds.csv").write_text("i,j,tag\n0,1,not-a-number\n")
+    proc = subprocess.run(["sh", str(out / "inputs" / "rerun.sh")], capture_output=True, text=True, timeout=120)
+    assert proc.returncode != 0
+    shown = adapter.filter_log(proc.stdout + proc.stderr).strip().splitlines()
+    assert shown[-1].startswith("ValueError") and "not-a-number" in shown[-1]

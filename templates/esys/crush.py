@@ -16,8 +16,21 @@ import math
 import os
 import sys
 import time
+import traceback
 
 wall_clock_start = time.perf_counter()
+
+
+def fail(kind, value, tb):
+    # An exception on the master would leave the workers waiting for its next command for ever: print
+    # it and end this process, which makes mpirun stop the whole job with a non-zero exit code.
+    traceback.print_exception(kind, value, tb)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(3)
+
+
+sys.excepthook = fail
 
 from esys.lsm import (LsmMpi, NRotElasticPrms, NRotElasticWallPrms, NRotShortBondPrms, NRotSphere,
                       InteractionScalarFieldSaverPrms, ParticleScalarFieldSaverPrms)
@@ -214,9 +227,29 @@ for call in range(1, CALLS + 1):
             f.write(str(min(call, STEPS)))
 solve_s = time.perf_counter() - solve_start
 
+
+
+def worker_cpu_seconds():
+    """CPU time of the ESyS workers (mpirun's other children): a cost measure the machine's load hardly
+    changes, where wall time does. None where /proc does not tell."""
+    try:
+        parent = os.getppid()
+        with open("/proc/%d/task/%d/children" % (parent, parent)) as f:
+            pids = [int(p) for p in f.read().split() if int(p) != os.getpid()]
+        total = 0.0
+        for pid in pids:
+            with open("/proc/%d/stat" % pid) as f:
+                fields = f.read().rsplit(")", 1)[1].split()
+            total += (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+        return total if pids else None
+    except (OSError, ValueError):
+        return None
+
+
 write_csv("platen_forces.csv", ["step", "top_wall_fz", "bottom_wall_fz", "top_wall_z", "bottom_wall_z"], forces)
 with open(os.path.join(RAW, "esys_info.json"), "w") as f:
-    json.dump({"esys_setup_s": setup_s, "esys_solve_s": solve_s, "esys_calls": CALLS,
+    json.dump({"esys_setup_s": setup_s, "esys_solve_s": solve_s, "esys_worker_cpu_s": worker_cpu_seconds(),
+               "esys_calls": CALLS,
                "particles_at_end": sim.getNumParticles(), "particles_at_start": len(particles)}, f, indent=2)
 say("%d time steps in %.3f s" % (CALLS, solve_s))
 # A runTimeStep loop ends with exit(); run() followed by exit() would hang.
