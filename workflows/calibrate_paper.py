@@ -237,6 +237,30 @@ PRESET_CHECKS = {
 }
 
 
+def sphere_overlaps(run_dir: Path, step: int) -> tuple[int, float]:
+    """Pairs of spheres overlapping by more than the smaller radius at a snapshot step, and the deepest
+    overlap / smaller radius: the same pass-through as a platen's, between two spheres."""
+    import numpy as np
+    import pandas as pd
+    from scipy.spatial import cKDTree
+
+    r = pd.read_csv(run_dir / "inputs" / "particles.csv")["r"].to_numpy()
+    x = np.load(run_dir / "raw" / f"snapshot_{step:06d}.npz")["positions"]
+    pairs = cKDTree(x).query_pairs(2 * r.max(), output_type="ndarray")
+    i, j = pairs[:, 0], pairs[:, 1]
+    ratio = (r[i] + r[j] - np.linalg.norm(x[i] - x[j], axis=1)) / np.minimum(r[i], r[j])
+    return int((ratio > 1).sum()), float(ratio.max())
+
+
+def overlap_columns(run_dir: Path, meta: dict, stride: int) -> dict:
+    cols = {}
+    for step in (50, 75, 100):
+        n, deepest = sphere_overlaps(run_dir, step * stride)
+        cols[f"pairs_past_radius_{step}"] = n
+        cols[f"max_overlap_ratio_{step}"] = round(deepest, 2)
+    return cols
+
+
 def check_preset(out: Path) -> list[dict]:
     import pandas as pd
 
@@ -261,6 +285,7 @@ def check_preset(out: Path) -> list[dict]:
                      "max_pen_ratio": round(max_penetration_ratio(run_dir), 3),
                      "peak_top_force_N": float(f"{df['top_force_N'].max():.3g}"),
                      "peak_bottom_force_N": float(f"{df['bottom_force_N'].max():.3g}"),
+                     **overlap_columns(run_dir, meta, stride),
                      "all_ok": result["all_ok"], "dt_over_limit": round(meta["stability"]["dt_over_limit"], 3),
                      "solve_s": round(meta["timings_s"]["solve"], 2), "wall_s": round(wall, 2)})
     return rows
