@@ -111,21 +111,28 @@ def test_bonds_break_at_each_break_distance_and_a_compression_break_repels(tmp_p
     """Tension: l - l0 > FnMax/kn; compression: the shear criterion with tan(phi) = -1 at l0 - l > FsMax/kn."""
     l0 = R1 + R2
     margin = 1e-6
+    v = 5e-3  # the last two pairs are thrown apart and together: they break mid-run
     particles = (pair_at(0.00, l0 + BT * (1 + margin)) + pair_at(0.02, l0 + BT * (1 - margin))
-                 + pair_at(0.04, l0 - BC * (1 + margin)) + pair_at(0.06, l0 - BC * (1 - margin)))
-    bonds = [{"i": 2 * k, "j": 2 * k + 1, "l0": l0} for k in range(4)]
-    steps = [0, 1, 2, 5, 10, 20, 30]
+                 + pair_at(0.04, l0 - BC * (1 + margin)) + pair_at(0.06, l0 - BC * (1 - margin))
+                 + pair_at(0.08, l0, vx=(-v, v)) + pair_at(0.10, l0, vx=(v, -v)))
+    bonds = [{"i": 2 * k, "j": 2 * k + 1, "l0": l0} for k in range(6)]
+    steps = [0, 1, 2, 5, 10, 20, 30, 40]
     sc = write_scenario(tmp_path, particles, bonds, law={**LAW, "break_tension": BT, "break_compression": BC},
-                        time={"dt": DT, "steps": 30}, output={"every": 1, "snapshots": steps}, engines=NO_PLATENS,
+                        time={"dt": DT, "steps": 40}, output={"every": 1, "snapshots": steps}, engines=NO_PLATENS,
                         specimen={"bond_tolerance": 1e-3})  # the compressed pairs start overlapping 0.2 mm
     y, r = run_both(tmp_path, sc)
 
     first = y.iloc[0]
-    assert (first["bonds_intact"], first["bonds_broken_tension"], first["bonds_broken_compression"]) == (2, 1, 1)
+    assert (first["bonds_intact"], first["bonds_broken_tension"], first["bonds_broken_compression"]) == (4, 1, 1)
     for col in ("bonds_intact", "bonds_broken_tension", "bonds_broken_compression"):
         assert y[col].tolist() == r[col].tolist()
     # the survivors started at rest at their largest strain: they hold for the whole run
-    assert y["bonds_intact"].iloc[-1] == 2
+    last = y.iloc[-1]
+    assert (last["bonds_intact"], last["bonds_broken_tension"], last["bonds_broken_compression"]) == (2, 2, 2)
+    # The contact fix passes over the interactions only when the law's crack counters (or the number of
+    # real interactions) change: step 0 and the two mid-run breaks, nothing else.
+    info = json.loads((tmp_path / "yade" / "raw" / "yade_info.json").read_text())
+    assert info["steps_with_a_pass"] == 3, info
 
     x0, _ = snapshot(tmp_path / "yade", 0)
     x1, _ = snapshot(tmp_path / "yade", 1)
@@ -158,6 +165,10 @@ def test_a_new_contact_repels_from_true_contact(tmp_path):
     x, _ = trajectories(tmp_path / "yade", steps)
     overlap = R1 + R2 - (x[:, 1, 0] - x[:, 0, 0])
     assert overlap.max() > 5e-7 and overlap[-1] < 0, "the pair must meet, overlap and part again"
+    # What the fix relies on to skip steps: with neverErase the parted pair keeps its interaction, and
+    # the new contact raised the count of real interactions: passes at step 0 and at the contact only.
+    info = json.loads((tmp_path / "yade" / "raw" / "yade_info.json").read_text())
+    assert info["interactions_at_end"] == 1 and info["steps_with_a_pass"] == 2, info
 
 
 def test_without_the_fix_jcfpm_starts_a_new_contact_at_its_first_penetration(tmp_path):
