@@ -356,3 +356,20 @@ def test_script_failure_ends_the_mpi_job_and_truncated_output_is_refused(tmp_pat
     assert proc.returncode != 0
     shown = adapter.filter_log(proc.stdout + proc.stderr).strip().splitlines()
     assert shown[-1].startswith("ValueError") and "not-a-number" in shown[-1]
+
+
+@pytest.mark.engine("esys")
+def test_paper_literal_matches_the_emulated_reference_to_round_off(tmp_path):
+    """The paper's own specimen (3348 spheres, 10350 bonds, 12 radius classes, 45 bond groups)."""
+    esys = run_ok("paper-literal", "esys", tmp_path / "esys")
+    emulated = run_ok("paper-literal", "reference", tmp_path / "emulated", "--set", 'engines.reference.emulate="esys"',
+                      "--set", 'engines.reference.integrator="symplectic-euler"')
+    assert (esys["bonds_intact"] == 10350).all()  # the literal numbers break nothing (notes/paper.md)
+    assert esys["top_force_N"].iloc[-1] > 1e-6
+    for col in ("top_force_N", "bottom_force_N", "platen_gap_m"):
+        assert rel(esys[col], emulated[col]) < 1e-12, col
+    assert rel(esys["kinetic_energy_J"], emulated["kinetic_energy_J"]) < SAVER_DIGITS
+    for step in (10, 50, 75, 100):
+        xe, _ = positions(tmp_path / "esys", step)
+        xm, _ = positions(tmp_path / "emulated", step)
+        assert np.max(np.abs(xe - xm)) < 1e-15
