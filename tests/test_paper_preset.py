@@ -87,6 +87,8 @@ def test_milestones_find_the_first_step_over_each_threshold():
     steps = {k: v["step"] for k, v in result["milestones"].items()}
     assert steps == {"contact": 10, "breaking_starts": 50, "large_part_broken": 75, "crushed": 90}
     assert result["all_ok"] and result["first_break_step"] == 50
+    assert result["milestones"]["crushed"]["window"] == [88, 100]  # the run ends at step 100
+    assert result["broken_fraction_at"] == pytest.approx({10: 0.0, 50: 0.01, 75: 0.25, 100: 0.5})
 
 
 def test_milestones_fail_when_the_narrative_is_not_followed():

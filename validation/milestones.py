@@ -92,9 +92,11 @@ def evaluate(df: pd.DataFrame, n_bonds: int | None = None, milestones=MILESTONES
     n_bonds: bonds at the start (default: bonds_intact of the first row).
     """
     out = {}
+    last_step = int(df["step"].iloc[-1])
     for m in milestones:
         step = milestone_step(df, m, n_bonds)
         lo, hi = m.window()
+        hi = min(hi, max(last_step, m.target_step))  # nothing happens after the run's last step
         out[m.name] = {**asdict(m), "step": step, "window": [lo, hi],
                        "ok": step is not None and lo <= step <= hi}
     fractions = {}
