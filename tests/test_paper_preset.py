@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import re
 import tomllib
 from importlib import resources
+from pathlib import Path
 
 import pandas as pd
 import pytest
@@ -12,12 +14,15 @@ from helpers import run_ok
 from demcross.scenario import load_scenario
 from demcross.validation.milestones import MILESTONES, evaluate, max_penetration_ratio
 
-# Exactly the fields docs/calibration.md says the calibration changed; everything else is the paper's.
-CHANGED_FIELDS = {
-    ("name",), ("description",),
-    ("loading", "acceleration"), ("loading", "platen_gap"),
-    ("law", "density"), ("law", "wall_stiffness"),
-}
+DOC = Path(__file__).resolve().parents[1] / "docs" / "calibration.md"
+CHANGED_FIELDS = {("loading", "acceleration"), ("loading", "platen_gap"), ("law", "density"),
+                  ("law", "wall_stiffness")}
+
+
+def fields_the_doc_says_changed() -> set[tuple[str, ...]]:
+    """The backticked field names in the first column of the table under '## What changed'."""
+    section = DOC.read_text().split("## What changed", 1)[1].split("\n## ", 1)[0]
+    return {tuple(m.group(1).split(".")) for m in re.finditer(r"^\| `([a-z_.]+)` \|", section, re.M)}
 
 
 def preset_dict(name: str) -> dict:
@@ -64,7 +69,8 @@ def test_platens_never_pass_a_sphere_centre(paper_run):
 def test_paper_differs_from_paper_literal_only_in_the_documented_fields():
     literal, paper = flatten(preset_dict("paper-literal")), flatten(preset_dict("paper"))
     changed = {k for k in set(literal) | set(paper) if literal.get(k) != paper.get(k)}
-    assert changed == CHANGED_FIELDS
+    assert fields_the_doc_says_changed() == CHANGED_FIELDS
+    assert changed == CHANGED_FIELDS | {("name",), ("description",)}
     # what the paper states is kept
     sc = load_scenario("paper")
     assert (sc.law.bond_stiffness, sc.law.repulsion_stiffness) == (1000.0, 1000.0)
