@@ -434,8 +434,9 @@ class EsysAdapter(Adapter):
 
         lo = (sp.positions - sp.radii[:, None]).min(axis=0)
         hi = (sp.positions + sp.radii[:, None]).max(axis=0)
-        # room for spheres squeezed out sideways; along z the walls bound them
-        margin = 0.5 * float(np.max(hi - lo)) + 2.0 * grid
+        # ESyS drops a sphere that leaves its domain: room for spheres squeezed out sideways (along z the
+        # walls bound them); a wider domain only adds empty neighbour cells
+        margin = 2.0 * float(np.max(hi - lo)) + 2.0 * grid
         dmin = [float(lo[0] - margin), float(lo[1] - margin), float(min(lo[2], z0_bottom) - 2.0 * grid)]
         dmax = [float(hi[0] + margin), float(hi[1] + margin), float(max(hi[2], z0_top) + 2.0 * grid)]
 
@@ -495,7 +496,7 @@ class EsysAdapter(Adapter):
         if info.get("particles_at_end") != sp.n:
             raise EngineFailure(
                 f"esys: {info.get('particles_at_end')} of {sp.n} particles left at the end (raw/esys_info.json): "
-                "spheres left ESyS's spatial domain"
+                "spheres flew out of ESyS's spatial domain (two specimen sizes around it), which drops them"
             )
         forces = _read_table(job.raw / "platen_forces.csv", ["step", "top_wall_fz", "bottom_wall_fz", "top_wall_z",
                                                              "bottom_wall_z"], steps)

@@ -373,3 +373,25 @@ def test_paper_literal_matches_the_emulated_reference_to_round_off(tmp_path):
         xe, _ = positions(tmp_path / "esys", step)
         xm, _ = positions(tmp_path / "emulated", step)
         assert np.max(np.abs(xe - xm)) < 1e-15
+
+
+@pytest.mark.engine("esys")
+def test_a_platen_far_away_still_meets_the_specimen(tmp_path):
+    """ESyS lists a sphere for a wall only at neighbour rebuilds, and a moving wall triggers none: the
+    script forces them. A sphere at rest 6 grid cells from a fast platen must still be hit by it."""
+    r = 0.001
+    sc = scenario(tmp_path, [{"x": 0.0, "y": 0.0, "z": 0.0, "r": r}], [],
+                  loading={"platen_gap": 0.015, "motion": "velocity", "velocity": 0.1},
+                  time={"dt": 0.001, "steps": 170}, output={"every": 1})
+    esys, emulated, paper = run_three(tmp_path, sc)
+    assert esys["bottom_force_N"].max() > 0 and esys["top_force_N"].max() > 0
+    assert rel(esys["bottom_force_N"], emulated["bottom_force_N"]) < ROUND_OFF
+    assert rel(esys["top_force_N"], emulated["top_force_N"]) < ROUND_OFF
+
+
+@pytest.mark.engine("esys")
+def test_a_sphere_leaving_the_domain_is_an_engine_failure(tmp_path):
+    sc = scenario(tmp_path, [{"x": 0.0, "y": 0.0, "z": 0.0, "r": 0.001, "vx": 2.0, "vy": 0.0, "vz": 0.0}], [],
+                  esys={"platens": False}, time={"dt": 0.001, "steps": 50})
+    proc = demcross("run", sc, "--engine", "esys", "--out", tmp_path / "run", "--quiet")
+    assert proc.returncode == 3 and "spatial domain" in proc.stderr
