@@ -341,7 +341,8 @@ class EsysAdapter(Adapter):
                          "NRotSphere (no rotational DOF), no friction (NRotElastic), no gravity, no damping"),
             FidelityItem("integrator", Level.EXACT,
                          "all forces, then all velocities and positions: symplectic Euler v += F/m dt, "
-                         "x += v dt (first order in positions against the reference's velocity Verlet)"),
+                         "x += v dt, a leapfrog with the half-step velocity: from a force-free start its "
+                         "positions equal velocity Verlet's, its kinetic energy is the half-step one's"),
         ]
 
     def check(self, job: Job) -> list[str]:
@@ -365,6 +366,12 @@ class EsysAdapter(Adapter):
                 "compression; compressed bonds keep pushing with the bond stiffness and hold in tension"
             )
         model = esys_model(sp, sc, job.options)
+        approach = self.reapproach(job, model)
+        if approach is not None and approach <= 0:
+            warnings.append(
+                f"some bonds overlap their spheres by more than ESyS's break distance (shortest re-approach "
+                f"{approach:.3g} m): such a pair, once broken, repels only from ESyS's next neighbour rebuild"
+            )
         errors = binning_errors(sp, sc, model)
         approx = {k: v for k, v in errors.items() if v > 1e-9}
         if approx:
@@ -377,25 +384,32 @@ class EsysAdapter(Adapter):
         return warnings
 
     # ------------------------------------------------------------------ inputs
+    @staticmethod
+    def reapproach(job: Job, model: EsysModel) -> float | None:
+        """Shortest relative approach a pair whose bond broke in tension needs to touch again, m."""
+        sp = job.specimen
+        if not len(sp.bonds):
+            return None
+        b, r = sp.bonds, sp.radii
+        approach = model.bond_break_tension + model.initial_distance - r[b[:, 0]] - r[b[:, 1]]
+        approach = approach[np.isfinite(approach)]
+        return float(approach.min()) if len(approach) else None
+
     def neighbour_settings(self, job: Job, model: EsysModel) -> tuple[float, float, float]:
         """Verlet distance, grid spacing and how far the walls may move between forced rebuilds, m."""
         sp, o = job.specimen, job.options
         r = sp.radii
         verlet = o.verlet_distance or 0.2 * float(r.min())
-        if len(sp.bonds):
-            ratio = model.group_break_ratio[model.bond_group]
-            if np.isfinite(ratio).any():
-                b = sp.bonds
-                # approach a broken pair needs to touch again: its break extension plus its initial gap
-                approach = model.bond_break_tension + model.initial_distance - r[b[:, 0]] - r[b[:, 1]]
-                cap = 0.45 * float(np.min(approach[np.isfinite(approach)]))
-                if o.verlet_distance is not None and o.verlet_distance > cap:
-                    raise InputError(
-                        f"engines.esys.verlet_distance = {o.verlet_distance:g}: must stay below {cap:g} m (0.45 x "
-                        "the shortest approach a broken bond's pair needs to touch again), else a broken pair "
-                        "could touch before ESyS lists it for repulsion"
-                    )
-                verlet = min(verlet, cap)
+        approach = self.reapproach(job, model)
+        if approach is not None and approach > 0:
+            cap = 0.45 * approach
+            if o.verlet_distance is not None and o.verlet_distance > cap:
+                raise InputError(
+                    f"engines.esys.verlet_distance = {o.verlet_distance:g}: must stay below {cap:g} m (0.45 x "
+                    "the shortest approach a broken bond's pair needs to touch again), else a broken pair "
+                    "could touch before ESyS lists it for repulsion"
+                )
+            verlet = min(verlet, cap)
         rmax = float(r.max())
         grid = o.grid_spacing or max(2.5 * rmax, 2.0 * rmax + verlet)
         if grid < 2.0 * rmax + verlet:
