@@ -173,11 +173,16 @@ def pass_over_unbonded_pairs():
             (tension_rows if stretched else compression_rows).append(row)
         if not CONTACT_FIX:
             continue
-        wanted_kn = pair_stiffness(inter)
-        if phys.initD == 0.0 and phys.kn == wanted_kn:
-            continue
         geom = inter.geom
         penetration = geom.penetrationDepth
+        if phys.initD == 0.0 and row is None:
+            # Fixed by an earlier pass. A new contact starts with initD = its penetration > 0 (a platen
+            # contact met at exactly 0 keeps the platen material's stiffness, k_w to round-off); a bond
+            # whose l0 was exactly r1 + r2 breaks with initD = 0, but it has a row.
+            if penetration < 0.0:
+                forget_parted_pair(inter)
+            continue
+        wanted_kn = pair_stiffness(inter)
         applied = phys.kn * (penetration - phys.initD)
         if applied < 0.0:
             applied = 0.0
@@ -188,7 +193,16 @@ def pass_over_unbonded_pairs():
             O.forces.addF(inter.id1, geom.normal * (-delta))
         phys.initD = 0.0
         phys.kn = wanted_kn
+        if penetration < 0.0:
+            forget_parted_pair(inter)
     return intact, tension_rows, compression_rows
+
+
+def forget_parted_pair(inter):
+    # neverErase keeps the interaction of a pair that parted: left alone, such pairs pile up and cost
+    # geometry every step. Erasing it makes it a potential interaction again (the collider keeps it
+    # while the bounds overlap), so touching again is a new contact that raises the real count.
+    O.interactions.erase(inter.id1, inter.id2)
 
 
 def forget_bonds_broken_in_tension():
