@@ -1,20 +1,25 @@
 """Calibrate the `paper` preset: search the smallest change to `paper-literal` that follows the narrative.
 
-    .venv/bin/python workflows/calibrate_paper.py OUT_DIR [--stage motion|scale|fine|all] [--jobs N]
+    .venv/bin/python workflows/calibrate_paper.py OUT_DIR [--stage motion|scale|fine|focus|all] [--jobs N]
+    .venv/bin/python workflows/calibrate_paper.py OUT_DIR --check-preset
 
 Every candidate is the `paper-literal` preset plus a few `--set` overrides, run on the reference engine
 through demcross.runner.execute into OUT_DIR/runs/<tag> (a finished run is reused, so an interrupted
-search resumes), then checked against the milestones of validation/milestones.py and against the
-deepest platen penetration relative to the sphere's radius (raw/series.csv of the reference solver).
-OUT_DIR/results.csv holds one row per candidate; the table is also printed. docs/calibration.md quotes it.
+search resumes), then checked against the milestones of validation/milestones.py, against the deepest
+platen penetration relative to the sphere's radius (raw/series.csv of the reference solver) and against
+dt / stability limit. OUT_DIR/results-<stage>.csv and .md hold one row per candidate (the table is also
+printed); the chosen candidate and its perturbed realisations go to ensemble-<stage>.csv/.md and
+chosen.json. docs/calibration.md quotes these tables.
 
 Stages (each an explicit grid, so the search is reproducible):
-  motion  the paper's law untouched; only the platen motion (acceleration or constant velocity, with the
-          initial gap that makes the platens touch the specimen between steps 9 and 10);
-  scale   density divided by S (the dynamics depend on k/rho only, so this is one scale factor on all
-          stiffnesses with the forces kept at the paper's scale) times a wall stiffness factor W, over
-          the accelerations that leave the platens apart at step 100;
-  fine    a finer grid around the region where stage `scale` met the narrative.
+  motion  the paper's law untouched; only the platen motion (acceleration or constant velocity);
+  scale   a lighter material (the dynamics depend on k/rho only, so this is one scale factor on all
+          stiffnesses with the forces kept at the paper's scale) times a stiffer wall, over the
+          accelerations that leave the platens apart at step 100;
+  fine, focus  finer grids where `scale` came closest to the narrative.
+The initial gap is not searched: it makes the platens touch the specimen half-way between steps 9 and 10.
+
+--check-preset reruns the shipped `paper` preset from its TOML, with symplectic Euler and with dt / 2.
 """
 
 from __future__ import annotations
@@ -26,7 +31,7 @@ import math
 import sys
 import time
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 from demcross.errors import DemcrossError
@@ -252,7 +257,7 @@ def sphere_overlaps(run_dir: Path, step: int) -> tuple[int, float]:
     return int((ratio > 1).sum()), float(ratio.max())
 
 
-def overlap_columns(run_dir: Path, meta: dict, stride: int) -> dict:
+def overlap_columns(run_dir: Path, stride: int) -> dict:
     cols = {}
     for step in (50, 75, 100):
         n, deepest = sphere_overlaps(run_dir, step * stride)
@@ -285,7 +290,7 @@ def check_preset(out: Path) -> list[dict]:
                      "max_pen_ratio": round(max_penetration_ratio(run_dir), 3),
                      "peak_top_force_N": float(f"{df['top_force_N'].max():.3g}"),
                      "peak_bottom_force_N": float(f"{df['bottom_force_N'].max():.3g}"),
-                     **overlap_columns(run_dir, meta, stride),
+                     **overlap_columns(run_dir, stride),
                      "all_ok": result["all_ok"], "dt_over_limit": round(meta["stability"]["dt_over_limit"], 3),
                      "solve_s": round(meta["timings_s"]["solve"], 2), "wall_s": round(wall, 2)})
     return rows
