@@ -15,7 +15,8 @@ two-particle test in tests/test_yade.py that fails loudly if a YADE upgrade chan
 * bonds only for the listed pairs: the interaction physics functor runs with
   cohesiveTresholdIteration=0 (it bonds nothing by itself); the script creates one interaction per row
   of bonds.csv and sets isCohesive, FnMax = kA*break_tension, FsMax = kA*break_compression.
-* tension break: the law breaks a cohesive pair when l - l0 > FnMax/kn and erases it.
+* tension break: the law breaks a cohesive pair when l - l0 > FnMax/kn (and erases it, unless
+  neverErase: then it stays without force).
 * compression break: its shear criterion |Fs| > FsMax + Fn*tan(phi) with Fs = 0 (no shear stiffness)
   and tan(phi) = -1 set on each bond fires exactly when l0 - l > FsMax/kn; the pair stays, no longer
   cohesive.
@@ -25,9 +26,9 @@ two-particle test in tests/test_yade.py that fails loudly if a YADE upgrade chan
   an intact bond whose reference is not true contact it replaces the force the law applied this step
   by k_r*A*overlap (or the wall law) through O.forces.addF, sets initD = 0 and kn to the repulsion (or
   wall) stiffness; from then on the law is exact for that pair by itself. The law runs with
-  neverErase, so nothing removes an interaction: the pass runs only on steps where the count of real
-  interactions (a new contact) or the law's crack counters (a break) changed; that made the fix free on
-  paper-literal (measured in docs/yade.md). Early contact detection cannot replace it: a pair detected
+  neverErase, so only the pass removes interactions (pairs it finds apart): it runs only on steps where
+  the count of real interactions (a new contact) or the law's crack counters (a break) changed, which
+  made the fix free on paper-literal and 2.2x JCFpm alone on a fast crush (measured in docs/yade.md). Early contact detection cannot replace it: a pair detected
   before it touches still needs its reference reset.
 * platens: fixed boxes 100 specimen sizes wide and 2 thick, moved by setting state.vel so that
   NewtonIntegrator lands each face exactly on the position demcross computed for the next step
