@@ -47,12 +47,11 @@ def with_reference(path, options: dict):
     return out
 
 
-def run_three(tmp_path, sc, ref_extra=None):
+def run_three(tmp_path, sc, emulated=True, paper=True):
     """ESyS, the reference emulating ESyS, and the reference with the paper's law (same integrator)."""
-    ref_extra = ref_extra or {}
     esys = run_ok(sc, "esys", tmp_path / "esys")
-    emulated = run_ok(with_reference(sc, {**EMULATED, **ref_extra}), "reference", tmp_path / "emulated")
-    paper = run_ok(with_reference(sc, {**PAPER, **ref_extra}), "reference", tmp_path / "paper")
+    emulated = run_ok(with_reference(sc, EMULATED), "reference", tmp_path / "emulated") if emulated else None
+    paper = run_ok(with_reference(sc, PAPER), "reference", tmp_path / "paper") if paper else None
     return esys, emulated, paper
 
 
@@ -251,7 +250,7 @@ def test_repulsion_between_unbonded_spheres(tmp_path):
                              {"x": 0.0026, "y": 0.0, "z": 0.0, "r": 0.0015, "vx": -0.003, "vy": 0.0, "vz": 0.0}],
                   [], esys={"platens": False}, reference={"platens": False},
                   time={"dt": 0.001, "steps": 200}, output={"every": 1, "snapshots": [200]})
-    esys, emulated, paper = run_three(tmp_path, sc)
+    esys, _, paper = run_three(tmp_path, sc, emulated=False)
     ke = esys["kinetic_energy_J"].to_numpy(float)
     assert ke.min() < 0.5 * ke[0]  # they met
     assert ke[-1] == pytest.approx(ke[0], rel=1e-4)  # and parted elastically
@@ -271,7 +270,7 @@ def test_repulsion_after_a_tension_break(tmp_path):
                   [{"i": 0, "j": 1}], law={"break_tension": 1e-4},
                   loading={"platen_gap": 5e-4, "motion": "velocity", "velocity": 1e-6},
                   time={"dt": 0.001, "steps": 700}, output={"every": 5, "snapshots": list(range(300, 701, 25))})
-    esys, emulated, paper = run_three(tmp_path, sc)
+    esys, emulated, _ = run_three(tmp_path, sc, paper=False)
     assert (esys["bonds_intact"].iloc[-1], esys["bonds_broken_tension"].iloc[-1]) == (0, 1)
     gaps = []
     for step in range(300, 701, 25):
@@ -383,7 +382,7 @@ def test_a_platen_far_away_still_meets_the_specimen(tmp_path):
     sc = scenario(tmp_path, [{"x": 0.0, "y": 0.0, "z": 0.0, "r": r}], [],
                   loading={"platen_gap": 0.015, "motion": "velocity", "velocity": 0.1},
                   time={"dt": 0.001, "steps": 170}, output={"every": 1})
-    esys, emulated, paper = run_three(tmp_path, sc)
+    esys, emulated, _ = run_three(tmp_path, sc, paper=False)
     assert esys["bottom_force_N"].max() > 0 and esys["top_force_N"].max() > 0
     assert rel(esys["bottom_force_N"], emulated["bottom_force_N"]) < ROUND_OFF
     assert rel(esys["top_force_N"], emulated["top_force_N"]) < ROUND_OFF
