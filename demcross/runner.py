@@ -23,6 +23,7 @@ from pathlib import Path
 
 from . import __version__, dataset
 from .errors import EngineFailure, InputError, Interrupted
+from .blowup import detect_blowup
 from .law import initial_platen_z
 from .scenario import Scenario
 from .specimen import Specimen, build_specimen
@@ -268,7 +269,7 @@ def _execute_locked(req, adapter, options, profile, target, specimen, scenario, 
             except (ValueError, KeyError) as exc:
                 raise EngineFailure(f"{req.engine} output under raw/ is malformed: {exc}") from None
             check_output_steps(df, scenario, req.engine)
-            blowup = dataset.finite_or_blowup(df)
+            blowup = dataset.finite_or_blowup(df) or detect_blowup(df, scenario, specimen)
             if blowup:
                 raise EngineFailure(f"{req.engine} blew up: {blowup}")
             dataset.write(df, tmp)

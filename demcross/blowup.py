@@ -1,0 +1,143 @@
+"""Blow-up detection on a finished dataset, the same for every engine.
+
+An engine stepping with too large a dt rarely crashes: LIGGGHTS and ESyS-Particle keep writing numbers
+(YADE and the reference stop themselves when a sphere escapes). What gives an unstable run away in the
+dataset is energy that came from nowhere. The law is conservative (no damping) and the only source of
+energy is the platens, so at every output row
+
+    kinetic energy  <=  E0 + W(t)
+
+with E0 the energy at step 0 (kinetic, plus the strain of pre-stretched bonds and of unbonded overlaps,
+from the specimen) and W(t) the work the platens have done so far, bounded from above from the sampled
+platen forces (the larger force of each output interval times the travel in it: demcross.law). A run is
+reported as blown up:
+
+* when the kinetic energy exceeds ENERGY_FACTOR x (E0 + W) + a floor (energy growth): the reported
+  start is the first row of the monotonic growth that crossed the bound;
+* when the bonds broken in tension took more energy with them (each at least its strain energy at the
+  break distance, the weakest bonds first) than SPURIOUS_FACTOR x (E0 + W) (spurious breaks, e.g. with
+  no load);
+* when the kinetic energy or a bond count is not finite (the force columns: dataset.finite_or_blowup).
+
+A fall in bonds or a rise in kinetic energy that the platens paid for is never flagged: a crush is
+violent but not a blow-up. Only what the dataset holds is used: an engine that reports no kinetic
+energy is checked for spurious breaks only.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+
+from .law import contact_area, platen_travel, sphere_mass
+from .specimen import Specimen, pairs_within
+
+# A stable run stays within its budget up to the energy error of the integrator (1e-3 at the "auto"
+# dt, more near the limit) and the under-sampling of the platen work between output rows; an unstable
+# one grows exponentially past any factor. 10 leaves a wide margin on both sides.
+ENERGY_FACTOR = 10.0
+# Breaks need energy; the bound on it is loose (sampled platen work, weakest bonds first), so only
+# twice the budget is called spurious.
+SPURIOUS_FACTOR = 2.0
+# Below a millionth of the characteristic energy, kinetic energy is round-off.
+FLOOR_FRACTION = 1e-6
+
+
+def initial_energy(specimen: Specimen, law, kinetic0: float) -> float:
+    """Kinetic energy at step 0 plus the strain energy the specimen starts with."""
+    x, r = specimen.positions, specimen.radii
+    energy = float(kinetic0) if np.isfinite(kinetic0) else 0.0
+    if specimen.velocities is not None and not np.isfinite(kinetic0):
+        energy += 0.5 * float(np.sum(sphere_mass(r, law.density)[:, None] * specimen.velocities**2))
+    if len(specimen.bonds):
+        i, j = specimen.bonds[:, 0], specimen.bonds[:, 1]
+        length = np.linalg.norm(x[j] - x[i], axis=1)
+        energy += 0.5 * float(np.sum(law.bond_stiffness * contact_area(r[i], r[j]) * (length - specimen.rest_lengths) ** 2))
+    pairs, gap = pairs_within(x, r, 0.0)
+    if len(pairs):
+        n = len(r)
+        bonded = np.isin(pairs[:, 0] * n + pairs[:, 1], specimen.bonds[:, 0] * n + specimen.bonds[:, 1])
+        overlap = np.maximum(-gap[~bonded], 0.0)
+        p = pairs[~bonded]
+        energy += 0.5 * float(np.sum(law.repulsion_stiffness * contact_area(r[p[:, 0]], r[p[:, 1]]) * overlap**2))
+    return energy
+
+
+def break_energies(specimen: Specimen, law) -> np.ndarray:
+    """Strain energy each bond holds when it breaks in tension, weakest first (empty if it cannot)."""
+    d = law.break_distance("tension")
+    if not len(specimen.bonds) or math.isinf(d):
+        return np.zeros(0)
+    r = specimen.radii
+    ka = law.bond_stiffness * contact_area(r[specimen.bonds[:, 0]], r[specimen.bonds[:, 1]])
+    return np.sort(0.5 * ka * d * d)
+
+
+def characteristic_energy(specimen: Specimen, law) -> float:
+    """The energy of the weakest bond at its break distance (or stretched by a tenth of the smallest
+    radius, when bonds cannot break or there are none): the scale below which energy is round-off."""
+    r = specimen.radii
+    d = min(law.break_distance("tension"), law.break_distance("compression"))
+    if math.isinf(d):
+        d = 0.1 * float(r.min())
+    k = min(law.bond_stiffness, law.repulsion_stiffness) * float(contact_area(r.min(), r.min()))
+    return 0.5 * k * d * d
+
+
+def platen_work_bound(df: pd.DataFrame, loading) -> np.ndarray:
+    """Upper bound of the work both platens have done up to each row."""
+    t = df["time_s"].to_numpy(float)
+    s = platen_travel(t, loading.motion, loading.acceleration, loading.velocity)
+    ds = np.abs(np.diff(s))
+    work = np.zeros(len(df))
+    for col in ("top_force_N", "bottom_force_N"):
+        f = np.abs(df[col].to_numpy(float))
+        work[1:] += np.cumsum(np.maximum(f[:-1], f[1:]) * ds)
+    return work
+
+
+def detect_blowup(df: pd.DataFrame, scenario, specimen: Specimen) -> str | None:
+    """A reason (naming the step it started) when the dataset shows a blow-up, else None."""
+    steps = df["step"].to_numpy()
+    for col in ("kinetic_energy_J", "bonds_intact", "bonds_broken_tension", "bonds_broken_compression"):
+        if col not in df:
+            continue
+        v = df[col].astype("Float64")
+        bad = v.notna().to_numpy() & ~np.isfinite(v.fillna(0.0).to_numpy(float))
+        if bad.any():
+            return f"{col} is not finite from step {int(steps[np.flatnonzero(bad)[0]])}"
+
+    law = scenario.law
+    ke = df["kinetic_energy_J"].astype("Float64") if "kinetic_energy_J" in df else None
+    has_ke = ke is not None and ke.notna().all() and len(df) > 0
+    e0 = initial_energy(specimen, law, float(ke.iloc[0]) if has_ke else float("nan"))
+    budget = e0 + platen_work_bound(df, scenario.loading)
+    energies = break_energies(specimen, law)
+    floor = FLOOR_FRACTION * characteristic_energy(specimen, law)
+
+    if has_ke and floor > 0:
+        k = ke.to_numpy(float)
+        over = np.flatnonzero(k > ENERGY_FACTOR * budget + floor)
+        if len(over):
+            row = int(over[0])
+            start = row
+            while start > 0 and k[start - 1] < k[start]:
+                start -= 1
+            return (f"kinetic energy {k[row]:.3g} J at step {int(steps[row])} is more than {ENERGY_FACTOR:g} x the "
+                    f"energy put in so far ({budget[row]:.3g} J): energy growth from step {int(steps[start])} "
+                    "(dt too large for this specimen?)")
+
+    tension = df["bonds_broken_tension"] if "bonds_broken_tension" in df else None
+    if tension is not None and tension.notna().all() and len(energies):
+        count = np.minimum(tension.to_numpy(np.int64), len(energies))
+        # A bond broken in tension takes its strain energy with it: the weakest `count` bonds at least.
+        dissipated = np.where(count > 0, np.cumsum(energies)[np.maximum(count - 1, 0)], 0.0)
+        bad = np.flatnonzero(dissipated > SPURIOUS_FACTOR * budget + floor)
+        if len(bad):
+            row = int(bad[0])
+            return (f"{int(count[row])} bond(s) broken in tension by step {int(steps[row])} took at least "
+                    f"{dissipated[row]:.3g} J, more than the {budget[row]:.3g} J put in so far: spurious breaks "
+                    "(dt too large for this specimen?)")
+    return None
