@@ -319,6 +319,11 @@ def test_smoke_matches_the_emulated_reference_to_round_off(tmp_path):
     xm, dm = positions(tmp_path / "emulated", 400)
     assert np.max(np.abs(xe - xm)) < 1e-14
     assert (de["broken_bonds"] == dm["broken_bonds"]).all()
+    # two workers split the domain along x: the same run to round-off
+    two = run_ok("smoke", "esys", tmp_path / "esys2", "--ranks", "2")
+    assert (two["bonds_intact"] == esys["bonds_intact"]).all()
+    for col in ("top_force_N", "bottom_force_N"):
+        assert rel(two[col], esys[col]) < 1e-12, col
 
 
 @pytest.mark.engine("esys")
