@@ -1,0 +1,170 @@
+"""Where each engine really fails, by bisection on dt, against the eigenvalue limit (demcross stability).
+
+Specimen: the `smoke` preset's packing (127 spheres, 324 bonds, 15 mm cube). A run has failed when the
+run ends as an engine failure: the adapter's own detection (YADE, the reference and ESyS stop when
+spheres escape), the runner's dataset checks (non-finite numbers; demcross/blowup.py: kinetic energy
+from nowhere, spurious tension breaks) or a hang past the timeout (an unstable LIGGGHTS run grows its
+shrink-wrapped box and memory without bound). Bisection on dt/limit in [LOW, HIGH], geometric, to
+within TOLERANCE; every run gets --allow-unstable.
+
+Cases (a fixed number of steps, so that an unstable mode has the same number of steps to grow):
+  no-load      1000 steps at rest with random velocities of 1e-5 m/s (kinetic energy ~1e-13 J, far
+               below one bond's break energy), platens 1 cm away: any break or energy growth is spurious
+  crush        the smoke crush, 400 steps, platen speed scaled so each run travels 3.2 mm per platen
+  contrast     the crush with repulsion and wall stiffness 100 x the bond stiffness
+  impact       platens hitting the specimen at 0.02 m/s (about a quarter of the wave speed) for 3 mm
+  d0-limit     the crush on the same packing with every radius grown by 0.49 d0, so that every
+               contact overlaps by ~d0, the deepest a valid specimen may have
+
+    .venv/bin/python benchmarks/stability.py --out results/bench/stability [--engines ...] [--cases ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+from common import ENGINES, host_record, markdown_table, run_case, write_table  # noqa: E402
+from demcross.scenario import load_scenario  # noqa: E402
+from demcross.specimen import build_specimen  # noqa: E402
+from demcross.stability import stability_limit  # noqa: E402
+
+LOW, HIGH, TOLERANCE = 0.5, 4.0, 0.02
+CASES = ("no-load", "crush", "contrast", "impact", "d0-limit")
+TIMEOUT_S = 60
+
+
+def specimen_files(folder: Path, grow: float = 0.0, velocity: float = 0.0) -> tuple[Path, Path]:
+    """The smoke packing as files, radii grown by `grow`, random initial velocities of std `velocity`."""
+    sp = build_specimen(load_scenario("smoke"))
+    folder.mkdir(parents=True, exist_ok=True)
+    p = pd.DataFrame(sp.positions, columns=["x", "y", "z"])
+    p.insert(0, "id", np.arange(sp.n))
+    p["r"] = sp.radii + grow
+    if velocity:
+        v = np.random.default_rng(7).normal(scale=velocity, size=(sp.n, 3))
+        p["vx"], p["vy"], p["vz"] = v.T
+    particles = folder / "particles.csv"
+    p.to_csv(particles, index=False, float_format="%.17g")
+    bonds = folder / "bonds.csv"
+    pd.DataFrame({"i": sp.bonds[:, 0], "j": sp.bonds[:, 1]}).to_csv(bonds, index=False)
+    return particles, bonds
+
+
+def toml(value) -> str:
+    if isinstance(value, str):
+        return json.dumps(value)
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(toml(v) for v in value) + "]"
+    return repr(value)
+
+
+def case_scenario(case: str, files: Path) -> tuple[Path, int]:
+    """A scenario file for the case (the smoke law on the smoke packing) and its number of steps."""
+    smoke = load_scenario("smoke")
+    tol = smoke.specimen.bond_tolerance
+    particles, bonds = specimen_files(files / case, grow=0.49 * tol if case == "d0-limit" else 0.0,
+                                      velocity=1e-5 if case == "no-load" else 0.0)
+    law = smoke.law.model_dump()
+    loading = {"platen_gap": 0.0, "motion": "velocity", "velocity": 0.004}
+    steps = 400
+    if case == "no-load":
+        loading.update(platen_gap=0.01, velocity=1e-9)
+        steps = 1000
+    if case == "contrast":
+        law.update(repulsion_stiffness=100 * law["bond_stiffness"], wall_stiffness=100 * law["bond_stiffness"])
+    lines = [f"name = {toml(case)}", "", "[specimen]", f"file = {toml(str(particles))}",
+             f"bonds_file = {toml(str(bonds))}", f"bond_tolerance = {tol!r}", "", "[law]"]
+    lines += [f"{k} = {toml(v)}" for k, v in law.items()]
+    lines += ["", "[loading]"] + [f"{k} = {toml(v)}" for k, v in loading.items()]
+    path = files / case / "scenario.toml"
+    path.write_text("\n".join(lines) + "\n")
+    return path, steps
+
+
+def run_overrides(case: str, steps: int, ratio: float, limit: float) -> list[str]:
+    dt = ratio * limit
+    if case == "impact":
+        steps = max(4, round(0.003 / (0.02 * dt)))
+        rate = ["loading.velocity=0.02"]
+    elif case == "no-load":
+        rate = []
+    else:  # the same platen travel per step whatever dt
+        rate = [f"loading.velocity={0.0032 / (steps * dt)!r}"]
+    return rate + [f"time.dt={dt!r}", f"time.steps={steps}", f"output.every={max(1, steps // 100)}",
+                   "output.snapshots=[]"]
+
+
+def limit_of(scenario: Path) -> float:
+    sc = load_scenario(scenario)
+    sp = build_specimen(sc)
+    return stability_limit(sp.positions, sp.radii, sp.bonds, sc.law).dt_limit
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--engines", default=",".join(ENGINES))
+    ap.add_argument("--cases", default=",".join(CASES))
+    args = ap.parse_args(argv)
+    out = args.out.resolve()
+    files = out / "specimens"
+    runs = out / "runs"
+    host = {"start": host_record()}
+    print(f"load at start: {host['start']['uptime']}", flush=True)
+    rows, trials = [], []
+    for case in args.cases.split(","):
+        base, steps = case_scenario(case, files)
+        limit = limit_of(base)
+        for engine in args.engines.split(","):
+            def attempt(ratio: float) -> bool:
+                name = f"{case}__{engine}__{ratio:.4f}"
+                ov = run_overrides(case, steps, ratio, limit)
+                res = run_case(engine, runs / name, ov, base=str(base), allow_unstable=True, timeout_s=TIMEOUT_S)
+                failed = res.status != "ok"
+                trials.append({"case": case, "engine": engine, "ratio": ratio, "failed": failed,
+                               "status": res.status, "message": res.error[:300], "wall_s": res.wall_s})
+                print(f"{case:9s} {engine:9s} dt/limit {ratio:6.3f} {'FAILS' if failed else 'ok   '} "
+                      f"{res.wall_s:6.1f} s {res.error[:140]}", flush=True)
+                return failed
+
+            lo, hi = LOW, HIGH
+            row = {"case": case, "engine": engine, "dt_limit_s": limit}
+            if attempt(lo):
+                row.update(measured_over_theory=f"<{lo}", note="fails at the lowest ratio tried")
+            elif not attempt(hi):
+                row.update(measured_over_theory=f">{hi}", note="stable at the highest ratio tried")
+            else:
+                while hi / lo > 1 + TOLERANCE:
+                    mid = math.sqrt(lo * hi)
+                    if attempt(mid):
+                        hi = mid
+                    else:
+                        lo = mid
+                row.update(measured_over_theory=round(math.sqrt(lo * hi), 3), stable_up_to=round(lo, 3),
+                           fails_from=round(hi, 3))
+                first_fail = next(t for t in reversed(trials) if t["engine"] == engine and t["case"] == case
+                                  and t["failed"] and abs(t["ratio"] - hi) < 1e-12)
+                row["how_it_failed"] = first_fail["message"]
+            rows.append(row)
+    pd.DataFrame(trials).to_csv(out / "trials.csv", index=False)
+    df = write_table(rows, out, "stability")
+    host["end"] = host_record()
+    (out / "summary.json").write_text(json.dumps({"host": host, "low": LOW, "high": HIGH, "tolerance": TOLERANCE},
+                                                 indent=2) + "\n")
+    (out / "stability.md").write_text(markdown_table(df, [c for c in [
+        "case", "engine", "dt_limit_s", "measured_over_theory", "how_it_failed"] if c in df]) + "\n")
+    print(f"load at end: {host['end']['uptime']}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
