@@ -123,6 +123,9 @@ class Adapter(ABC):
     supports: ClassVar[dict[str, bool]] = {"ranks": False, "threads": False}
     #: the adapter's [engines.NAME] options, validated before anything is written
     Options: ClassVar[type[BaseModel]] = NoOptions
+    #: for an engine whose law differs from the paper's: the --set overrides that make the reference
+    #: emulate it, giving the like-for-like oracle that comparisons hold this engine to
+    reference_emulation: ClassVar[dict[str, str] | None] = None
 
     # ------------------------------------------------------------------ profile side
     @abstractmethod

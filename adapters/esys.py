@@ -275,6 +275,10 @@ class EsysAdapter(Adapter):
     name = "esys"
     supports = {"ranks": True, "threads": False}
     Options = EsysOptions
+    # ESyS-Particle's own law (tension-only, binned by radius class) and its symplectic Euler, in the
+    # reference: the like-for-like oracle the comparisons hold this engine to
+    reference_emulation = {"engines.reference.emulate": '"esys"',
+                           "engines.reference.integrator": '"symplectic-euler"'}
 
     def default_profile(self) -> Profile:
         return Profile(binary="esysparticle")

@@ -288,7 +288,7 @@ def compare(run_dirs, out, title, specimen_scenario, missing, check):
         why = installed_engines()[1]
         missing_engines = {m: why.get(m, "not installed") for m in missing}
     report, summary = write_report(runs, failed, out, title=title, missing_engines=missing_engines,
-                                   specimen_stats=stats, milestones=_milestones())
+                                   specimen_stats=stats)
     click.echo(f"wrote {report} and {summary}")
     if check:
         flags = [f for r in compare_runs(runs).values() for f in r["flags"]]
@@ -298,14 +298,6 @@ def compare(run_dirs, out, title, specimen_scenario, missing, check):
             for f in failed:
                 click.echo(f"failed: {f['engine']} {f['scenario']} ({f['status']}): {f['path']}", err=True)
             sys.exit(1)
-
-
-def _milestones():
-    try:
-        from .validation.milestones import evaluate
-    except ImportError:
-        return None
-    return evaluate
 
 
 if __name__ == "__main__":

@@ -42,6 +42,14 @@ def installed_engines() -> tuple[list[str], dict[str, str]]:
     return found, missing
 
 
+def with_emulations(engines: list[str]) -> list[str]:
+    """Each engine whose law differs from the paper's brings its like-for-like oracle, reference~NAME."""
+    from demcross.adapters import get_adapter
+
+    extra = [f"reference~{e}" for e in engines if get_adapter(e).reference_emulation]
+    return engines + extra
+
+
 def demcross_command() -> str:
     return f"{shlex.quote(sys.executable)} -m demcross.cli"
 
@@ -78,7 +86,7 @@ def reproduce(out: Path, force: bool = False, engines: list[str] | None = None, 
     print(f"demcross: reproducing {', '.join(presets)} on {', '.join(chosen)}, {realisations} realisations each",
           file=sys.stderr)
     run_workflow("reproduce.smk", out, {
-        "engines": ",".join(chosen), "presets": ",".join(presets), "realisations": realisations,
+        "engines": ",".join(with_emulations(chosen)), "presets": ",".join(presets), "realisations": realisations,
         "missing": ",".join(f"{k}" for k in missing),
     }, force=force, cores=cores, profile=profile)
     return Path(out) / "report.html"
@@ -87,6 +95,6 @@ def reproduce(out: Path, force: bool = False, engines: list[str] | None = None, 
 def smoke(out: Path, engines: list[str] | None = None, realisations: int = 3, cores: int = 2) -> Path:
     found, missing = installed_engines()
     chosen = [e for e in (engines or found) if e in found]
-    run_workflow("smoke.smk", out, {"engines": ",".join(chosen), "realisations": realisations}, force=True,
+    run_workflow("smoke.smk", out, {"engines": ",".join(with_emulations(chosen)), "realisations": realisations}, force=True,
                  cores=cores)
     return Path(out) / "report.html"

@@ -10,6 +10,11 @@ So a comparison has two parts, split at the first step where any run of the scen
   give a band; an engine is flagged when its mean curve leaves the band of all the *other* engines'
   realisations, widened by POST_MARGIN of the signal's range, on more than POST_OUTSIDE_LIMIT of the
   steps.
+
+An engine whose law differs from the paper's (its adapter names a `reference_emulation`, e.g. ESyS's
+tension-only, binned bonds) is held to `reference~NAME`, the reference emulating that law: both parts
+compare it with that oracle only. Its distance from the paper's law is reported as `law_deviation`,
+which its fidelity table explains, and is not flagged.
 """
 
 from __future__ import annotations
@@ -42,7 +47,10 @@ class Run:
 
     @property
     def engine(self) -> str:
-        return self.meta["engine"]["name"]
+        """The engine, or `reference~NAME` for the reference emulating engine NAME's law."""
+        name = self.meta["engine"]["name"]
+        emulate = self.meta["scenario"].get("engines", {}).get("reference", {}).get("emulate", "none")
+        return f"{name}~{emulate}" if name == "reference" and emulate != "none" else name
 
     @property
     def scenario(self) -> str:
@@ -122,35 +130,44 @@ def _pre_difference(a: pd.Series, ref: pd.Series, quantity: str) -> float:
     return float(diff / scale) if scale > 0 else float(diff)
 
 
+def oracle_of(engine: str, engines, reference: str) -> str:
+    emulating = f"{reference}~{engine}"
+    return emulating if emulating in engines else reference
+
+
 def compare_scenario(groups: dict[str, Group], reference: str = "reference") -> dict:
     split = split_step(groups)
     engines = sorted(groups, key=lambda e: (e != reference, e))
     ref_engine = reference if reference in groups else engines[0]
+    # an emulating reference is its own oracle; everyone is compared with their oracle only
+    oracle = {e: (e if "~" in e else oracle_of(e, engines, ref_engine)) for e in engines}
 
     def window(series: pd.Series, pre: bool) -> pd.Series:
         if split is None:
             return series if pre else series.iloc[:0]
         return series[series.index < split] if pre else series[series.index >= split]
 
-    result = {"split_step": split, "reference": ref_engine, "engines": engines, "pre": {}, "pairwise": {},
-              "post": {}, "flags": []}
+    def base_window(e: str, q: str, pre: bool = True) -> pd.Series:
+        return window(groups[e].base().data.set_index("step")[q].astype(float), pre)
+
+    # engines held to the same oracle share a law: post-break bands are made within that class
+    law_class = {e: {o for o in engines if oracle[o] == oracle[e]} for e in engines}
+    result = {"split_step": split, "reference": ref_engine, "engines": engines, "oracle": oracle, "pre": {},
+              "law_deviation": {}, "pairwise": {}, "post": {}, "flags": []}
     for q in QUANTITIES:
-        ref = window(groups[ref_engine].base().data.set_index("step")[q].astype(float), True)
         result["pre"][q] = {}
+        result["law_deviation"][q] = {}
         for e in engines:
-            series = window(groups[e].base().data.set_index("step")[q].astype(float), True)
-            d = _pre_difference(series, ref, q)
+            d = _pre_difference(base_window(e, q), base_window(oracle[e], q), q)
             result["pre"][q][e] = d
+            if oracle[e] != ref_engine:
+                result["law_deviation"][q][e] = _pre_difference(base_window(e, q), base_window(ref_engine, q), q)
             limit = 0 if q == "bonds_intact" else PRE_TOLERANCE
-            if e != ref_engine and np.isfinite(d) and d > limit:
-                result["flags"].append(f"{e}: {q} differs from {ref_engine} before breaking starts by {d:.3g} "
+            if e != oracle[e] and np.isfinite(d) and d > limit:
+                result["flags"].append(f"{e}: {q} differs from {oracle[e]} before breaking starts by {d:.3g} "
                                        f"({'bonds' if q == 'bonds_intact' else 'relative'}; limit {limit})")
-        result["pairwise"][q] = {
-            a: {b: _pre_difference(window(groups[a].base().data.set_index("step")[q].astype(float), True),
-                                   window(groups[b].base().data.set_index("step")[q].astype(float), True), q)
-                for b in engines}
-            for a in engines
-        }
+        result["pairwise"][q] = {a: {b: _pre_difference(base_window(a, q), base_window(b, q), q) for b in engines}
+                                 for a in engines}
         result["post"][q] = {}
         if split is None or len(engines) < 2:
             continue
@@ -158,15 +175,19 @@ def compare_scenario(groups: dict[str, Group], reference: str = "reference") -> 
         all_values = pd.concat(tables.values(), axis=1)
         margin = POST_MARGIN * float(all_values.max().max() - all_values.min().min() or 1.0)
         for e in engines:
-            others = pd.concat([tables[o] for o in engines if o != e], axis=1)
+            peers = [o for o in engines if o != e and o in law_class[e]]
+            if not peers:
+                continue
+            others = pd.concat([tables[o] for o in peers], axis=1)
             mean = tables[e].mean(axis=1)
             lo, hi = others.min(axis=1) - margin, others.max(axis=1) + margin
             joined = pd.concat([mean, lo, hi], axis=1, join="inner").dropna()
             outside = ((joined.iloc[:, 0] < joined.iloc[:, 1]) | (joined.iloc[:, 0] > joined.iloc[:, 2])).mean()
-            result["post"][q][e] = {"outside_fraction": float(outside), "realisations": int(tables[e].shape[1])}
+            result["post"][q][e] = {"outside_fraction": float(outside), "realisations": int(tables[e].shape[1]),
+                                    "band_of": peers}
             if outside > POST_OUTSIDE_LIMIT:
-                result["flags"].append(f"{e}: {q} leaves the other engines' band on {outside:.0%} of the steps "
-                                       f"after breaking starts (limit {POST_OUTSIDE_LIMIT:.0%})")
+                result["flags"].append(f"{e}: {q} leaves the band of {', '.join(peers)} on {outside:.0%} of the "
+                                       f"steps after breaking starts (limit {POST_OUTSIDE_LIMIT:.0%})")
     return result
 
 

@@ -129,9 +129,33 @@ def _md_table(rows, header) -> str:
     return "\n".join(lines)
 
 
+def _milestone_table(groups: dict[str, Group]) -> str:
+    """The calibrated preset against the paper's narrative, per engine (validation/milestones.py)."""
+    from .milestones import MILESTONES, evaluate_run
+
+    rows = []
+    for engine, g in sorted(groups.items()):
+        result = evaluate_run(g.base().path)
+        cells = [html.escape(engine)]
+        for m in MILESTONES:
+            r = result["milestones"][m.name]
+            mark = "ok" if r["ok"] else "MISS"
+            cells.append(f"<span class='{'exact' if r['ok'] else 'unsupported'}'>{_fmt(r['step'])} {mark}</span>")
+        pen = result.get("max_penetration_ratio")
+        cells.append(_fmt(pen) if pen is not None else "not reported")
+        rows.append(cells)
+    header = ["engine"] + [f"{m.name} (step {m.window()[0]}-{m.window()[1]})" for m in MILESTONES]
+    header.append("deepest platen penetration / radius")
+    notes = "".join(f"<li><b>{m.name}</b>: {html.escape(m.narrative)}; first step with "
+                    f"{'both platen forces' if m.quantity == 'platen_force' else 'broken bonds'} at "
+                    f"{m.threshold:.0%} of {'the peak' if m.quantity == 'platen_force' else 'the initial bonds'}</li>"
+                    for m in MILESTONES)
+    return ("<h3>Milestones of the paper's narrative</h3>" + _table(rows, header) + f"<ul>{notes}</ul>"
+            "<p>What the preset changes against the paper's numbers, and why: docs/calibration.md.</p>")
+
+
 def write_report(runs: list[Run], failed: list[dict], out: Path, title: str = "demcross comparison",
-                 missing_engines: dict[str, str] | None = None, specimen_stats: dict | None = None,
-                 milestones=None) -> tuple[Path, Path]:
+                 missing_engines: dict[str, str] | None = None, specimen_stats: dict | None = None) -> tuple[Path, Path]:
     """report.html (self-contained) and summary.md in `out`; figures also kept in out/figures."""
     out = Path(out)
     figures = out / "figures"
@@ -175,14 +199,8 @@ def write_report(runs: list[Run], failed: list[dict], out: Path, title: str = "d
         fig = plot_curves(groups, split, figures / f"{scenario}-curves.png", scenario)
         sec.append(_img(fig, 1100))
 
-        if milestones is not None:
-            rows = []
-            for engine, g in sorted(groups.items()):
-                r = g.base()
-                m = milestones(r.data, int(r.data["bonds_intact"].iloc[0]))
-                rows.append([engine] + [_fmt(v) for v in m.values()])
-                header = ["engine"] + list(m.keys())
-            sec.append("<h3>Milestones of the paper's narrative</h3>" + _table(rows, header))
+        if scenario == "paper":
+            sec.append(_milestone_table(groups))
 
         pics = []
         for engine, g in sorted(groups.items()):
@@ -202,22 +220,27 @@ def write_report(runs: list[Run], failed: list[dict], out: Path, title: str = "d
         # agreement
         rows = []
         for e in result["engines"]:
-            row = [e]
+            row = [e, result["oracle"][e] if result["oracle"][e] != e else "(itself)"]
             for q in QUANTITIES:
                 row.append(_fmt(result["pre"][q].get(e)))
             for q in QUANTITIES:
                 post = result["post"][q].get(e)
                 row.append(_fmt(post["outside_fraction"]) if post else "—")
+            row.append(_fmt(result["law_deviation"]["top_force_N"].get(e)))
             rows.append(row)
-        header = ["engine"] + [f"pre: {q}" for q in QUANTITIES] + [f"post: outside band, {q}" for q in QUANTITIES]
+        header = (["engine", "compared with"] + [f"pre: {q}" for q in QUANTITIES]
+                  + [f"post: outside band, {q}" for q in QUANTITIES] + ["law deviation: top force vs reference"])
         split_text = f"step {split}" if split is not None else "never (nothing breaks: the whole run is compared tightly)"
         sec.append(
             f"<h3>Agreement</h3><p>Split at the first broken bond of any run: {split_text}. "
             f"<b>Pre</b>: largest difference from <code>{result['reference']}</code> before the split, relative to "
             f"the reference's largest value for forces (limit {PRE_TOLERANCE:g}), in bonds for the bond count "
             f"(limit 0). <b>Post</b>: fraction of the steps after the split where the engine's mean over its "
-            f"realisations lies outside the min-max band of all other engines' realisations widened by "
-            f"{POST_MARGIN:.0%} of the range (limit {POST_OUTSIDE_LIMIT:.0%}).</p>" + _table(rows, header))
+            f"realisations lies outside the min-max band of the realisations of the other engines held to the same "
+            f"oracle, widened by {POST_MARGIN:.0%} of the range (limit {POST_OUTSIDE_LIMIT:.0%}). An engine whose law "
+            f"differs from the paper's (ESyS-Particle: tension-only, binned bonds) is compared with "
+            f"<code>reference~NAME</code>, the reference emulating that law; its distance from the paper's law is "
+            f"the last column, explained by its fidelity table, and not flagged.</p>" + _table(rows, header))
         md += [f"Split step: {split_text}", "", _md_table(rows, header), ""]
         pair = result["pairwise"]["top_force_N"]
         prow = [[a] + [_fmt(pair[a][b]) for b in result["engines"]] for a in result["engines"]]

@@ -7,16 +7,30 @@
 # A run whose engine fails (exit 3) still counts as done: its run directory holds the status and the
 # engine's log, and the report lists it. Invalid input (exit 2) stops the pipeline.
 
+# An engine named `reference~NAME` is the reference emulating engine NAME's law (the overrides come
+# from that adapter's `reference_emulation`): the like-for-like oracle NAME is compared with.
+
+import shlex
+
+from demcross.adapters import get_adapter
+
 DEMCROSS = config["demcross"]
 PERTURBATION = float(config.get("perturbation", 1e-9))
 
 
+def engine_of(wildcards):
+    return wildcards.engine.split("~")[0]
+
+
 def run_overrides(wildcards):
+    sets = []
+    if "~" in wildcards.engine:
+        emulated = get_adapter(wildcards.engine.split("~")[1]).reference_emulation
+        sets += [f"{k}={v}" for k, v in emulated.items()]
     real = int(wildcards.real)
-    if real == 0:
-        return ""
-    return (f"--set specimen.perturbation={PERTURBATION} --set specimen.seed={real} "
-            "--set output.snapshots=[]")
+    if real > 0:
+        sets += [f"specimen.perturbation={PERTURBATION}", f"specimen.seed={real}", "output.snapshots=[]"]
+    return " ".join(f"--set {shlex.quote(s)}" for s in sets)
 
 
 rule run:
@@ -25,8 +39,9 @@ rule run:
     params:
         run_dir=lambda w: f"runs/{w.scenario}/{w.engine}/r{w.real}",
         overrides=run_overrides,
+        engine=engine_of,
     resources:
         engine_runs=1,
     shell:
-        "{DEMCROSS} run {wildcards.scenario} --engine {wildcards.engine} --out {params.run_dir} --force --quiet "
+        "{DEMCROSS} run {wildcards.scenario} --engine {params.engine} --out {params.run_dir} --force --quiet "
         "{params.overrides} || test $? -eq 3"
