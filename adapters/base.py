@@ -10,6 +10,7 @@ An adapter module defines one subclass of `Adapter` and registers it in adapters
 
 from __future__ import annotations
 
+import os
 import shutil
 from abc import ABC, abstractmethod
 from dataclasses import asdict, dataclass, field
@@ -164,8 +165,12 @@ class Adapter(ABC):
         """
 
     def progress(self, job: Job) -> int | None:
-        """The step the running engine has reached, if its output tells (for the progress bar)."""
-        return None
+        """The step the running engine has reached (for the progress bar): by default the number the
+        engine's script writes to raw/progress now and then."""
+        try:
+            return int((job.raw / "progress").read_text())
+        except (OSError, ValueError):
+            return None
 
     def filter_log(self, text: str) -> str:
         """The engine's console output as the user should see it (banners removed)."""
@@ -200,3 +205,13 @@ def render_template(name: str, target: Path, values: dict) -> Path:
 
 def which(binary: str) -> str | None:
     return shutil.which(binary)
+
+
+def mpirun_env() -> dict[str, str]:
+    """Environment for Open MPI's mpirun: idle ranks yield their core instead of spinning (on a loaded
+    2-core machine spinning made 2 LIGGGHTS ranks 4-5x slower than 1, docs/liggghts.md), and root,
+    which CI runs as, is allowed."""
+    env = {"OMPI_MCA_mpi_yield_when_idle": "1"}
+    if os.geteuid() == 0:
+        env.update({"OMPI_ALLOW_RUN_AS_ROOT": "1", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1"})
+    return env

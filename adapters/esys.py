@@ -50,9 +50,7 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import re
-import shutil
 import subprocess
 from dataclasses import dataclass
 
@@ -66,7 +64,7 @@ from demcross.scenario import Scenario
 from demcross.snapshots import write_snapshot
 from demcross.specimen import Specimen, rest_lengths
 
-from .base import Adapter, EngineInfo, FidelityItem, Job, Level, Profile, render_template, which
+from .base import Adapter, EngineInfo, FidelityItem, Job, Level, Profile, mpirun_env, render_template, which
 
 SCRIPT = "crush.py"
 # The value of pi ESyS-Particle's elastic wall interaction (EWallInteraction.hpp) multiplies by.
@@ -489,18 +487,9 @@ class EsysAdapter(Adapter):
         workers = job.profile.ranks
         argv = ["mpirun", "--oversubscribe", "-np", str(workers + 1), job.profile.binary or "esysparticle",
                 f"inputs/{SCRIPT}"]
-        # Idle MPI processes (the master, mostly) yield the CPU instead of spinning: on a loaded 2-core
-        # machine this cut the wall time of paper-literal by a third (docs/esys.md).
-        env = {"OMPI_MCA_mpi_yield_when_idle": "1"}
-        if os.geteuid() == 0:
-            env.update({"OMPI_ALLOW_RUN_AS_ROOT": "1", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1"})
-        return argv, env
-
-    def progress(self, job: Job) -> int | None:
-        try:
-            return int((job.raw / "progress").read_text())
-        except (OSError, ValueError):
-            return None
+        # The idle master yields its core instead of spinning: on a loaded 2-core machine this cut the
+        # wall time of paper-literal by a third (docs/esys.md).
+        return argv, mpirun_env()
 
     def filter_log(self, text: str) -> str:
         return "\n".join(line for line in text.splitlines() if not BANNER.match(line.strip()))

@@ -45,7 +45,7 @@ from demcross.scenario import Scenario
 from demcross.snapshots import broken_bonds_per_particle, write_snapshot
 
 from . import liggghts_build
-from .base import Adapter, EngineInfo, FidelityItem, Job, Level, Profile, render_template
+from .base import Adapter, EngineInfo, FidelityItem, Job, Level, Profile, mpirun_env, render_template
 
 THERMO_COLUMNS = ["step", "bottom_force_N", "top_force_N", "bottom_z", "top_z", "bonds_intact",
                   "bonds_broken_tension", "bonds_broken_compression", "kinetic_energy_J"]
@@ -238,10 +238,7 @@ class LiggghtsAdapter(Adapter):
             if job.profile.ranks > (os.cpu_count() or 1):
                 mpirun.append("--oversubscribe")
             argv = mpirun + argv
-            # A rank waiting for a message yields its core instead of spinning: on a loaded 2-core box
-            # the spinning made 2 ranks 4-5x slower than 1 (docs/liggghts.md).
-            env = {"OMPI_ALLOW_RUN_AS_ROOT": "1", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1",
-                   "OMPI_MCA_mpi_yield_when_idle": "1"}
+            env = mpirun_env()
         return argv, env
 
     # ------------------------------------------------------------------ results

@@ -8,7 +8,6 @@ difference between an engine and the paper can be split into law and implementat
 from __future__ import annotations
 
 import json
-import math
 import sys
 from typing import Literal
 
@@ -114,12 +113,6 @@ class ReferenceAdapter(Adapter):
 
     def command(self, job: Job):
         return [sys.executable, "-m", "demcross.adapters.reference_solver", "inputs/reference.json"], {}
-
-    def progress(self, job: Job) -> int | None:
-        try:
-            return int((job.raw / "progress").read_text())
-        except (OSError, ValueError):
-            return None
 
     def read_outputs(self, job: Job) -> pd.DataFrame:
         series = job.raw / "series.csv"

@@ -17,7 +17,6 @@ Per step, all forces first, then all positions (paper 2.1):
 from __future__ import annotations
 
 import json
-import math
 import sys
 from pathlib import Path
 

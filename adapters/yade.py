@@ -210,12 +210,6 @@ class YadeAdapter(Adapter):
         argv = [profile.binary or "yade", f"-j{profile.threads}", "-n", "-x", f"inputs/{SCRIPT}"]
         return argv, {"OMP_WAIT_POLICY": "passive", "OMP_NUM_THREADS": str(profile.threads)}
 
-    def progress(self, job: Job) -> int | None:
-        try:
-            return int((job.raw / "progress").read_text())
-        except (OSError, ValueError):
-            return None
-
     def filter_log(self, text: str) -> str:
         return "\n".join(line for line in text.splitlines() if not BANNER.match(line.strip()))
 

@@ -5,12 +5,11 @@ from __future__ import annotations
 import math
 import string
 
-import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from demcross.errors import InputError
-from demcross.scenario import apply_overrides, load_scenario, validate
+from demcross.scenario import load_scenario, validate
 from demcross.specimen import read_bond_file, read_particle_file
 
 SETTINGS = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 
-import pytest
 
 from demcross.reproduce import installed_engines
 from helpers import demcross

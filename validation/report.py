@@ -9,7 +9,6 @@ import math
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 
 from demcross.snapshots import SNAPSHOT_DIR, read_particles_vtu, snapshot_name
 
