@@ -12,7 +12,7 @@ include: "runs.smk"
 ENGINES = config["engines"].split(",")
 PRESETS = config.get("presets", "paper-literal,paper").split(",")
 REALISATIONS = int(config.get("realisations", 5))
-MISSING = config.get("missing", "")
+MISSING = config.get("missing") or ""  # snakemake reads an empty value as None
 
 
 rule all:
