@@ -8,7 +8,8 @@ energy is the platens, so at every output row
     kinetic energy  <=  E0 + W(t)
 
 with E0 the energy at step 0 (kinetic, plus the strain of pre-stretched bonds and of unbonded overlaps,
-from the specimen) and W(t) the work the platens have done so far, bounded from above from the sampled
+from the specimen), W(t) the work the platens have done so far (plus, when repulsion is stiffer than
+the bonds, the energy the law itself creates when a bond broken in compression turns into repulsion), bounded from above from the sampled
 platen forces (the larger force of each output interval times the travel in it: demcross.law). A run is
 reported as blown up:
 
@@ -75,6 +76,28 @@ def break_energies(specimen: Specimen, law) -> np.ndarray:
     return np.sort(0.5 * ka * d * d)
 
 
+def compression_break_gain(df: pd.DataFrame, specimen: Specimen, law) -> np.ndarray:
+    """Upper bound, per row, of the energy the law itself creates when bonds break in compression.
+
+    A bond broken at l0 - l = d_c becomes repulsion: its energy goes from k*A*d_c^2/2 to
+    k_r*A*overlap^2/2 with overlap = r1 + r2 - l0 + d_c, more when k_r > k (the paper's law is not
+    conservative there). The largest gains are counted first; without a compression count, all bonds.
+    """
+    d = law.break_distance("compression")
+    gain_k = law.repulsion_stiffness - law.bond_stiffness
+    if not len(specimen.bonds) or math.isinf(d) or gain_k <= 0:
+        return np.zeros(len(df))
+    r = specimen.radii
+    i, j = specimen.bonds[:, 0], specimen.bonds[:, 1]
+    overlap = np.maximum(r[i] + r[j] - specimen.rest_lengths + d, 0.0)
+    gains = np.sort(0.5 * gain_k * contact_area(r[i], r[j]) * overlap**2)[::-1]
+    total = np.concatenate([[0.0], np.cumsum(gains)])
+    col = df["bonds_broken_compression"] if "bonds_broken_compression" in df else None
+    if col is None or not col.notna().all():
+        return np.full(len(df), total[-1])
+    return total[np.minimum(col.to_numpy(np.int64), len(gains))]
+
+
 def characteristic_energy(specimen: Specimen, law) -> float:
     """The energy of the weakest bond at its break distance (or stretched by a tenth of the smallest
     radius, when bonds cannot break or there are none): the scale below which energy is round-off."""
@@ -113,7 +136,7 @@ def detect_blowup(df: pd.DataFrame, scenario, specimen: Specimen) -> str | None:
     ke = df["kinetic_energy_J"].astype("Float64") if "kinetic_energy_J" in df else None
     has_ke = ke is not None and ke.notna().all() and len(df) > 0
     e0 = initial_energy(specimen, law, float(ke.iloc[0]) if has_ke else float("nan"))
-    budget = e0 + platen_work_bound(df, scenario.loading)
+    budget = e0 + platen_work_bound(df, scenario.loading) + compression_break_gain(df, specimen, law)
     energies = break_energies(specimen, law)
     floor = FLOOR_FRACTION * characteristic_energy(specimen, law)
 

@@ -135,3 +135,13 @@ def test_liggghts_same_pair_below_the_limit_is_fine(tmp_path, liggghts):
     sc = unstable_pair(tmp_path, ratio=0.9, steps=8)
     proc = demcross("run", sc, "--engine", "liggghts", "--out", tmp_path / "run", "--quiet", "--allow-unstable")
     assert proc.returncode == 0, proc.stderr
+
+
+def test_energy_a_compression_break_creates_with_stiffer_repulsion_is_not_flagged():
+    # A bond broken in compression becomes repulsion 100x stiffer: the law itself makes energy.
+    law = {"repulsion_stiffness": 1e5, "break_compression": 1e-4}
+    ke = np.array([0.0, 0.0, 2e-10, 2e-10])  # less than 0.5*(k_r-k)*A*(1e-4)^2 ~ 6e-8 J
+    df = table(ke, intact=[1, 1, 0, 0], tension=[0, 0, 0, 0])
+    df["bonds_broken_compression"] = pd.array([0, 0, 1, 1], dtype="Int64")
+    assert detect_blowup(df, scenario(**law), two_spheres()) is None
+    assert detect_blowup(df, scenario(break_compression=1e-4), two_spheres()) is not None  # k_r = k: no gain
