@@ -6,6 +6,7 @@ import base64
 import html
 import json
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -17,7 +18,14 @@ from .compare import (POST_MARGIN, POST_OUTSIDE_LIMIT, PRE_TOLERANCE, QUANTITIES
 
 PAPER = {"particles": 3334, "bonds": 10350, "porosity": 0.35, "diameter_mm": "2-10"}
 PICTURE_STEPS = (10, 50, 75, 100)
-COLOURS = {"reference": "black", "liggghts": "tab:blue", "yade": "tab:green", "esys": "tab:red"}
+# Exact engines lie on top of each other: widths and dashes keep every curve visible in the overlay.
+STYLES = {
+    "reference": dict(color="black", lw=3.0, ls="-", alpha=0.45),
+    "liggghts": dict(color="tab:blue", lw=1.6, ls="--"),
+    "yade": dict(color="tab:green", lw=1.2, ls=":"),
+    "esys": dict(color="tab:red", lw=1.6, ls="-"),
+    "reference~esys": dict(color="tab:orange", lw=1.2, ls="--"),
+}
 
 NULL_RESULT = (
     "With the paper's stated numbers the platens travel a*t^2/2 = 5 micrometres in the 0.1 s of the test, "
@@ -41,14 +49,15 @@ def plot_curves(groups: dict[str, Group], split: int | None, target: Path, title
     plt = _plt()
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
     for ax, q in zip(axes, ("bonds_intact", "top_force_N", "bottom_force_N")):
-        for engine, g in sorted(groups.items()):
-            colour = COLOURS.get(engine)
+        for engine, g in sorted(groups.items(), key=lambda kv: kv[0] != "reference"):
+            style = STYLES.get(engine, dict(lw=1.2))
             table = g.table(q)
             steps = table.index.to_numpy()
             if table.shape[1] > 1:
-                ax.fill_between(steps, table.min(axis=1), table.max(axis=1), color=colour, alpha=0.2, lw=0)
+                ax.fill_between(steps, table.min(axis=1), table.max(axis=1), color=style.get("color"), alpha=0.2,
+                                lw=0)
             base = g.base().data
-            ax.plot(base["step"], base[q].astype(float), color=colour, lw=1.3,
+            ax.plot(base["step"], base[q].astype(float), **style,
                     label=f"{engine} ({table.shape[1]} run{'s' if table.shape[1] > 1 else ''})")
         if split is not None:
             ax.axvline(split, color="grey", ls=":", lw=1)
@@ -132,9 +141,10 @@ def _milestone_table(groups: dict[str, Group]) -> str:
     """The calibrated preset against the paper's narrative, per engine (validation/milestones.py)."""
     from .milestones import MILESTONES, evaluate_run
 
-    rows = []
+    rows, windows = [], {}
     for engine, g in sorted(groups.items()):
         result = evaluate_run(g.base().path)
+        windows = {name: r["window"] for name, r in result["milestones"].items()}
         cells = [html.escape(engine)]
         for m in MILESTONES:
             r = result["milestones"][m.name]
@@ -143,14 +153,16 @@ def _milestone_table(groups: dict[str, Group]) -> str:
         pen = result.get("max_penetration_ratio")
         cells.append(_fmt(pen) if pen is not None else "not reported")
         rows.append(cells)
-    header = ["engine"] + [f"{m.name} (step {m.window()[0]}-{m.window()[1]})" for m in MILESTONES]
+    header = ["engine"] + [f"{m.name} (step {windows[m.name][0]}-{windows[m.name][1]})" for m in MILESTONES]
     header.append("deepest platen penetration / radius")
     notes = "".join(f"<li><b>{m.name}</b>: {html.escape(m.narrative)}; first step with "
                     f"{'both platen forces' if m.quantity == 'platen_force' else 'broken bonds'} at "
                     f"{m.threshold:.0%} of {'the peak' if m.quantity == 'platen_force' else 'the initial bonds'}</li>"
                     for m in MILESTONES)
+    text_rows = [[html.unescape(re.sub("<[^>]+>", "", c)) for c in row] for row in rows]
     return ("<h3>Milestones of the paper's narrative</h3>" + _table(rows, header) + f"<ul>{notes}</ul>"
-            "<p>What the preset changes against the paper's numbers, and why: docs/calibration.md.</p>")
+            "<p>What the preset changes against the paper's numbers, and why: docs/calibration.md.</p>",
+            _md_table(text_rows, header))
 
 
 def write_report(runs: list[Run], failed: list[dict], out: Path, title: str = "demcross comparison",
@@ -199,7 +211,9 @@ def write_report(runs: list[Run], failed: list[dict], out: Path, title: str = "d
         sec.append(_img(fig, 1100))
 
         if scenario == "paper":
-            sec.append(_milestone_table(groups))
+            table_html, table_md = _milestone_table(groups)
+            sec.append(table_html)
+            md += ["Milestones of the paper's narrative:", "", table_md, ""]
 
         pics = []
         for engine, g in sorted(groups.items()):
