@@ -56,7 +56,7 @@ VARIANTS = {
                                            "_typical = open(os.path.join(RAW, 'typical.dump'), 'w')\n"
                                            "def typical_dump():\n"
                                            "    for b in O.bodies:\n"
-                                           "        _typical.write('%d %d %r %r %r\\n' % ((O.iter, b.id) + tuple(b.state.pos)))\n"))]),
+                                           "        _typical.write('%d %d %r %r %r\\\\n' % ((O.iter, b.id) + tuple(b.state.pos)))\n"))]),
         ("damping 0.2 (YADE's default)", "crush.py", [(r"NewtonIntegrator\(damping=0\.0,", "NewtonIntegrator(damping=0.2,")]),
     ],
     "esys": [

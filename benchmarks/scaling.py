@@ -76,6 +76,7 @@ def main(argv=None) -> int:
     ap.add_argument("--engines", default="liggghts,reference,yade,esys")
     ap.add_argument("--sizes", default=",".join(SIZES))
     ap.add_argument("--parallel", default="1,2", help="ranks/threads to try")
+    ap.add_argument("--all-sizes", action="store_true", help="ignore the per-engine largest size")
     args = ap.parse_args(argv)
     out = args.out.resolve()
     runs = out / "runs"
@@ -89,7 +90,8 @@ def main(argv=None) -> int:
         scenarios[size] = specimen_scenario(size, out / "specimens")
         print(f"specimen {size}: written in {time.perf_counter() - t0:.1f} s", flush=True)
         for engine in args.engines.split(","):
-            if engine in stopped or list(SIZES).index(size) > list(SIZES).index(LARGEST.get(engine, "1e5")):
+            too_big = list(SIZES).index(size) > list(SIZES).index(LARGEST.get(engine, "1e5"))
+            if engine in stopped or (too_big and not args.all_sizes):
                 continue
             for par in (int(p) for p in args.parallel.split(",")):
                 if engine == "reference" and par > 1:
