@@ -7,10 +7,21 @@ import os
 import pytest
 
 
+from demcross.specimen import cache_dir
+
+REAL_CACHE = cache_dir()
+
+
 @pytest.fixture(autouse=True)
 def _isolated_cache(tmp_path_factory, monkeypatch):
-    # Generated specimens go to a per-session cache, never the user's ~/.cache
-    monkeypatch.setenv("DEMCROSS_CACHE", str(tmp_path_factory.getbasetemp() / "cache"))
+    # Generated specimens go to a per-session cache, never the user's ~/.cache; the LIGGGHTS build
+    # (minutes to make, keyed by its inputs) is shared with the real cache through a link.
+    cache = tmp_path_factory.getbasetemp() / "cache"
+    if not cache.exists():
+        cache.mkdir()
+        (REAL_CACHE / "liggghts").mkdir(parents=True, exist_ok=True)
+        (cache / "liggghts").symlink_to(REAL_CACHE / "liggghts")
+    monkeypatch.setenv("DEMCROSS_CACHE", str(cache))
 
 
 def engine_available(name: str) -> bool:

@@ -5,17 +5,21 @@ from __future__ import annotations
 import json
 
 
-from demcross.reproduce import installed_engines
+import os
+
+from demcross.reproduce import installed_engines, with_emulations
 from helpers import demcross
 
 
 def test_smoke_pipeline_runs_every_installed_engine_and_they_agree(tmp_path):
     engines, missing = installed_engines()
+    if os.environ.get("CI") == "true":
+        assert not missing, f"CI must run every engine: {missing}"
     out = tmp_path / "smoke"
     proc = demcross("smoke", "--out", out, "--realisations", "3")
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     comparison = json.loads((out / "comparison.json").read_text())["smoke"]
-    assert sorted(comparison["engines"]) == sorted(engines)
+    assert sorted(comparison["engines"]) == sorted(with_emulations(engines))
     assert comparison["flags"] == []
     assert comparison["split_step"] is not None, "bonds must break in the smoke preset"
     assert (out / "report.html").stat().st_size > 10_000
