@@ -303,7 +303,14 @@ def main(argv=None) -> int:
     ap.add_argument("--jobs", type=int, default=1, help="runs at once (each is one process)")
     ap.add_argument("--check-preset", action="store_true",
                     help="only rerun the shipped `paper` preset and its integration variants")
+    ap.add_argument("--list-candidates", action="store_true",
+                    help="print the stage's candidates as JSON (tag, run folder, --set overrides) and stop: "
+                         "workflows/calibrate.smk runs them as separate jobs")
     args = ap.parse_args(argv)
+    if args.list_candidates:
+        stages = list(STAGES) if args.stage == "all" else [args.stage]
+        print(json.dumps([{"tag": c.tag, "settings": c.settings()} for st in stages for c in grid(st)]))
+        return 0
     out = args.out.resolve()
     out.mkdir(parents=True, exist_ok=True)
     if args.check_preset:
