@@ -29,7 +29,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from common import ENGINES, engine_solve_seconds, host_record, markdown_table, run_case, write_table  # noqa: E402
+from common import engine_solve_seconds, host_record, markdown_table, run_case, write_table  # noqa: E402
 from demcross.scenario import load_scenario  # noqa: E402
 from demcross.specimen import build_specimen  # noqa: E402
 
@@ -39,8 +39,8 @@ MAX_RUN_S = 240.0
 LARGEST = {"liggghts": "1e5", "reference": "3e4", "yade": "3e4", "esys": "1e4"}
 
 
-def steps_for(n: int) -> int:
-    return 500 if n < 5000 else 200
+# Enough steps for a measurable engine time at small sizes, few enough for minutes at 1e5.
+SMALL_STEPS, LARGE_STEPS = 500, 200
 
 
 def specimen_scenario(size: str, folder: Path) -> Path:
@@ -97,12 +97,11 @@ def main(argv=None) -> int:
                 if engine == "reference" and par > 1:
                     continue
                 kw = {"threads": par} if engine == "yade" else ({"ranks": par} if par > 1 else {})
-                n_guess = None
-                steps = steps_for(3348 if size in ("1e3", "3e3") else 10000)
+                steps = SMALL_STEPS if size in ("1e3", "3e3") else LARGE_STEPS
                 ov = [f"time.steps={steps}", f"output.every={steps // 4}", "time.dt=0.002"]
                 res = run_case(engine, runs / f"{engine}__{size}__x{par}", ov, base=str(scenarios[size]),
                                measure_memory=True, timeout_s=3 * MAX_RUN_S, **kw)
-                n = res.meta.get("specimen", {}).get("particles", n_guess)
+                n = res.meta.get("specimen", {}).get("particles")
                 bonds = res.meta.get("specimen", {}).get("bonds")
                 solve = engine_solve_seconds(res)
                 if solve is None and res.ok:

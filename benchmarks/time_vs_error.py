@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from pathlib import Path
 
@@ -106,8 +105,6 @@ def main(argv=None) -> int:
         m = row.pop("_metrics", None)
         if m is None:
             continue
-        own = next((r for r in rows if r["engine"] == row["engine"] and r["case"] == f"dt {CONVERGED_DT:g}"), None)
-        own_m = own.get("_metrics") if own else None
         row["_m"] = m
         row["peak_force_N"], row["strain_at_peak"] = m["peak_force_N"], m["strain_at_peak"]
     for row in rows:
