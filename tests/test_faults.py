@@ -21,8 +21,11 @@ LONG = ["--set", "loading.velocity=1e-7", "--set", "time.steps=200000", "--set",
 
 
 def start(out: Path, *extra) -> subprocess.Popen:
+    # A shell starts background jobs with SIGINT ignored, and Python then keeps it ignored: give the
+    # run the default disposition a terminal's foreground process has, whatever ran these tests.
     return subprocess.Popen([sys.executable, "-m", "demcross.cli", "run", "smoke", "--out", str(out), "--quiet",
-                             *LONG, *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                             *LONG, *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
 
 
 def children(pid: int) -> list[int]:
