@@ -217,6 +217,8 @@ def write_report(runs: list[Run], failed: list[dict], out: Path, title: str = "d
 
         pics = []
         for engine, g in sorted(groups.items()):
+            if "~" in engine:  # an emulating reference is an oracle, not an engine to look at
+                continue
             base = g.base()
             cells = []
             for step in PICTURE_STEPS:
