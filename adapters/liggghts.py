@@ -54,7 +54,7 @@ LOG = "log.liggghts"
 
 class LiggghtsOptions(BaseModel):
     model_config = ConfigDict(extra="forbid")
-    skin: float | None = Field(None, gt=0, description="neighbour-list skin, m (default: half the smallest radius)")
+    skin: float | None = Field(None, gt=0, description="neighbour-list skin, m (default: the smallest radius)")
     platens: bool = Field(True, description="false: platens push with zero stiffness (free specimen tests)")
 
 
@@ -151,7 +151,8 @@ class LiggghtsAdapter(Adapter):
         sc, sp, opt = job.scenario, job.specimen, job.options
         r = sp.radii
         rmax = float(r.max())
-        skin = opt.skin or 0.5 * float(r.min())
+        # the smallest radius: 15 % faster than half of it at the identical result (docs/benchmarks.md)
+        skin = opt.skin or float(r.min())
         longest_bond = float(sp.rest_lengths.max()) if len(sp.rest_lengths) else 0.0
         break_t = sc.law.break_distance("tension")
         reach = max(2.0 * rmax, longest_bond + min(break_t, 2.0 * rmax))

@@ -26,7 +26,7 @@ from .base import Adapter, EngineInfo, FidelityItem, Job, Level, Profile
 class ReferenceOptions(BaseModel):
     model_config = ConfigDict(extra="forbid")
     integrator: Literal["velocity-verlet", "symplectic-euler"] = "velocity-verlet"
-    skin: float | None = Field(None, gt=0, description="neighbour-list skin, m (default: half the smallest radius)")
+    skin: float | None = Field(None, gt=0, description="neighbour-list skin, m (default: the smallest radius)")
     emulate: Literal["none", "esys"] = Field("none", description="use an engine's law instead of the paper's")
     platens: bool = Field(True, description="false: no platens at all (energy tests)")
     initial_velocity_std: float = Field(0.0, ge=0, description="m/s, random initial velocities (energy tests)")
@@ -97,7 +97,7 @@ class ReferenceAdapter(Adapter):
             "every": sc.output.every,
             "snapshots": sc.output.snapshots,
             "integrator": opt.integrator,
-            "skin": opt.skin or 0.5 * float(job.specimen.radii.min()),
+            "skin": opt.skin or float(job.specimen.radii.min()),  # 12 % faster than half (docs/benchmarks.md)
             "initial_velocity_std": opt.initial_velocity_std,
             "seed": opt.seed,
         }
