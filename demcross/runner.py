@@ -143,11 +143,21 @@ def run_child(argv, env_extra, cwd: Path, log_path: Path, timeout_s, progress=No
         except BaseException:
             _kill_group(proc)
             raise
+        # An engine that died may leave workers behind (mpirun's ranks): they share its process group.
+        _end_stragglers(proc.pid)
     return rc, time.perf_counter() - start
+
+
+def _end_stragglers(group: int) -> None:
+    try:
+        os.killpg(group, signal.SIGKILL)
+    except (ProcessLookupError, PermissionError):
+        pass
 
 
 def _kill_group(proc: subprocess.Popen) -> None:
     if proc.poll() is not None:
+        _end_stragglers(proc.pid)
         return
     for sig in (signal.SIGTERM, signal.SIGKILL):
         try:

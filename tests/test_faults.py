@@ -17,15 +17,25 @@ import pytest
 from demcross.errors import EngineFailure
 from helpers import demcross, run_ok, write_scenario
 
-LONG = ["--set", "loading.velocity=1e-7", "--set", "time.steps=200000", "--set", "output.every=1000", "--set", "output.snapshots=[]"]
+# Runs long enough to be caught in the middle (LIGGGHTS does 200000 smoke steps in a few seconds).
+STEPS = {"liggghts": 10_000_000}
 
 
-def start(out: Path, *extra) -> subprocess.Popen:
+def long_run(engine: str) -> list[str]:
+    steps = STEPS.get(engine, 200_000)
+    return ["--set", "loading.velocity=1e-7", "--set", f"time.steps={steps}", "--set", f"output.every={steps // 200}",
+            "--set", "output.snapshots=[]"]
+
+
+ENGINES = [pytest.param(e, marks=pytest.mark.engine(e)) for e in ("reference", "liggghts", "yade", "esys")]
+
+
+def start(out: Path, *extra, engine: str = "reference") -> subprocess.Popen:
     # A shell starts background jobs with SIGINT ignored, and Python then keeps it ignored: give the
     # run the default disposition a terminal's foreground process has, whatever ran these tests.
-    return subprocess.Popen([sys.executable, "-m", "demcross.cli", "run", "smoke", "--out", str(out), "--quiet",
-                             *LONG, *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    return subprocess.Popen([sys.executable, "-m", "demcross.cli", "run", "smoke", "--engine", engine, "--out",
+                             str(out), "--quiet", *long_run(engine), *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
 
 
 def children(pid: int) -> list[int]:
@@ -41,14 +51,24 @@ def children(pid: int) -> list[int]:
 
 
 def wait_for_engine(proc: subprocess.Popen, out: Path) -> int:
-    deadline = time.time() + 60
+    """The engine's process (or its mpirun), once it has run for a while."""
+    deadline = time.time() + 90
     while time.time() < deadline:
-        partial = list(out.parent.glob(f".{out.name}.partial-*/raw/progress"))
         kids = children(proc.pid)
-        if partial and kids:
+        if kids and list(out.parent.glob(f".{out.name}.partial-*/raw/engine.log")):
+            time.sleep(3)  # well into its set-up or its loop
+            assert proc.poll() is None, "the long run ended by itself"
             return kids[0]
         time.sleep(0.1)
     raise AssertionError("the engine never started")
+
+
+def group_gone(pgid: int) -> bool:
+    try:
+        os.killpg(pgid, 0)
+    except ProcessLookupError:
+        return True
+    return False
 
 
 def alive(pid: int) -> bool:
@@ -63,39 +83,46 @@ def status_of(out: Path) -> dict:
     return json.loads((out / "run.json").read_text())
 
 
-def test_engine_killed_mid_run(tmp_path):
+@pytest.mark.parametrize("engine", ENGINES)
+def test_engine_killed_mid_run(tmp_path, engine):
     out = tmp_path / "run"
-    proc = start(out)
-    os.kill(wait_for_engine(proc, out), signal.SIGKILL)
+    proc = start(out, engine=engine)
+    child = wait_for_engine(proc, out)
+    os.kill(child, signal.SIGKILL)
     _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 3
+    assert proc.returncode == 3, err
     assert "exited with code -9" in err and "Traceback" not in err
+    time.sleep(0.5)
+    assert group_gone(child), "no rank or worker of the killed engine may live on"
     meta = status_of(out)
     assert meta["status"] == "engine-failure"
     assert (out / "raw" / "engine.log").is_file() and (out / "log").is_file()
     assert not (out / "dataset.parquet").exists() and not (out / "dataset.csv").exists()
 
 
-def test_engine_that_hangs_is_killed_at_the_timeout(tmp_path):
+@pytest.mark.parametrize("engine", ENGINES)
+def test_engine_that_hangs_is_killed_at_the_timeout(tmp_path, engine):
     out = tmp_path / "run"
-    proc = start(out, "--timeout", "3")
-    _, err = proc.communicate(timeout=120)
-    assert proc.returncode == 3
-    assert "timeout of 3 s" in err
+    proc = start(out, "--timeout", "6", engine=engine)
+    _, err = proc.communicate(timeout=180)
+    assert proc.returncode == 3, err
+    assert "timeout of 6 s" in err
     assert status_of(out)["status"] == "engine-failure"
+    assert (out / "raw" / "engine.log").is_file()
     assert not children(proc.pid)
 
 
-def test_ctrl_c_stops_the_engine_and_marks_the_run(tmp_path):
+@pytest.mark.parametrize("engine", ENGINES)
+def test_ctrl_c_stops_the_engine_and_marks_the_run(tmp_path, engine):
     out = tmp_path / "run"
-    proc = start(out)
-    engine = wait_for_engine(proc, out)
+    proc = start(out, engine=engine)
+    child = wait_for_engine(proc, out)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
     assert status_of(out)["status"] == "interrupted"
-    time.sleep(0.2)
-    assert not alive(engine), "the engine must not outlive an interrupted run"
+    time.sleep(0.5)
+    assert not alive(child) and group_gone(child), "the engine must not outlive an interrupted run"
 
 
 def test_blow_up_is_an_engine_failure_not_data(tmp_path):
