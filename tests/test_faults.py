@@ -202,3 +202,13 @@ def test_serial_runs_are_bitwise_reproducible(tmp_path):
     run_ok("smoke", "reference", tmp_path / "a")
     run_ok("smoke", "reference", tmp_path / "b")
     assert (tmp_path / "a" / "dataset.csv").read_bytes() == (tmp_path / "b" / "dataset.csv").read_bytes()
+
+
+@pytest.mark.parametrize("engine,env", [("yade", {"PATH": "/nonexistent"}), ("esys", {"PATH": "/nonexistent"}),
+                                        ("liggghts", {"DEMCROSS_LIGGGHTS": "/nonexistent/liggghts"})])
+def test_missing_engine_binary_is_a_clear_engine_failure(tmp_path, engine, env):
+    proc = subprocess.run([sys.executable, "-m", "demcross.cli", "run", "smoke", "--engine", engine, "--out",
+                           str(tmp_path / "run")], capture_output=True, text=True, env={**os.environ, **env})
+    assert proc.returncode == 3, proc.stderr
+    assert f"engine {engine!r} is not available" in proc.stderr and "Traceback" not in proc.stderr
+    assert not (tmp_path / "run").exists()
