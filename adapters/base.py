@@ -19,6 +19,7 @@ from pathlib import Path
 from string import Template
 from typing import ClassVar
 
+import numpy as np
 import pandas as pd
 from pydantic import BaseModel, ConfigDict, ValidationError
 
@@ -112,6 +113,18 @@ class Job:
     @property
     def dt(self) -> float:
         return self.scenario.numeric_dt
+
+    def write_platen_path(self, path: Path, count: int) -> Path:
+        """Both platen faces at steps 0..count-1 (demcross.law.platen_travel), for engine scripts that aim
+        their platens at them step by step."""
+        from demcross.law import platen_travel
+
+        ld = self.scenario.loading
+        travel = platen_travel(np.arange(count) * self.dt, ld.motion, ld.acceleration, ld.velocity)
+        bottom, top = self.platen_z0
+        pd.DataFrame({"step": np.arange(count), "bottom_z": bottom + travel, "top_z": top - travel}).to_csv(
+            path, index=False, float_format="%.17g")
+        return path
 
 
 class NoOptions(BaseModel):

@@ -442,11 +442,8 @@ class EsysAdapter(Adapter):
             job.inputs / "esys_bonds.csv", index=False)
 
         # Calls run to steps+2 and call m places the walls at step m-1: heights for steps 0..steps+1.
-        t = np.arange(steps + 2) * job.dt
-        travel = platen_travel(t, sc.loading.motion, sc.loading.acceleration, sc.loading.velocity)
+        job.write_platen_path(job.inputs / "platen_path.csv", steps + 2)
         z0_bottom, z0_top = job.platen_z0
-        pd.DataFrame({"step": np.arange(steps + 2), "bottom_z": z0_bottom + travel, "top_z": z0_top - travel}
-                     ).to_csv(job.inputs / "platen_path.csv", index=False, float_format="%.17g")
 
         lo = (sp.positions - sp.radii[:, None]).min(axis=0)
         hi = (sp.positions + sp.radii[:, None]).max(axis=0)

@@ -59,7 +59,6 @@ import pandas as pd
 from pydantic import BaseModel, ConfigDict, Field
 
 from demcross.errors import EngineFailure, InputError
-from demcross.law import platen_travel
 from demcross.scenario import Scenario
 from demcross.snapshots import write_snapshot
 
@@ -174,11 +173,7 @@ class YadeAdapter(Adapter):
         sc, sp = job.scenario, job.specimen
         steps = sc.time.steps
         # One more face than steps: the integrator's last move (never recorded) still needs a target.
-        t = np.arange(steps + 2) * job.dt
-        travel = platen_travel(t, sc.loading.motion, sc.loading.acceleration, sc.loading.velocity)
-        z0_bottom, z0_top = job.platen_z0
-        pd.DataFrame({"step": np.arange(steps + 2), "bottom_z": z0_bottom + travel, "top_z": z0_top - travel}
-                     ).to_csv(job.inputs / "platen_path.csv", index=False, float_format="%.17g")
+        job.write_platen_path(job.inputs / "platen_path.csv", steps + 2)
         lo = (sp.positions - sp.radii[:, None]).min(axis=0)
         hi = (sp.positions + sp.radii[:, None]).max(axis=0)
         size = float(max(np.max(hi - lo), 2 * sp.radii.max()))
