@@ -23,7 +23,7 @@ import numpy as np
 import pandas as pd
 from pydantic import BaseModel, ConfigDict, ValidationError
 
-from demcross.errors import InputError
+from demcross.errors import EngineFailure, InputError
 from demcross.scenario import Scenario
 from demcross.specimen import Specimen
 
@@ -214,6 +214,27 @@ def render_template(name: str, target: Path, values: dict) -> Path:
     target.parent.mkdir(parents=True, exist_ok=True)
     target.write_text(text)
     return target
+
+
+def read_raw_table(engine: str, path: Path, columns: list[str], steps: list[int] | None = None) -> pd.DataFrame:
+    """A CSV an engine script wrote under raw/, refused (EngineFailure, naming the file) when it is
+    missing, unreadable, has other columns, or does not hold exactly the expected steps."""
+    name = f"raw/{Path(path).name}"
+    if not Path(path).is_file():
+        raise EngineFailure(f"{engine} wrote no {name}")
+    try:
+        df = pd.read_csv(path)
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
+        raise EngineFailure(f"{engine}: {name} is malformed: {exc}") from None
+    if list(df.columns) != columns:
+        raise EngineFailure(f"{engine}: {name} has columns {list(df.columns)}, expected {columns}")
+    if steps is not None and df["step"].tolist() != steps:
+        have = df["step"].tolist()
+        raise EngineFailure(
+            f"{engine}: {name} is truncated or out of order: {len(have)} rows, steps {have[:3]}...{have[-3:]} "
+            f"where {len(steps)} rows ending at step {steps[-1]} were expected"
+        )
+    return df
 
 
 def which(binary: str) -> str | None:

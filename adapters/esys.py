@@ -64,7 +64,8 @@ from demcross.scenario import Scenario
 from demcross.snapshots import write_snapshot
 from demcross.specimen import Specimen, rest_lengths
 
-from .base import Adapter, EngineInfo, FidelityItem, Job, Level, Profile, mpirun_env, render_template, which
+from .base import (Adapter, EngineInfo, FidelityItem, Job, Level, Profile, mpirun_env, read_raw_table,
+                   render_template, which)
 
 SCRIPT = "crush.py"
 # The value of pi ESyS-Particle's elastic wall interaction (EWallInteraction.hpp) multiplies by.
@@ -567,21 +568,7 @@ def _read_json(path) -> dict:
 
 
 def _read_table(path, columns: list[str], steps: list[int]) -> pd.DataFrame:
-    if not path.is_file():
-        raise EngineFailure(f"esys wrote no raw/{path.name}")
-    try:
-        df = pd.read_csv(path)
-    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
-        raise EngineFailure(f"esys: raw/{path.name} is malformed: {exc}") from None
-    if list(df.columns) != columns:
-        raise EngineFailure(f"esys: raw/{path.name} has columns {list(df.columns)}, expected {columns}")
-    if df["step"].tolist() != steps:
-        have = df["step"].tolist()
-        raise EngineFailure(
-            f"esys: raw/{path.name} is truncated or out of order: {len(have)} rows where {len(steps)} rows "
-            f"ending at step {steps[-1]} were expected"
-        )
-    return df
+    return read_raw_table("esys", path, columns, steps)
 
 
 def _read_column(path) -> np.ndarray:

@@ -62,7 +62,7 @@ from demcross.errors import EngineFailure, InputError
 from demcross.scenario import Scenario
 from demcross.snapshots import write_snapshot
 
-from .base import Adapter, EngineInfo, FidelityItem, Job, Level, Profile, render_template, which
+from .base import Adapter, EngineInfo, FidelityItem, Job, Level, Profile, read_raw_table, render_template, which
 
 SCRIPT = "crush.py"
 SERIES_COLUMNS = ["step", "time_s", "top_force_N", "bottom_force_N", "platen_gap_m", "bonds_intact",
@@ -210,22 +210,7 @@ class YadeAdapter(Adapter):
 
     # ------------------------------------------------------------------ outputs
     def read_outputs(self, job: Job) -> pd.DataFrame:
-        series = job.raw / "series.csv"
-        if not series.is_file():
-            raise EngineFailure(f"yade wrote no {series.name} (raw/{series.name})")
-        try:
-            df = pd.read_csv(series)
-        except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
-            raise EngineFailure(f"yade's raw/{series.name} is malformed: {exc}") from None
-        if list(df.columns) != SERIES_COLUMNS:
-            raise EngineFailure(f"yade's raw/{series.name} has columns {list(df.columns)}, expected {SERIES_COLUMNS}")
-        expected = job.scenario.output_steps()
-        if df["step"].tolist() != expected:
-            have = df["step"].tolist()
-            raise EngineFailure(
-                f"yade's raw/{series.name} is truncated or out of order: {len(have)} rows, steps "
-                f"{have[:3]}...{have[-3:]} where {len(expected)} rows ending at step {expected[-1]} were expected"
-            )
+        df = read_raw_table("yade", job.raw / "series.csv", SERIES_COLUMNS, job.scenario.output_steps())
         if not job.options.platens:
             df["top_force_N"] = 0.0
             df["bottom_force_N"] = 0.0
