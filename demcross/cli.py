@@ -87,11 +87,11 @@ def stability(scenario, overrides, as_json):
     """The stable time step of SCENARIO's specimen: eigenvalue limit and simple estimates."""
     from .scenario import load_scenario
     from .specimen import build_specimen
-    from .stability import stability_limit
+    from .stability import specimen_stability_limit
 
     sc = load_scenario(scenario, list(overrides))
     sp = build_specimen(sc)
-    limit = stability_limit(sp.positions, sp.radii, sp.bonds, sc.law).as_dict()
+    limit = specimen_stability_limit(sp, sc.law).as_dict()
     limit["dt_auto"] = sc.time.safety * limit["dt_limit"]
     if as_json:
         click.echo(json.dumps(limit, indent=2))

@@ -27,7 +27,7 @@ from .blowup import detect_blowup
 from .law import initial_platen_z
 from .scenario import Scenario
 from .specimen import Specimen, build_specimen
-from .stability import StabilityLimit, stability_limit
+from .stability import StabilityLimit, specimen_stability_limit
 
 STATUS_OK = "ok"
 STATUS_ENGINE_FAILURE = "engine-failure"
@@ -51,7 +51,7 @@ class RunRequest:
 
 def resolve_dt(scenario: Scenario, specimen: Specimen, allow_unstable: bool) -> tuple[Scenario, StabilityLimit]:
     """Replace dt = "auto" by safety x limit; refuse an explicit dt above the limit."""
-    limit = stability_limit(specimen.positions, specimen.radii, specimen.bonds, scenario.law)
+    limit = specimen_stability_limit(specimen, scenario.law)
     resolved = scenario.model_copy(deep=True)
     if scenario.time.dt == "auto":
         resolved.time.dt = scenario.time.safety * limit.dt_limit

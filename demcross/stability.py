@@ -9,7 +9,10 @@ limit holds through the crush as long as new contacts are no stiffer than the bo
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
+import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -28,6 +31,29 @@ class StabilityLimit:
 
     def as_dict(self) -> dict:
         return {k: float(v) for k, v in self.__dict__.items()}
+
+
+def specimen_stability_limit(specimen, law) -> StabilityLimit:
+    """stability_limit() of a specimen, kept on disk by specimen hash and law: a dt sweep or an
+    ensemble rerun pays for the eigensolver once (at 1e5 spheres it is most of the wrapper's set-up)."""
+    from .specimen import cache_dir
+
+    key = json.dumps([specimen.hash, law.bond_stiffness, law.repulsion_stiffness, law.wall_stiffness,
+                      law.density])
+    path = cache_dir() / "stability" / f"{hashlib.sha256(key.encode()).hexdigest()[:24]}.json"
+    try:
+        return StabilityLimit(**json.loads(path.read_text()))
+    except (OSError, ValueError, TypeError):
+        pass
+    limit = stability_limit(specimen.positions, specimen.radii, specimen.bonds, law)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
+        tmp.write_text(json.dumps(limit.as_dict()))
+        os.replace(tmp, path)
+    except OSError:
+        pass  # a read-only cache only costs the recomputation
+    return limit
 
 
 def stiffness_matrix(positions, radii, bonds, k_pair: float, k_wall: float) -> sp.csr_matrix:

@@ -54,3 +54,19 @@ def test_reference_fails_just_above_the_limit(tmp_path, factor, stable):
         series = pd.read_csv(tmp_path / "run" / "raw" / "series.csv")
         energy = series["kinetic_energy_J"] + series["potential_energy_J"]
         assert proc.returncode == 3 or energy.iloc[-1] > 1e6 * energy.iloc[0]
+
+
+def test_limit_is_cached_by_specimen_and_law():
+    from demcross.specimen import cache_dir
+    from demcross.stability import specimen_stability_limit
+
+    sc = load_scenario("smoke")
+    sp = build_specimen(sc)
+    fresh = stability_limit(sp.positions, sp.radii, sp.bonds, sc.law)
+    assert specimen_stability_limit(sp, sc.law) == fresh
+    files = list((cache_dir() / "stability").glob("*.json"))
+    assert files
+    assert specimen_stability_limit(sp, sc.law) == fresh  # read back
+    stiffer = load_scenario("smoke", ["law.bond_stiffness=4000.0"]).law
+    assert specimen_stability_limit(sp, stiffer) == stability_limit(sp.positions, sp.radii, sp.bonds, stiffer)
+    assert specimen_stability_limit(sp, stiffer).dt_limit < fresh.dt_limit
