@@ -40,7 +40,7 @@ install_python_env() {
     fi
     say "installing demcross and its Python dependencies into $VENV"
     local log="$VENV/pip.log"
-    if ! { "$VENV/bin/python" -m pip install --upgrade pip && "$VENV/bin/python" -m pip install -e '.[test]'; } >"$log" 2>&1; then
+    if ! { "$VENV/bin/python" -m pip install --upgrade pip && "$VENV/bin/python" -m pip install -e '.[all,test]'; } >"$log" 2>&1; then
         tail -n 20 "$log" >&2
         say "pip install failed: full log in $log"
         exit 1
@@ -56,7 +56,8 @@ setup() {
 
 case "${1:-}" in
     reproduce) shift; setup; exec "$VENV/bin/demcross" reproduce "$@" ;;
-    test)      shift; setup; exec "$VENV/bin/python" -m pytest "$@" ;;
+    # every engine was just installed: a test whose engine is missing fails instead of skipping
+    test)      shift; setup; DEMCROSS_REQUIRE_ENGINES=1 exec "$VENV/bin/python" -m pytest "$@" ;;
     setup)     setup ;;
     *) echo "usage: $0 reproduce|test|setup [args...]" >&2; exit 2 ;;
 esac

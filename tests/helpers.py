@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -57,3 +58,8 @@ def run_ok(scenario: Path | str, engine: str, out: Path, *extra) -> pd.DataFrame
     proc = demcross("run", scenario, "--engine", engine, "--out", out, "--quiet", *extra)
     assert proc.returncode == 0, f"{engine} run failed ({proc.returncode}):\n{proc.stderr}"
     return pd.read_parquet(Path(out) / "dataset.parquet")
+
+
+def engines_required() -> bool:
+    """True where every engine must run (./run.sh test, CI): a missing one is a failure, never a skip."""
+    return os.environ.get("DEMCROSS_REQUIRE_ENGINES") == "1" or os.environ.get("CI") == "true"

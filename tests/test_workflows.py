@@ -5,15 +5,13 @@ from __future__ import annotations
 import json
 
 
-import os
-
 from demcross.reproduce import installed_engines, with_emulations
-from helpers import demcross
+from helpers import demcross, engines_required
 
 
 def test_smoke_pipeline_runs_every_installed_engine_and_they_agree(tmp_path):
     engines, missing = installed_engines()
-    if os.environ.get("CI") == "true":
+    if engines_required():
         assert not missing, f"CI must run every engine: {missing}"
     out = tmp_path / "smoke"
     proc = demcross("smoke", "--out", out, "--realisations", "3")
