@@ -287,13 +287,12 @@ def compare(run_dirs, out, title, specimen_scenario, missing, check):
 
         why = installed_engines()[1]
         missing_engines = {m: why.get(m, "not installed") for m in missing}
-    report, summary = write_report(runs, failed, out, title=title, missing_engines=missing_engines,
-                                   specimen_stats=stats)
+    comparison = compare_runs(runs, failed, missing_engines=missing_engines, specimen=stats)
+    report, summary = write_report(comparison, out, title=title)
     click.echo(f"wrote {report} and {summary}")
     if check:
-        flags = [f for r in compare_runs(runs).values() for f in r["flags"]]
-        if flags or failed:
-            for f in flags:
+        if not comparison.ok:
+            for f in comparison.flags:
                 click.echo(f"flagged: {f}", err=True)
             for f in failed:
                 click.echo(f"failed: {f['engine']} {f['scenario']} ({f['status']}): {f['path']}", err=True)

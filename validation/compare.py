@@ -11,16 +11,19 @@ So a comparison has two parts, split at the first step where any run of the scen
   realisations, widened by POST_MARGIN of the signal's range, on more than POST_OUTSIDE_LIMIT of the
   steps.
 
-An engine whose law differs from the paper's (its adapter names a `reference_emulation`, e.g. ESyS's
-tension-only, binned bonds) is held to `reference~NAME`, the reference emulating that law: both parts
-compare it with that oracle only. Its distance from the paper's law is reported as `law_deviation`,
-which its fidelity table explains, and is not flagged.
+An engine whose law differs from the paper's is held to the reference emulating that law: the runs whose
+run.json says `"engine": {"name": "reference", "emulates": NAME}`. Both parts compare it with that
+oracle only. Its distance from the paper's law is reported as `law_deviation`, which its fidelity table
+explains, and is not flagged.
+
+`compare(runs, failed)` computes everything once into a `Comparison`, a plain data object that the
+report renders (validation/report.py) and `demcross compare --check` reads.
 """
 
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +31,7 @@ import pandas as pd
 
 from demcross import dataset
 from demcross.errors import InputError
+from demcross.snapshots import SNAPSHOT_DIR, snapshot_name
 
 QUANTITIES = {
     "top_force_N": "top platen force F1 [N]",
@@ -37,6 +41,28 @@ QUANTITIES = {
 PRE_TOLERANCE = 0.01  # relative, forces; bonds must agree exactly before breaking starts
 POST_MARGIN = 0.05  # of the quantity's range over all runs
 POST_OUTSIDE_LIMIT = 0.2  # fraction of post-split steps
+REFERENCE = "reference"
+
+
+def engine_identity(meta: dict) -> tuple[str, str | None]:
+    """(engine name, the engine whose law it emulates or None) from a run.json.
+
+    Run directories written before run.json carried `engine.emulates` record the reference's emulation
+    only in the resolved scenario (`engines.reference.emulate`).
+    """
+    engine = meta["engine"]
+    name = engine["name"]
+    if "emulates" in engine:
+        return name, engine["emulates"] or None
+    if name == REFERENCE:
+        emulate = meta.get("scenario", {}).get("engines", {}).get(REFERENCE, {}).get("emulate", "none")
+        return name, None if emulate in (None, "none") else emulate
+    return name, None
+
+
+def display_label(engine: str, emulates: str | None) -> str:
+    """What users read; formatted here only, never parsed back."""
+    return f"{engine}~{emulates}" if emulates else engine
 
 
 @dataclass
@@ -47,10 +73,15 @@ class Run:
 
     @property
     def engine(self) -> str:
-        """The engine, or `reference~NAME` for the reference emulating engine NAME's law."""
-        name = self.meta["engine"]["name"]
-        emulate = self.meta["scenario"].get("engines", {}).get("reference", {}).get("emulate", "none")
-        return f"{name}~{emulate}" if name == "reference" and emulate != "none" else name
+        return engine_identity(self.meta)[0]
+
+    @property
+    def emulates(self) -> str | None:
+        return engine_identity(self.meta)[1]
+
+    @property
+    def label(self) -> str:
+        return display_label(self.engine, self.emulates)
 
     @property
     def scenario(self) -> str:
@@ -75,8 +106,10 @@ def load_runs(paths) -> tuple[list[Run], list[dict]]:
             raise InputError(f"{p}: not a run directory (no run.json)")
         meta = json.loads(meta_path.read_text())
         if meta.get("status") != "ok":
-            failed.append({"path": str(p), "engine": meta["engine"]["name"], "scenario": meta["scenario"]["name"],
-                           "status": meta.get("status"), "error": meta.get("error", "")})
+            engine, emulates = engine_identity(meta)
+            failed.append({"path": str(p), "engine": display_label(engine, emulates), "emulates": emulates,
+                           "scenario": meta["scenario"]["name"], "status": meta.get("status"),
+                           "error": meta.get("error", "")})
             continue
         runs.append(Run(p, meta, dataset.read(p)))
     return runs, failed
@@ -84,10 +117,12 @@ def load_runs(paths) -> tuple[list[Run], list[dict]]:
 
 @dataclass
 class Group:
-    """All realisations of one scenario on one engine."""
+    """All realisations of one scenario on one engine (or one emulation of the reference)."""
 
     scenario: str
+    label: str
     engine: str
+    emulates: str | None
     runs: list[Run] = field(default_factory=list)
 
     def base(self) -> Run:
@@ -104,7 +139,8 @@ class Group:
 def group_runs(runs: list[Run]) -> dict[str, dict[str, Group]]:
     out: dict[str, dict[str, Group]] = {}
     for r in runs:
-        out.setdefault(r.scenario, {}).setdefault(r.engine, Group(r.scenario, r.engine)).runs.append(r)
+        groups = out.setdefault(r.scenario, {})
+        groups.setdefault(r.label, Group(r.scenario, r.label, r.engine, r.emulates)).runs.append(r)
     return out
 
 
@@ -130,17 +166,156 @@ def _pre_difference(a: pd.Series, ref: pd.Series, quantity: str) -> float:
     return float(diff / scale) if scale > 0 else float(diff)
 
 
-def oracle_of(engine: str, engines, reference: str) -> str:
-    emulating = f"{reference}~{engine}"
-    return emulating if emulating in engines else reference
+def oracle_of(group: Group, groups: dict[str, Group], reference: str) -> str:
+    """The label of the runs an engine is held to: itself for an emulation (an oracle), the reference
+    emulating its law where that was run, else the reference."""
+    if group.emulates:
+        return group.label
+    for other in groups.values():
+        if other.engine == REFERENCE and other.emulates == group.engine:
+            return other.label
+    return reference
 
 
-def compare_scenario(groups: dict[str, Group], reference: str = "reference") -> dict:
+# ----------------------------------------------------------------------------- the result
+
+
+@dataclass
+class Curve:
+    """One engine's ensemble of one quantity: the unperturbed run and the min-max band over realisations."""
+
+    step: list[int]
+    base_step: list[int]
+    base: list[float]
+    low: list[float]
+    high: list[float]
+    realisations: int
+
+
+@dataclass
+class EngineResult:
+    label: str
+    engine: str
+    emulates: str | None
+    oracle: str
+    runs: int
+    version: str
+    pre: dict[str, float]
+    post: dict[str, dict | None]
+    law_deviation: dict[str, float]
+    timings_s: dict[str, float]  # mean per run: setup, solve, total
+    curves: dict[str, Curve]
+    snapshots: list[tuple[int, str]]  # (step, VTU path) of the unperturbed run
+    milestones: dict | None = None
+
+
+@dataclass
+class ScenarioResult:
+    name: str
+    description: str
+    split_step: int | None
+    reference: str
+    engines: list[EngineResult]
+    pairwise: dict[str, dict[str, dict[str, float]]]
+    flags: list[str]
+    steps: int
+    law: dict
+    elastic: dict | None  # where nothing breaks: platen travel, duration, largest force
+
+    def engine(self, label: str) -> EngineResult:
+        return next(e for e in self.engines if e.label == label)
+
+    @property
+    def labels(self) -> list[str]:
+        return [e.label for e in self.engines]
+
+    def as_json(self) -> dict:
+        """The agreement numbers, keyed by engine label (comparison.json)."""
+        return {
+            "split_step": self.split_step,
+            "reference": self.reference,
+            "engines": self.labels,
+            "oracle": {e.label: e.oracle for e in self.engines},
+            "pre": {q: {e.label: e.pre[q] for e in self.engines} for q in QUANTITIES},
+            "law_deviation": {q: {e.label: e.law_deviation[q] for e in self.engines if q in e.law_deviation}
+                              for q in QUANTITIES},
+            "pairwise": self.pairwise,
+            "post": {q: {e.label: e.post[q] for e in self.engines if e.post.get(q)} for q in QUANTITIES},
+            "flags": self.flags,
+            "records": {e.label: {"engine": e.engine, "emulates": e.emulates, "label": e.label, "oracle": e.oracle,
+                                  "runs": e.runs} for e in self.engines},
+        }
+
+
+@dataclass
+class Comparison:
+    scenarios: list[ScenarioResult]
+    failed: list[dict]
+    fidelity: dict[str, list[dict]]  # engine label -> its fidelity table
+    missing_engines: dict[str, str] = field(default_factory=dict)
+    specimen: dict | None = None
+
+    @property
+    def flags(self) -> list[str]:
+        return [f for s in self.scenarios for f in s.flags]
+
+    @property
+    def ok(self) -> bool:
+        return not self.flags and not self.failed
+
+    def scenario(self, name: str) -> ScenarioResult:
+        return next(s for s in self.scenarios if s.name == name)
+
+    def as_json(self) -> dict:
+        return {s.name: s.as_json() for s in self.scenarios}
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def _curve(g: Group, q: str) -> Curve:
+    table = g.table(q)
+    base = g.base().data
+    return Curve(step=[int(s) for s in table.index], base_step=[int(s) for s in base["step"]],
+                 base=[float(v) for v in base[q].astype(float)], low=[float(v) for v in table.min(axis=1)],
+                 high=[float(v) for v in table.max(axis=1)], realisations=int(table.shape[1]))
+
+
+def _snapshots(run: Run) -> list[tuple[int, str]]:
+    steps = run.meta["scenario"].get("output", {}).get("snapshots", [])
+    found = [(int(s), run.path / SNAPSHOT_DIR / snapshot_name(int(s))) for s in steps]
+    return [(s, str(p)) for s, p in found if p.is_file()]
+
+
+def _mean_timings(g: Group) -> dict[str, float]:
+    t = [r.meta.get("timings_s", {}) for r in g.runs]
+    return {k: float(np.mean([x.get(k, np.nan) for x in t])) for k in ("setup", "solve", "total")}
+
+
+def _elastic_facts(run: Run) -> dict:
+    """What the run did when no bond broke: how far each platen moved, for how long, the largest force."""
+    d = run.data
+    gap = d["platen_gap_m"].astype(float)
+    law = run.meta["scenario"].get("law", {})
+    return {"platen_travel_m": float(gap.iloc[0] - gap.iloc[-1]) / 2,
+            "duration_s": float(d["time_s"].iloc[-1] - d["time_s"].iloc[0]),
+            "max_force_N": float(np.nanmax(d[["top_force_N", "bottom_force_N"]].to_numpy(float))),
+            "break_tension": law.get("break_tension"), "break_compression": law.get("break_compression")}
+
+
+def narrative_applies(steps: int, split: int | None) -> bool:
+    """The paper's narrative is a crush over 100 steps: its milestones are measured on scenarios that run
+    that many steps and break bonds."""
+    from .milestones import MILESTONES
+
+    return split is not None and steps == max(m.target_step for m in MILESTONES)
+
+
+def compare_scenario(groups: dict[str, Group], reference: str = REFERENCE) -> ScenarioResult:
     split = split_step(groups)
-    engines = sorted(groups, key=lambda e: (e != reference, e))
-    ref_engine = reference if reference in groups else engines[0]
-    # an emulating reference is its own oracle; everyone is compared with their oracle only
-    oracle = {e: (e if "~" in e else oracle_of(e, engines, ref_engine)) for e in engines}
+    labels = sorted(groups, key=lambda e: (e != reference, e))
+    ref_label = reference if reference in groups else labels[0]
+    oracle = {e: oracle_of(groups[e], groups, ref_label) for e in labels}
 
     def window(series: pd.Series, pre: bool) -> pd.Series:
         if split is None:
@@ -151,31 +326,30 @@ def compare_scenario(groups: dict[str, Group], reference: str = "reference") -> 
         return window(groups[e].base().data.set_index("step")[q].astype(float), pre)
 
     # engines held to the same oracle share a law: post-break bands are made within that class
-    law_class = {e: {o for o in engines if oracle[o] == oracle[e]} for e in engines}
-    result = {"split_step": split, "reference": ref_engine, "engines": engines, "oracle": oracle, "pre": {},
-              "law_deviation": {}, "pairwise": {}, "post": {}, "flags": []}
+    law_class = {e: {o for o in labels if oracle[o] == oracle[e]} for e in labels}
+    pre = {e: {} for e in labels}
+    post = {e: {q: None for q in QUANTITIES} for e in labels}
+    deviation = {e: {} for e in labels}
+    pairwise, flags = {}, []
     for q in QUANTITIES:
-        result["pre"][q] = {}
-        result["law_deviation"][q] = {}
-        for e in engines:
+        for e in labels:
             d = _pre_difference(base_window(e, q), base_window(oracle[e], q), q)
-            result["pre"][q][e] = d
-            if oracle[e] != ref_engine:
-                result["law_deviation"][q][e] = _pre_difference(base_window(e, q), base_window(ref_engine, q), q)
+            pre[e][q] = d
+            if oracle[e] != ref_label:
+                deviation[e][q] = _pre_difference(base_window(e, q), base_window(ref_label, q), q)
             limit = 0 if q == "bonds_intact" else PRE_TOLERANCE
             if e != oracle[e] and np.isfinite(d) and d > limit:
-                result["flags"].append(f"{e}: {q} differs from {oracle[e]} before breaking starts by {d:.3g} "
-                                       f"({'bonds' if q == 'bonds_intact' else 'relative'}; limit {limit})")
-        result["pairwise"][q] = {a: {b: _pre_difference(base_window(a, q), base_window(b, q), q) for b in engines}
-                                 for a in engines}
-        result["post"][q] = {}
-        if split is None or len(engines) < 2:
+                flags.append(f"{e}: {q} differs from {oracle[e]} before breaking starts by {d:.3g} "
+                             f"({'bonds' if q == 'bonds_intact' else 'relative'}; limit {limit})")
+        pairwise[q] = {a: {b: _pre_difference(base_window(a, q), base_window(b, q), q) for b in labels}
+                       for a in labels}
+        if split is None or len(labels) < 2:
             continue
-        tables = {e: window(groups[e].table(q), False) for e in engines}
+        tables = {e: window(groups[e].table(q), False) for e in labels}
         all_values = pd.concat(tables.values(), axis=1)
         margin = POST_MARGIN * float(all_values.max().max() - all_values.min().min() or 1.0)
-        for e in engines:
-            peers = [o for o in engines if o != e and o in law_class[e]]
+        for e in labels:
+            peers = [o for o in labels if o != e and o in law_class[e]]
             if not peers:
                 continue
             others = pd.concat([tables[o] for o in peers], axis=1)
@@ -183,13 +357,42 @@ def compare_scenario(groups: dict[str, Group], reference: str = "reference") -> 
             lo, hi = others.min(axis=1) - margin, others.max(axis=1) + margin
             joined = pd.concat([mean, lo, hi], axis=1, join="inner").dropna()
             outside = ((joined.iloc[:, 0] < joined.iloc[:, 1]) | (joined.iloc[:, 0] > joined.iloc[:, 2])).mean()
-            result["post"][q][e] = {"outside_fraction": float(outside), "realisations": int(tables[e].shape[1]),
-                                    "band_of": peers}
+            post[e][q] = {"outside_fraction": float(outside), "realisations": int(tables[e].shape[1]),
+                          "band_of": peers}
             if outside > POST_OUTSIDE_LIMIT:
-                result["flags"].append(f"{e}: {q} leaves the band of {', '.join(peers)} on {outside:.0%} of the "
-                                       f"steps after breaking starts (limit {POST_OUTSIDE_LIMIT:.0%})")
-    return result
+                flags.append(f"{e}: {q} leaves the band of {', '.join(peers)} on {outside:.0%} of the "
+                             f"steps after breaking starts (limit {POST_OUTSIDE_LIMIT:.0%})")
+
+    ref_run = groups[ref_label].base()
+    scenario = ref_run.meta["scenario"]
+    steps = int(scenario.get("time", {}).get("steps", int(ref_run.data["step"].iloc[-1])))
+    with_milestones = narrative_applies(steps, split)
+    engines = []
+    for e in labels:
+        g = groups[e]
+        milestones = None
+        if with_milestones:
+            from .milestones import evaluate_run
+
+            milestones = evaluate_run(g.base().path)
+        engines.append(EngineResult(
+            label=e, engine=g.engine, emulates=g.emulates, oracle=oracle[e], runs=len(g.runs),
+            version=str(g.base().meta["engine"].get("version") or ""), pre=pre[e], post=post[e],
+            law_deviation=deviation[e], timings_s=_mean_timings(g), curves={q: _curve(g, q) for q in QUANTITIES},
+            snapshots=[] if g.emulates else _snapshots(g.base()), milestones=milestones))
+    return ScenarioResult(name=ref_run.scenario, description=scenario.get("description", ""), split_step=split,
+                          reference=ref_label, engines=engines, pairwise=pairwise, flags=flags, steps=steps,
+                          law=dict(scenario.get("law", {})),
+                          elastic=_elastic_facts(ref_run) if split is None else None)
 
 
-def compare(runs: list[Run], reference: str = "reference") -> dict[str, dict]:
-    return {scenario: compare_scenario(groups, reference) for scenario, groups in group_runs(runs).items()}
+def compare(runs: list[Run], failed: list[dict] = (), reference: str = REFERENCE,
+            missing_engines: dict[str, str] | None = None, specimen: dict | None = None) -> Comparison:
+    """Every scenario's agreement, ensembles, timings and pictures, and every engine's fidelity table."""
+    fidelity: dict[str, list[dict]] = {}
+    for r in runs:
+        fidelity.setdefault(r.label, r.meta.get("fidelity", []))
+    return Comparison(
+        scenarios=[compare_scenario(groups, reference) for groups in group_runs(runs).values()],
+        failed=list(failed), fidelity=dict(sorted(fidelity.items())), missing_engines=dict(missing_engines or {}),
+        specimen=specimen)
