@@ -215,9 +215,10 @@ def render_snapshot(vtu: Path, target: Path, colour_by: str = PICTURE_QUANTITY, 
     plotter = pv.Plotter(off_screen=True, window_size=(420, 480))
     plotter.add_mesh(glyphs, scalars="value", cmap=PICTURE_CMAP, clim=clim, show_scalar_bar=True,
                      scalar_bar_args=dict(title=label, n_labels=clim[1] - clim[0] + 1 if clim else 5, fmt="%.0f",
-                                          color="black", vertical=False, position_x=0.15, position_y=0.03,
-                                          width=0.7, height=0.1, title_font_size=16, label_font_size=14))
+                                          color="black", vertical=False, position_x=0.12, position_y=0.03,
+                                          width=0.76, height=0.1, title_font_size=21, label_font_size=22))
     plotter.view_isometric()
+    plotter.camera.zoom(0.85)  # keeps the specimen clear of the colour scale below it
     plotter.background_color = "white"
     target.parent.mkdir(parents=True, exist_ok=True)
     plotter.screenshot(str(target))
@@ -283,6 +284,7 @@ def write_report(comparison: Comparison, out: Path, title: str = "demcross compa
         diameters_png=plot_radius_distribution(comparison.specimen, figures / "diameters.png")
         if comparison.specimen else None,
         failed=failed_table(comparison.failed) if comparison.failed else None,
+        missing=table(["engine", "why"], comparison.missing_engines.items()),
         fidelity=fidelity_tables(comparison),
         held_to_emulation=sorted({e.label for s in comparison.scenarios for e in s.engines
                                   if e.oracle != e.label and e.oracle != s.reference}),
