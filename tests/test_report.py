@@ -160,3 +160,21 @@ def test_check_exits_by_the_same_result(runs, tmp_path):
     assert "failed: yade smoke (engine-failure)" in proc.stderr
     md = (tmp_path / "bad" / "summary.md").read_text()
     assert "## Runs that failed" in md and "impostor: bonds_intact leaves the band of reference" in md
+
+
+def test_names_users_chose_are_text_in_the_page_and_never_paths(runs, tmp_path):
+    hostile = '../<b>x</b>"""; import os #'
+    run = _relabel(runs["r0"], tmp_path / "runs" / "hostile", name="<i>e</i>/..")
+    meta = json.loads((run / "run.json").read_text())
+    meta["scenario"]["name"] = hostile
+    (run / "run.json").write_text(json.dumps(meta))
+    loaded, _ = load_runs([run])
+    report, summary = write_report(compare(loaded), tmp_path / "out" / "report")
+    page = report.read_text()
+    assert "<b>x</b>" not in page and "<i>e</i>" not in page
+    assert "&lt;b&gt;x&lt;/b&gt;" in page and "&lt;i&gt;e&lt;/i&gt;/.." in page
+    assert f"## {hostile}" in summary.read_text()
+    figures = sorted((tmp_path / "out" / "report" / "figures").iterdir())
+    assert len(figures) == 1 + len(meta["scenario"]["output"]["snapshots"])
+    written = {p for p in tmp_path.rglob("*") if p.is_file() and not p.is_relative_to(tmp_path / "runs")}
+    assert written == {*figures, report, summary, tmp_path / "out" / "report" / "comparison.json"}

@@ -10,6 +10,7 @@ from __future__ import annotations
 import base64
 import json
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -226,6 +227,11 @@ def render_snapshot(vtu: Path, target: Path, colour_by: str = PICTURE_QUANTITY, 
     return target
 
 
+def file_stem(*parts: str) -> str:
+    """A figure's file name from names a user chose (a scenario's, an engine's): never a path."""
+    return re.sub(r"[^A-Za-z0-9_.~-]+", "_", "-".join(parts)).lstrip(".") or "_"
+
+
 def image(path: Path) -> str:
     """A PNG as a data URI, so that the page is one file."""
     return "data:image/png;base64," + base64.b64encode(Path(path).read_bytes()).decode()
@@ -263,25 +269,34 @@ def write_report(comparison: Comparison, out: Path, title: str = "demcross compa
     figures = out / "figures"
     figures.mkdir(parents=True, exist_ok=True)
     order = list(dict.fromkeys(e.label for s in comparison.scenarios for e in s.engines))
+    used: set[str] = set()
+
+    def figure(*parts: str) -> Path:
+        stem = file_stem(*parts)
+        while stem in used:  # two names that differ only in characters a file name cannot carry
+            stem += "_"
+        used.add(stem)
+        return figures / f"{stem}.png"
+
     styles = {label: curve_style(i) for i, label in enumerate(order)}
 
     sections = []
     for s in comparison.scenarios:
         pictures = []
         for e in sorted(s.engines, key=lambda e: e.label):
-            cells = [(step, render_snapshot(Path(vtu), figures / f"{s.name}-{e.label}-{step}.png"))
+            cells = [(step, render_snapshot(Path(vtu), figure(s.name, e.label, str(step))))
                      for step, vtu in e.snapshots]
             if cells:
                 pictures.append({"label": e.label, "cells": cells})
         sections.append(ScenarioSection(
-            result=s, curves_png=plot_curves(s, styles, figures / f"{s.name}-curves.png"),
+            result=s, curves_png=plot_curves(s, styles, figure(s.name, "curves")),
             agreement=agreement_table(s), pairwise=pairwise_table(s), timings=timings_table(s),
             milestones=milestone_table(s), pictures=pictures))
 
     context = dict(
-        title=title, comparison=comparison, sections=sections, fmt=fmt, image=image,
+        title=title, comparison=comparison, sections=sections, image=image,
         specimen=specimen_table(comparison.specimen) if comparison.specimen else None,
-        diameters_png=plot_radius_distribution(comparison.specimen, figures / "diameters.png")
+        diameters_png=plot_radius_distribution(comparison.specimen, figure("diameters"))
         if comparison.specimen else None,
         failed=failed_table(comparison.failed) if comparison.failed else None,
         missing=table(["engine", "why"], comparison.missing_engines.items()),
