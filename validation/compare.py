@@ -23,7 +23,7 @@ report renders (validation/report.py) and `demcross compare --check` reads.
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -32,6 +32,8 @@ import pandas as pd
 from demcross import dataset
 from demcross.errors import InputError
 from demcross.snapshots import SNAPSHOT_DIR, snapshot_name
+
+from .milestones import MILESTONES, evaluate_run
 
 QUANTITIES = {
     "top_force_N": "top platen force F1 [N]",
@@ -243,7 +245,8 @@ class ScenarioResult:
             "post": {q: {e.label: e.post[q] for e in self.engines if e.post.get(q)} for q in QUANTITIES},
             "flags": self.flags,
             "records": {e.label: {"engine": e.engine, "emulates": e.emulates, "label": e.label, "oracle": e.oracle,
-                                  "runs": e.runs} for e in self.engines},
+                                  "runs": e.runs, "version": e.version, "timings_s": e.timings_s}
+                        for e in self.engines},
         }
 
 
@@ -268,9 +271,6 @@ class Comparison:
 
     def as_json(self) -> dict:
         return {s.name: s.as_json() for s in self.scenarios}
-
-    def to_dict(self) -> dict:
-        return asdict(self)
 
 
 def _curve(g: Group, q: str) -> Curve:
@@ -306,8 +306,6 @@ def _elastic_facts(run: Run) -> dict:
 def narrative_applies(steps: int, split: int | None) -> bool:
     """The paper's narrative is a crush over 100 steps: its milestones are measured on scenarios that run
     that many steps and break bonds."""
-    from .milestones import MILESTONES
-
     return split is not None and steps == max(m.target_step for m in MILESTONES)
 
 
@@ -372,8 +370,6 @@ def compare_scenario(groups: dict[str, Group], reference: str = REFERENCE) -> Sc
         g = groups[e]
         milestones = None
         if with_milestones:
-            from .milestones import evaluate_run
-
             milestones = evaluate_run(g.base().path)
         engines.append(EngineResult(
             label=e, engine=g.engine, emulates=g.emulates, oracle=oracle[e], runs=len(g.runs),
