@@ -178,3 +178,19 @@ def test_names_users_chose_are_text_in_the_page_and_never_paths(runs, tmp_path):
     assert len(figures) == 1 + len(meta["scenario"]["output"]["snapshots"])
     written = {p for p in tmp_path.rglob("*") if p.is_file() and not p.is_relative_to(tmp_path / "runs")}
     assert written == {*figures, report, summary, tmp_path / "out" / "report" / "comparison.json"}
+
+
+@pytest.mark.parametrize("damage, field", [
+    (lambda text: text[: len(text) // 2], "not readable as JSON"),
+    (lambda text: json.dumps({**json.loads(text), "engine": "reference"}), "engine = 'reference': must be an object"),
+    (lambda text: json.dumps({**json.loads(text), "engine": {"name": "reference", "emulates": 3}}),
+     "engine.emulates = 3"),
+])
+def test_a_damaged_run_json_is_refused_naming_the_field(runs, tmp_path, damage, field):
+    run = tmp_path / "damaged"
+    shutil.copytree(runs["r0"], run)
+    (run / "run.json").write_text(damage((run / "run.json").read_text()))
+    proc = demcross("compare", runs["r0"], run, "--out", tmp_path / "cmp")
+    assert proc.returncode == 2, proc.stderr[-2000:]
+    assert field in proc.stderr and "Traceback" not in proc.stderr
+    assert not (tmp_path / "cmp" / "report.html").exists()

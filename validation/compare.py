@@ -106,15 +106,37 @@ def load_runs(paths) -> tuple[list[Run], list[dict]]:
         meta_path = p / "run.json"
         if not meta_path.is_file():
             raise InputError(f"{p}: not a run directory (no run.json)")
-        meta = json.loads(meta_path.read_text())
+        meta = _read_meta(meta_path)
         if meta.get("status") != "ok":
             engine, emulates = engine_identity(meta)
             failed.append({"path": str(p), "engine": display_label(engine, emulates), "emulates": emulates,
                            "scenario": meta["scenario"]["name"], "status": meta.get("status"),
                            "error": meta.get("error", "")})
             continue
+        if not (p / "dataset.parquet").is_file():
+            raise InputError(f"{p}: status ok but no dataset.parquet")
         runs.append(Run(p, meta, dataset.read(p)))
     return runs, failed
+
+
+def _read_meta(path: Path) -> dict:
+    """A run.json with what a comparison reads, or an InputError naming what is wrong."""
+    try:
+        meta = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InputError(f"{path}: not readable as JSON ({exc})") from None
+    if not isinstance(meta, dict):
+        raise InputError(f"{path}: {type(meta).__name__} where a run.json object was expected")
+    for key in ("engine", "scenario"):
+        if not isinstance(meta.get(key), dict):
+            raise InputError(f"{path}: {key} = {meta.get(key)!r}: must be an object")
+    for key, value in (("engine.name", meta["engine"].get("name")), ("scenario.name", meta["scenario"].get("name"))):
+        if not isinstance(value, str) or not value:
+            raise InputError(f"{path}: {key} = {value!r}: must be a non-empty string")
+    emulates = meta["engine"].get("emulates")
+    if emulates is not None and (not isinstance(emulates, str) or not emulates):
+        raise InputError(f"{path}: engine.emulates = {emulates!r}: must be an engine name or null")
+    return meta
 
 
 @dataclass
