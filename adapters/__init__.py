@@ -30,3 +30,13 @@ def get_adapter(name: str):
             raise InputError(f"--engine {name!r}: this version of demcross has no {name} adapter yet") from None
         raise
     return getattr(mod, cls)()
+
+
+def emulation_overrides(engine: str) -> list[str] | None:
+    """The `--set KEY=VALUE` arguments of the reference run that emulates `engine`'s law (the like-for-like
+    oracle it is compared with), or None when the engine applies the paper's law exactly.
+
+        demcross run SCENARIO --engine reference --set ARG ...   for ARG in emulation_overrides("esys")
+    """
+    overrides = get_adapter(engine).reference_emulation
+    return None if overrides is None else [f"{key}={value}" for key, value in overrides.items()]

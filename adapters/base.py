@@ -11,8 +11,11 @@ An adapter module defines one subclass of `Adapter` and registers it in adapters
 from __future__ import annotations
 
 import os
+import re
 import shutil
+import subprocess
 from abc import ABC, abstractmethod
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
 from enum import Enum
 from pathlib import Path
@@ -25,6 +28,7 @@ from pydantic import BaseModel, ConfigDict, ValidationError
 
 from demcross.errors import EngineFailure, InputError
 from demcross.scenario import Scenario
+from demcross.snapshots import SnapshotFrame
 from demcross.specimen import Specimen
 
 TEMPLATES = Path(__file__).resolve().parent.parent / "templates"
@@ -62,15 +66,74 @@ class FidelityItem:
         return {"part": self.part, "law": LAW_PARTS[self.part], "level": self.level.value, "how": self.how}
 
 
-@dataclass
+@dataclass(frozen=True)
+class Mpirun:
+    """Open MPI's mpirun, the one launcher of engines that run as several processes."""
+
+    program: str = "mpirun"
+    #: True: always --oversubscribe; None: only when more processes than this machine's cores
+    oversubscribe: bool | None = None
+
+    def argv(self, processes: int) -> list[str]:
+        over = self.oversubscribe if self.oversubscribe is not None else processes > (os.cpu_count() or 1)
+        return [self.program, *(["--oversubscribe"] if over else []), "-np", str(processes)]
+
+    def env(self) -> dict[str, str]:
+        return mpirun_env()
+
+
+# In a profile's version_argv, the word that stands for the binary found on PATH.
+BINARY = "{binary}"
+
+
+@dataclass(frozen=True)
 class Profile:
-    """How to launch an engine on this machine: kept apart from what the engine is asked to do."""
+    """How to launch an engine on this machine: kept apart from what the engine is asked to do.
+
+    Frozen: the runner derives the run's profile once, dataclasses.replace(adapter.default_profile(),
+    ranks=..., threads=..., timeout_s=...), and nothing changes it afterwards.
+    """
 
     binary: str | None = None
+    launcher: Mpirun | None = None  # used when a run needs more than one process
     ranks: int = 1
     threads: int = 1
     timeout_s: float | None = None
-    env: dict[str, str] = field(default_factory=dict)
+    env: Mapping[str, str] = field(default_factory=dict)  # extra environment of every launch
+    version_argv: tuple[str, ...] = ()  # a command printing the version (BINARY: the binary found)
+    version_pattern: str = r"(\S.*)"  # its first group is the version
+
+    def found_binary(self) -> str | None:
+        return which(self.binary) if self.binary else None
+
+    def launch(self, argv: list[str], env: Mapping[str, str] | None = None,
+               processes: int = 1) -> tuple[list[str], dict[str, str]]:
+        """The engine's argv under the launcher (when it needs more than one process) and the whole extra
+        environment: the launcher's, the profile's, then the adapter's own."""
+        argv, merged = list(argv), {}
+        if processes > 1:
+            if self.launcher is None:
+                raise InputError(f"{processes} processes need a launcher (mpirun), and this profile has none")
+            argv = self.launcher.argv(processes) + argv
+            merged.update(self.launcher.env())
+        merged.update(self.env)
+        merged.update(env or {})
+        return argv, merged
+
+    def version(self) -> str | None:
+        """The engine's version from version_argv, None when it cannot be run or says none. Never raises."""
+        if not self.version_argv:
+            return None
+        binary = self.found_binary() or self.binary
+        argv = [binary if word == BINARY else word for word in self.version_argv]
+        if None in argv:
+            return None
+        try:
+            proc = subprocess.run(argv, capture_output=True, text=True, timeout=60, stdin=subprocess.DEVNULL)
+        except (OSError, subprocess.TimeoutExpired):
+            return None
+        found = re.search(self.version_pattern, proc.stdout + proc.stderr)
+        return found.group(1).strip() if proc.returncode == 0 and found else None
 
 
 @dataclass
@@ -100,7 +163,6 @@ class Job:
     profile: Profile
     platen_z0: tuple[float, float]  # bottom, top at t = 0
     options: BaseModel | None = None  # the adapter's validated [engines.NAME] table
-    engine_timings: dict[str, float] = field(default_factory=dict)  # what the engine itself reports
 
     @property
     def inputs(self) -> Path:
@@ -117,14 +179,54 @@ class Job:
     def write_platen_path(self, path: Path, count: int) -> Path:
         """Both platen faces at steps 0..count-1 (demcross.law.platen_travel), for engine scripts that aim
         their platens at them step by step."""
-        from demcross.law import platen_travel
+        from demcross.law import platen_heights
 
         ld = self.scenario.loading
-        travel = platen_travel(np.arange(count) * self.dt, ld.motion, ld.acceleration, ld.velocity)
-        bottom, top = self.platen_z0
-        pd.DataFrame({"step": np.arange(count), "bottom_z": bottom + travel, "top_z": top - travel}).to_csv(
+        bottom, top = platen_heights(np.arange(count) * self.dt, *self.platen_z0, ld.motion, ld.acceleration,
+                                     ld.velocity)
+        pd.DataFrame({"step": np.arange(count), "bottom_z": bottom, "top_z": top}).to_csv(
             path, index=False, float_format="%.17g")
         return path
+
+
+@dataclass(frozen=True)
+class Results:
+    """What an adapter read back from one run, without writing anything: the dataset (built by
+    demcross.dataset.table), the snapshot frames and what the engine itself reports about its time.
+    The runner writes the dataset and the snapshots into the run directory."""
+
+    dataset: pd.DataFrame
+    snapshots: tuple[SnapshotFrame, ...] = ()
+    engine_timings: Mapping[str, float] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        """Rows of the dataset."""
+        return len(self.dataset)
+
+
+@dataclass(frozen=True)
+class EmulatedLaw:
+    """An engine's own law where it differs from the paper's, as data the reference engine runs.
+
+    Per bond (M) and per sphere (N), in the specimen's order; None keeps the paper's rule for that part.
+    """
+
+    engine: str
+    bond_stiffness: np.ndarray  # (M,) kA, N/m
+    break_tension: np.ndarray  # (M,) m; inf: never
+    break_compression: np.ndarray  # (M,) m; inf: never
+    repulsion_stiffness: np.ndarray | None = None  # (N,) N/m; a pair repels with the smaller of its two
+    wall_stiffness: np.ndarray | None = None  # (N,) N/m
+    break_after_acting: bool = False  # a bond still acts in the step it breaks
+
+    def bond_table(self) -> pd.DataFrame:
+        return pd.DataFrame({"kA": self.bond_stiffness, "break_tension": self.break_tension,
+                             "break_compression": self.break_compression})
+
+    def particle_table(self) -> pd.DataFrame | None:
+        if self.repulsion_stiffness is None and self.wall_stiffness is None:
+            return None
+        return pd.DataFrame({"repulsion_k": self.repulsion_stiffness, "wall_k": self.wall_stiffness})
 
 
 class NoOptions(BaseModel):
@@ -133,12 +235,16 @@ class NoOptions(BaseModel):
 
 class Adapter(ABC):
     name: ClassVar[str]
+    #: how people write the engine's name
+    title: ClassVar[str] = ""
     #: what the runner may pass: {"ranks": bool, "threads": bool}
     supports: ClassVar[dict[str, bool]] = {"ranks": False, "threads": False}
     #: the adapter's [engines.NAME] options, validated before anything is written
     Options: ClassVar[type[BaseModel]] = NoOptions
-    #: for an engine whose law differs from the paper's: the --set overrides that make the reference
-    #: emulate it, giving the like-for-like oracle that comparisons hold this engine to
+    #: for an engine whose law differs from the paper's: the --set overrides (key: TOML value) that make
+    #: the reference emulate it (its law through `emulated_law`, and its integrator), giving the
+    #: like-for-like oracle that comparisons hold this engine to. demcross.adapters.emulation_overrides
+    #: gives them as --set arguments.
     reference_emulation: ClassVar[dict[str, str] | None] = None
 
     # ------------------------------------------------------------------ profile side
@@ -152,6 +258,22 @@ class Adapter(ABC):
     def build(self, force: bool = False) -> str:
         """Build what the engine needs from source (cached); returns what was done. Most need nothing."""
         return f"{self.name}: nothing to build"
+
+    # ------------------------------------------------------------------ the engine's law
+    def emulated_law(self, scenario: Scenario, specimen: Specimen, options: BaseModel | None = None
+                     ) -> EmulatedLaw | None:
+        """What this engine really applies where it differs from the paper's law (demcross.law), for the
+        reference to emulate; None for an engine that is exact."""
+        return None
+
+    def emulates(self, scenario: Scenario) -> str | None:
+        """The engine whose law this run emulates instead of the paper's (run.json engine.emulates)."""
+        return None
+
+    def emulated_law_notes(self, scenario: Scenario, options: BaseModel | None = None) -> dict[str, str]:
+        """Per part of the law (LAW_PARTS) that emulated_law changes: how, for the emulating reference's
+        fidelity table."""
+        return {}
 
     # ------------------------------------------------------------------ template side
     @abstractmethod
@@ -168,11 +290,13 @@ class Adapter(ABC):
 
     @abstractmethod
     def command(self, job: Job) -> tuple[list[str], dict[str, str]]:
-        """argv and extra environment, run with the run directory as working directory."""
+        """argv and extra environment, run with the run directory as working directory (through
+        job.profile.launch, which adds the launcher and its environment)."""
 
     @abstractmethod
-    def read_outputs(self, job: Job) -> pd.DataFrame:
-        """Parse job.raw into the normalised dataset (demcross.dataset.COLUMNS); write snapshots.
+    def read_outputs(self, job: Job) -> Results:
+        """Read job.raw into Results: the dataset through demcross.dataset.table, the snapshot frames,
+        the engine's own timings. Pure: writes nothing and changes nothing in job.
 
         Raise EngineFailure for missing, truncated or malformed output, naming the file.
         """

@@ -51,21 +51,21 @@ from __future__ import annotations
 import json
 import math
 import re
-import subprocess
 from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
 from pydantic import BaseModel, ConfigDict, Field
 
+from demcross import dataset
 from demcross.errors import EngineFailure, InputError
 from demcross.law import contact_area, platen_travel, sphere_mass, wall_area
 from demcross.scenario import Scenario
-from demcross.snapshots import write_snapshot
+from demcross.snapshots import SnapshotFrame
 from demcross.specimen import Specimen, rest_lengths
 
-from .base import (Adapter, EngineInfo, FidelityItem, Job, Level, Profile, mpirun_env, read_raw_table,
-                   render_template, which)
+from .base import (Adapter, EmulatedLaw, EngineInfo, FidelityItem, Job, Level, Mpirun, Profile, Results,
+                   read_raw_table, render_template, which)
 
 SCRIPT = "crush.py"
 # The value of pi ESyS-Particle's elastic wall interaction (EWallInteraction.hpp) multiplies by.
@@ -272,6 +272,7 @@ def emulated_law_note(scenario: Scenario) -> dict[str, str]:
 
 class EsysAdapter(Adapter):
     name = "esys"
+    title = "ESyS-Particle"
     supports = {"ranks": True, "threads": False}
     Options = EsysOptions
     # ESyS-Particle's own law (tension-only, binned by radius class) and its symplectic Euler, in the
@@ -280,23 +281,34 @@ class EsysAdapter(Adapter):
                            "engines.reference.integrator": '"symplectic-euler"'}
 
     def default_profile(self) -> Profile:
-        return Profile(binary="esysparticle")
+        # ESyS always runs 1 master + the workers, so always under mpirun (oversubscribed: the master idles)
+        return Profile(binary="esysparticle", launcher=Mpirun(oversubscribe=True),
+                       version_argv=("dpkg-query", "-W", "-f", "${Version}", "esys-particle"))
 
     def probe(self, profile: Profile) -> EngineInfo:
-        binary = which(profile.binary or "esysparticle")
+        binary = profile.found_binary()
         if binary is None:
             return EngineInfo(self.name, False, detail="no `esysparticle` on PATH (Debian package esys-particle)")
-        if which("mpirun") is None:
-            return EngineInfo(self.name, False, binary=binary, detail="no `mpirun` on PATH (openmpi-bin)")
-        version = None
-        try:
-            proc = subprocess.run(["dpkg-query", "-W", "-f", "${Version}", "esys-particle"],
-                                  capture_output=True, text=True, timeout=30)
-            version = proc.stdout.strip() or None
-        except (OSError, subprocess.TimeoutExpired):
-            pass
-        return EngineInfo(self.name, True, version=version, binary=binary,
+        if profile.launcher is not None and which(profile.launcher.program) is None:
+            return EngineInfo(self.name, False, binary=binary,
+                              detail=f"no `{profile.launcher.program}` on PATH (openmpi-bin)")
+        return EngineInfo(self.name, True, version=profile.version(), binary=binary,
                           detail="driven by a generated script under mpirun (1 master + workers)")
+
+    # ------------------------------------------------------------------ the engine's law
+    def emulated_law(self, scenario: Scenario, specimen: Specimen, options: EsysOptions | None = None) -> EmulatedLaw:
+        """Binned stiffnesses and tension-only, relative breaks (esys_model), a bond acting in the step it
+        breaks."""
+        model = esys_model(specimen, scenario, options)
+        return EmulatedLaw(
+            engine=self.name, bond_stiffness=model.bond_k, break_tension=model.bond_break_tension,
+            break_compression=np.full(len(specimen.bonds), math.inf),
+            repulsion_stiffness=model.particle_repulsion_k, wall_stiffness=model.particle_wall_k(specimen.radii),
+            break_after_acting=True,
+        )
+
+    def emulated_law_notes(self, scenario: Scenario, options: EsysOptions | None = None) -> dict[str, str]:
+        return emulated_law_note(scenario)
 
     # ------------------------------------------------------------------ what the engine does
     def fidelity(self, scenario: Scenario, options: EsysOptions | None = None) -> list[FidelityItem]:
@@ -482,22 +494,21 @@ class EsysAdapter(Adapter):
         render_template("esys/crush.py", job.inputs / SCRIPT, values)
 
     def command(self, job: Job):
-        workers = job.profile.ranks
-        argv = ["mpirun", "--oversubscribe", "-np", str(workers + 1), job.profile.binary or "esysparticle",
-                f"inputs/{SCRIPT}"]
-        # The idle master yields its core instead of spinning: on a loaded 2-core machine this cut the
-        # wall time of paper-literal by a third (docs/esys.md).
-        return argv, mpirun_env()
+        profile = job.profile
+        # 1 master + ranks workers; the idle master yields its core instead of spinning (mpirun's
+        # environment): on a loaded 2-core machine this cut the wall time of paper-literal by a third
+        # (docs/esys.md).
+        return profile.launch([profile.binary or "esysparticle", f"inputs/{SCRIPT}"], processes=profile.ranks + 1)
 
     def filter_log(self, text: str) -> str:
         return "\n".join(line for line in text.splitlines() if not BANNER.match(line.strip()))
 
     # ------------------------------------------------------------------ outputs
-    def read_outputs(self, job: Job) -> pd.DataFrame:
+    def read_outputs(self, job: Job) -> Results:
         sc, sp = job.scenario, job.specimen
         steps = sc.output_steps()
         info = _read_json(job.raw / "esys_info.json")
-        job.engine_timings.update({k: v for k, v in info.items() if k.endswith("_s") and v is not None})
+        timings = {k: v for k, v in info.items() if k.endswith("_s") and v is not None}
         if info.get("particles_at_end") != sp.n:
             raise EngineFailure(
                 f"esys: {info.get('particles_at_end')} of {sp.n} particles left at the end (raw/esys_info.json): "
@@ -511,26 +522,26 @@ class EsysAdapter(Adapter):
         for g in range(len(model.group_k)):
             intact += np.rint(_read_savers(job, f"bonds_intact_{g}", steps)).astype(np.int64)
         total = len(sp.bonds)
-        df = pd.DataFrame({
-            "step": steps,
-            "time_s": np.asarray(steps, dtype=float) * job.dt,
-            # getWallForce gives the force the wall applies to the spheres: up from the bottom wall
-            "top_force_N": -forces["top_wall_fz"].to_numpy(float),
-            "bottom_force_N": forces["bottom_wall_fz"].to_numpy(float),
-            "platen_gap_m": (forces["top_wall_z"] - forces["bottom_wall_z"]).to_numpy(float),
-            "bonds_intact": intact,
-            "bonds_broken_tension": total - intact,
-            "bonds_broken_compression": np.zeros(len(steps), dtype=np.int64),
-            "kinetic_energy_J": energy,
-        })
+        time_s = np.asarray(steps, dtype=float) * job.dt
+        gap = (forces["top_wall_z"] - forces["bottom_wall_z"]).to_numpy(float)
         if not job.options.platens:
-            df["platen_gap_m"] = job.platen_z0[1] - job.platen_z0[0] - 2.0 * platen_travel(
-                df["time_s"].to_numpy(), sc.loading.motion, sc.loading.acceleration, sc.loading.velocity)
-        for n in sc.output.snapshots:
-            self._snapshot(job, model, n)
-        return df
+            gap = job.platen_z0[1] - job.platen_z0[0] - 2.0 * platen_travel(
+                time_s, sc.loading.motion, sc.loading.acceleration, sc.loading.velocity)
+        table = dataset.table(
+            self.name, step=steps, time_s=time_s,
+            # getWallForce gives the force the wall applies to the spheres: up from the bottom wall
+            top_force_N=-forces["top_wall_fz"].to_numpy(float),
+            bottom_force_N=forces["bottom_wall_fz"].to_numpy(float),
+            platen_gap_m=gap, bonds_intact=intact, bonds_broken_tension=total - intact,
+            # bonds_broken_compression stays null: ESyS bonds cannot break in compression
+            kinetic_energy_J=energy,
+            extra={"bottom_platen_z_m": forces["bottom_wall_z"].to_numpy(float),
+                   "top_platen_z_m": forces["top_wall_z"].to_numpy(float)},
+        )
+        frames = tuple(self._snapshot(job, model, n) for n in sc.output.snapshots)
+        return Results(table, frames, timings)
 
-    def _snapshot(self, job: Job, model: EsysModel, n: int) -> None:
+    def _snapshot(self, job: Job, model: EsysModel, n: int) -> SnapshotFrame:
         sp = job.specimen
         path = job.raw / f"snapshot_{n:06d}.csv"
         if not path.is_file():
@@ -547,8 +558,8 @@ class EsysAdapter(Adapter):
         intact_key = np.sort(intact, axis=1) @ np.array([sp.n, 1]) if len(intact) else np.zeros(0, dtype=np.int64)
         broken = ~np.isin(key, intact_key)
         per_particle = np.bincount(sp.bonds[broken].ravel(), minlength=sp.n) if len(sp.bonds) else np.zeros(sp.n)
-        write_snapshot(job.run_dir, n, snap[["x", "y", "z"]].to_numpy(float), sp.radii, sp.positions,
-                       broken_bonds=per_particle, extra={"velocity": snap[["vx", "vy", "vz"]].to_numpy(float)})
+        return SnapshotFrame(n, snap[["x", "y", "z"]].to_numpy(float), per_particle,
+                             {"velocity": snap[["vx", "vy", "vz"]].to_numpy(float)})
 
 
 # ----------------------------------------------------------------------------- raw-file readers

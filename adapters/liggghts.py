@@ -40,12 +40,13 @@ import numpy as np
 import pandas as pd
 from pydantic import BaseModel, ConfigDict, Field
 
+from demcross import dataset
 from demcross.errors import EngineFailure
 from demcross.scenario import Scenario
-from demcross.snapshots import broken_bonds_per_particle, write_snapshot
+from demcross.snapshots import SnapshotFrame, broken_bonds_per_particle
 
 from . import liggghts_build
-from .base import Adapter, EngineInfo, FidelityItem, Job, Level, Profile, mpirun_env, render_template
+from .base import Adapter, EngineInfo, FidelityItem, Job, Level, Mpirun, Profile, Results, render_template
 
 THERMO_COLUMNS = ["step", "bottom_force_N", "top_force_N", "bottom_z", "top_z", "bonds_intact",
                   "bonds_broken_tension", "bonds_broken_compression", "kinetic_energy_J"]
@@ -72,8 +73,20 @@ class LiggghtsAdapter(Adapter):
     Options = LiggghtsOptions
 
     # ------------------------------------------------------------------ profile side
+    def default_profile(self) -> Profile:
+        # binary None: the cached build for the current styles (liggghts_build.built_binary)
+        return Profile(binary=os.environ.get("DEMCROSS_LIGGGHTS") or None, launcher=Mpirun())
+
+    @staticmethod
+    def binary(profile: Profile) -> str | None:
+        """The binary a run uses: the profile's (as found on PATH), else the cached build."""
+        if profile.binary:
+            return shutil.which(profile.binary) or profile.binary
+        built = liggghts_build.built_binary()
+        return str(built) if built else None
+
     def probe(self, profile: Profile) -> EngineInfo:
-        user_binary = profile.binary or os.environ.get("DEMCROSS_LIGGGHTS")
+        user_binary = profile.binary
         if user_binary:
             return self._probe_user_binary(user_binary)
         binary = liggghts_build.built_binary()
@@ -231,16 +244,8 @@ class LiggghtsAdapter(Adapter):
         return "\n".join(out)
 
     def command(self, job: Job):
-        binary = self.probe(job.profile).binary
-        argv = [binary, "-in", "inputs/deck.in", "-log", f"raw/{LOG}", "-echo", "none"]
-        env = {}
-        if job.profile.ranks > 1:
-            mpirun = ["mpirun", "-np", str(job.profile.ranks)]
-            if job.profile.ranks > (os.cpu_count() or 1):
-                mpirun.append("--oversubscribe")
-            argv = mpirun + argv
-            env = mpirun_env()
-        return argv, env
+        argv = [self.binary(job.profile), "-in", "inputs/deck.in", "-log", f"raw/{LOG}", "-echo", "none"]
+        return job.profile.launch(argv, processes=job.profile.ranks)
 
     # ------------------------------------------------------------------ results
     def progress(self, job: Job) -> int | None:
@@ -280,7 +285,7 @@ class LiggghtsAdapter(Adapter):
             raise EngineFailure(f"liggghts {path.name} holds no thermo rows")
         return pd.DataFrame([rows[s] for s in sorted(rows)], columns=THERMO_COLUMNS)
 
-    def read_outputs(self, job: Job) -> pd.DataFrame:
+    def read_outputs(self, job: Job) -> Results:
         sc = job.scenario
         thermo = self.read_thermo(job.raw / LOG).set_index("step")
         wanted = sc.output_steps()
@@ -289,22 +294,18 @@ class LiggghtsAdapter(Adapter):
             raise EngineFailure(f"liggghts raw/{LOG} lacks thermo rows for steps {missing[:5]} "
                                 f"(last step written: {int(thermo.index.max())}): truncated run")
         t = thermo.loc[wanted]
-        df = pd.DataFrame({
-            "step": wanted,
-            "time_s": np.asarray(wanted, dtype=float) * job.dt,
-            "top_force_N": t["top_force_N"].to_numpy(),
-            "bottom_force_N": t["bottom_force_N"].to_numpy(),
-            "platen_gap_m": (t["top_z"] - t["bottom_z"]).to_numpy(),
-            "bonds_intact": t["bonds_intact"].round().astype("int64").to_numpy(),
-            "bonds_broken_tension": t["bonds_broken_tension"].round().astype("int64").to_numpy(),
-            "bonds_broken_compression": t["bonds_broken_compression"].round().astype("int64").to_numpy(),
-            "kinetic_energy_J": t["kinetic_energy_J"].to_numpy(),
-        })
-        for step in sc.output.snapshots:
-            self._convert_snapshot(job, step)
-        return df
+        counts = {c: t[c].round().astype("int64").to_numpy()
+                  for c in ("bonds_intact", "bonds_broken_tension", "bonds_broken_compression")}
+        table = dataset.table(
+            self.name, step=wanted, time_s=np.asarray(wanted, dtype=float) * job.dt,
+            top_force_N=t["top_force_N"].to_numpy(), bottom_force_N=t["bottom_force_N"].to_numpy(),
+            platen_gap_m=(t["top_z"] - t["bottom_z"]).to_numpy(), kinetic_energy_J=t["kinetic_energy_J"].to_numpy(),
+            extra={"bottom_platen_z_m": t["bottom_z"].to_numpy(), "top_platen_z_m": t["top_z"].to_numpy()},
+            **counts,
+        )
+        return Results(table, tuple(self._convert_snapshot(job, step) for step in sc.output.snapshots))
 
-    def _convert_snapshot(self, job: Job, step: int) -> None:
+    def _convert_snapshot(self, job: Job, step: int) -> SnapshotFrame:
         sp = job.specimen
         atoms_path, bonds_path = job.raw / f"snapshot_{step}.txt", job.raw / f"bonds_{step}.txt"
         atoms = _dump_table(atoms_path, "ATOMS", 10)
@@ -316,8 +317,7 @@ class LiggghtsAdapter(Adapter):
         key = lambda a, b: np.minimum(a, b) * sp.n + np.maximum(a, b)  # noqa: E731
         still = np.isin(key(sp.bonds[:, 0], sp.bonds[:, 1]), key(intact[:, 0], intact[:, 1]))
         broken = broken_bonds_per_particle(sp.n, sp.bonds, ~still)
-        write_snapshot(job.run_dir, step, atoms[:, 1:4], sp.radii, sp.positions, broken_bonds=broken,
-                       extra={"velocity": atoms[:, 4:7], "force": atoms[:, 7:10]})
+        return SnapshotFrame(step, atoms[:, 1:4], broken, {"velocity": atoms[:, 4:7], "force": atoms[:, 7:10]})
 
 
 def _dump_table(path: Path, section: str, columns: int) -> np.ndarray:

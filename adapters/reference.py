@@ -1,8 +1,10 @@
 """The reference adapter: the paper's law exactly (adapters/reference_solver.py), run as a child process.
 
 It is the oracle for every engine and the embedded default when no engine is installed. It can also
-emulate a named deviation of an engine's law (`[engines.reference] emulate = "esys"`), so that a
-difference between an engine and the paper can be split into law and implementation.
+emulate an engine's deviation from the paper's law (`[engines.reference] emulate = "esys"`): the law
+then comes, as data, from that engine's adapter (`Adapter.emulated_law`), so that a difference between
+an engine and the paper can be split into law and implementation. run.json records it as
+`"engine": {"name": "reference", "emulates": "esys", ...}`.
 """
 
 from __future__ import annotations
@@ -13,24 +15,53 @@ from typing import Literal
 
 import numpy as np
 import pandas as pd
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
+from demcross import dataset
 from demcross.errors import EngineFailure
-from demcross.law import contact_area
+from demcross.law import pair_stiffness
 from demcross.scenario import Scenario
-from demcross.snapshots import write_snapshot
+from demcross.snapshots import SnapshotFrame
 
-from .base import Adapter, EngineInfo, FidelityItem, Job, Level, Profile
+from .base import Adapter, EmulatedLaw, EngineInfo, FidelityItem, Job, Level, Profile, Results
+from .reference_solver import EXTRA_QUANTITIES, SERIES_COLUMNS
 
 
 class ReferenceOptions(BaseModel):
     model_config = ConfigDict(extra="forbid")
     integrator: Literal["velocity-verlet", "symplectic-euler"] = "velocity-verlet"
     skin: float | None = Field(None, gt=0, description="neighbour-list skin, m (default: the smallest radius)")
-    emulate: Literal["none", "esys"] = Field("none", description="use an engine's law instead of the paper's")
+    emulate: str = Field("none", description="an engine whose law to use instead of the paper's (one whose "
+                         "adapter has an emulated_law, e.g. esys), or none")
     platens: bool = Field(True, description="false: no platens at all (energy tests)")
     initial_velocity_std: float = Field(0.0, ge=0, description="m/s, random initial velocities (energy tests)")
     seed: int = 0
+
+    @field_validator("emulate")
+    @classmethod
+    def _emulable(cls, value: str) -> str:
+        if value != "none" and value not in emulable_engines():
+            raise ValueError(f"{value!r} is not an engine whose law differs from the paper's; "
+                             f"choose one of {['none', *emulable_engines()]}")
+        return value
+
+
+def emulable_engines() -> list[str]:
+    """Engines whose adapter states a law of its own for the reference to emulate."""
+    from . import engine_names, get_adapter
+
+    return [name for name in engine_names() if name != "reference" and get_adapter(name).reference_emulation]
+
+
+def emulated_law(scenario: Scenario, specimen, options: ReferenceOptions) -> EmulatedLaw | None:
+    """The engine's law the reference runs instead of the paper's, from that engine's adapter; None for
+    the paper's law."""
+    if options.emulate == "none":
+        return None
+    from . import get_adapter
+
+    engine = get_adapter(options.emulate)
+    return engine.emulated_law(scenario, specimen, engine.parse_options(scenario))
 
 
 class ReferenceAdapter(Adapter):
@@ -58,31 +89,35 @@ class ReferenceAdapter(Adapter):
             "velocity Verlet: all forces, then all positions" if options.integrator == "velocity-verlet"
             else "symplectic Euler (ESyS-Particle's scheme): all forces, then all velocities and positions",
         )
-        if options.emulate == "esys":
-            from .esys import emulated_law_note
+        if options.emulate != "none":
+            from . import get_adapter
 
-            for part, note in emulated_law_note(scenario).items():
-                items[part] = FidelityItem(part, Level.APPROXIMATED, f"emulating ESyS-Particle: {note}")
+            engine = get_adapter(options.emulate)
+            for part, note in engine.emulated_law_notes(scenario, engine.parse_options(scenario)).items():
+                items[part] = FidelityItem(part, Level.APPROXIMATED, f"emulating {engine.title or engine.name}: {note}")
         return list(items.values())
 
-    def bond_law(self, job: Job) -> pd.DataFrame:
-        """Per-bond stiffness kA and break distances: the paper's, or an emulated engine's."""
-        sp, law = job.specimen, job.scenario.law
-        if job.options.emulate == "esys":
-            from .esys import emulated_bond_law
+    def emulates(self, scenario: Scenario) -> str | None:
+        emulate = self.parse_options(scenario).emulate
+        return None if emulate == "none" else emulate
 
-            return emulated_bond_law(job.specimen, job.scenario)
+    def bond_law(self, job: Job, emulated: EmulatedLaw | None = None) -> pd.DataFrame:
+        """Per-bond stiffness kA and break distances: the paper's, or an emulated engine's."""
+        if emulated is not None:
+            return emulated.bond_table()
+        sp, law = job.specimen, job.scenario.law
         ri, rj = sp.radii[sp.bonds[:, 0]], sp.radii[sp.bonds[:, 1]]
         m = len(sp.bonds)
         return pd.DataFrame({
-            "kA": law.bond_stiffness * contact_area(ri, rj),
+            "kA": pair_stiffness(law.bond_stiffness, ri, rj),
             "break_tension": np.full(m, law.break_distance("tension")),
             "break_compression": np.full(m, law.break_distance("compression")),
         })
 
     def write_inputs(self, job: Job) -> None:
         sc, opt = job.scenario, job.options
-        self.bond_law(job).to_csv(job.inputs / "bond_law.csv", index=False, float_format="%.17g")
+        emulated = emulated_law(sc, job.specimen, opt)
+        self.bond_law(job, emulated).to_csv(job.inputs / "bond_law.csv", index=False, float_format="%.17g")
         cfg = {
             "particles": "particles.csv",
             "bonds": "bonds.csv",
@@ -101,29 +136,35 @@ class ReferenceAdapter(Adapter):
             "initial_velocity_std": opt.initial_velocity_std,
             "seed": opt.seed,
         }
-        if opt.emulate == "esys":
-            from .esys import emulated_particle_law
-
-            emulated_particle_law(job.specimen, sc).to_csv(job.inputs / "particle_law.csv", index=False,
-                                                           float_format="%.17g")
-            cfg["particle_law"] = "particle_law.csv"
-            cfg["break_after_acting"] = True
+        if emulated is not None:
+            particle_law = emulated.particle_table()
+            if particle_law is not None:
+                particle_law.to_csv(job.inputs / "particle_law.csv", index=False, float_format="%.17g")
+                cfg["particle_law"] = "particle_law.csv"
+            if emulated.break_after_acting:
+                cfg["break_after_acting"] = True
         # json writes inf as Infinity, which json reads back: "none" break distances survive.
         (job.inputs / "reference.json").write_text(json.dumps(cfg, indent=2) + "\n")
 
     def command(self, job: Job):
         return [sys.executable, "-m", "demcross.adapters.reference_solver", "inputs/reference.json"], {}
 
-    def read_outputs(self, job: Job) -> pd.DataFrame:
+    def read_outputs(self, job: Job) -> Results:
         series = job.raw / "series.csv"
         if not series.is_file():
             raise EngineFailure(f"reference wrote no {series.name}")
         df = pd.read_csv(series)
+        if list(df.columns) != SERIES_COLUMNS:
+            raise EngineFailure(f"reference: raw/{series.name} has columns {list(df.columns)}, expected "
+                                f"{SERIES_COLUMNS}")
+        table = dataset.table(self.name, extra={q: df[q] for q in EXTRA_QUANTITIES},
+                              **{c: df[c] for c in dataset.names()})
+        frames = []
         for step in job.scenario.output.snapshots:
             path = job.raw / f"snapshot_{step:06d}.npz"
             if not path.is_file():
                 raise EngineFailure(f"reference wrote no snapshot for step {step} ({path.name})")
             snap = np.load(path)
-            write_snapshot(job.run_dir, step, snap["positions"], job.specimen.radii, job.specimen.positions,
-                           broken_bonds=snap["broken_bonds"], extra={"velocity": snap["velocity"]})
-        return df
+            frames.append(SnapshotFrame(step, snap["positions"], snap["broken_bonds"],
+                                        {"velocity": snap["velocity"]}))
+        return Results(table, tuple(frames))

@@ -24,7 +24,9 @@ import numpy as np
 import pandas as pd
 from scipy.spatial import cKDTree
 
-from demcross.law import contact_area, platen_travel, sphere_mass, wall_area
+from demcross import dataset
+from demcross.law import (bond_breaks, central_force, overlap, pair_stiffness, platen_heights,
+                          platen_penetration, sphere_mass, sphere_wall_stiffness)
 
 INTACT, BROKEN_TENSION, BROKEN_COMPRESSION = 0, 1, 2
 
@@ -54,7 +56,7 @@ class BondedSpheres:
         self.break_c = bl["break_compression"].to_numpy(float)
         self.state = np.full(len(self.l0), INTACT, dtype=np.int8)
         self.k_r = law["repulsion_stiffness"]
-        self.wall_k = law["wall_stiffness"] * wall_area(self.r)
+        self.wall_k = sphere_wall_stiffness(law["wall_stiffness"], self.r)
         # An emulated engine's per-sphere stiffnesses: a pair repels with the smaller of its two values.
         self.pair_k = None
         if cfg.get("particle_law"):
@@ -88,8 +90,9 @@ class BondedSpheres:
 
     # ------------------------------------------------------------------ forces
     def platen_z(self, t: float) -> tuple[float, float]:
-        s = float(platen_travel(t, self.platen["motion"], self.platen["acceleration"], self.platen["velocity"]))
-        return self.platen["bottom_z0"] + s, self.platen["top_z0"] - s
+        p = self.platen
+        bottom, top = platen_heights(t, p["bottom_z0"], p["top_z0"], p["motion"], p["acceleration"], p["velocity"])
+        return float(bottom), float(top)
 
     def forces(self, t: float) -> np.ndarray:
         if not np.isfinite(self.x).all():
@@ -105,14 +108,13 @@ class BondedSpheres:
         d = self.x[self.bj[live]] - self.x[self.bi[live]]
         length = np.linalg.norm(d, axis=1)
         ext = length - self.l0[live]
-        tension = ext >= self.break_t[live]
-        compression = -ext >= self.break_c[live]
+        tension, compression = bond_breaks(ext, self.break_t[live], self.break_c[live])
         self.state[live[tension]] = BROKEN_TENSION
         self.state[live[compression]] = BROKEN_COMPRESSION
         keep = ~(tension | compression)
         if not self.break_after_acting:
             live, d, length, ext = live[keep], d[keep], length[keep], ext[keep]
-        fb = (self.kA[live] * ext / length)[:, None] * d  # on i, toward j when stretched
+        fb = central_force(self.kA[live], ext, d, length)  # on i, toward j when stretched
         np.add.at(f, self.bi[live], fb)
         np.add.at(f, self.bj[live], -fb)
         potential += 0.5 * float(np.sum(self.kA[live] * ext**2))
@@ -124,21 +126,21 @@ class BondedSpheres:
             i, j = self.pairs[:, 0], self.pairs[:, 1]
             d = self.x[j] - self.x[i]
             length = np.linalg.norm(d, axis=1)
-            overlap = self.r[i] + self.r[j] - length
-            touching = np.flatnonzero(overlap > 0)
+            depth = overlap(self.r[i], self.r[j], length)
+            touching = np.flatnonzero(depth > 0)
             if len(touching) and len(live):
                 bonded = np.isin(
                     i[touching] * self.n + j[touching], self.bi[live] * self.n + self.bj[live]
                 )
                 touching = touching[~bonded]
             if len(touching):
-                i, j, d, length, overlap = i[touching], j[touching], d[touching], length[touching], overlap[touching]
-                stiff = (self.k_r * contact_area(self.r[i], self.r[j]) if self.pair_k is None
+                i, j, d, length, depth = i[touching], j[touching], d[touching], length[touching], depth[touching]
+                stiff = (pair_stiffness(self.k_r, self.r[i], self.r[j]) if self.pair_k is None
                          else np.minimum(self.pair_k[i], self.pair_k[j]))
-                fr = (stiff * overlap / length)[:, None] * d
+                fr = central_force(stiff, depth, d, length)
                 np.add.at(f, i, -fr)
                 np.add.at(f, j, fr)
-                potential += 0.5 * float(np.sum(stiff * overlap**2))
+                potential += 0.5 * float(np.sum(stiff * depth**2))
 
         # platens, pushing only
         zb, zt = self.platen_z(t)
@@ -146,8 +148,7 @@ class BondedSpheres:
         self.max_penetration_ratio = 0.0
         if self.platen["enabled"]:
             z = self.x[:, 2]
-            pen_b = np.maximum(self.r - (z - zb), 0.0)
-            pen_t = np.maximum(self.r - (zt - z), 0.0)
+            pen_b, pen_t = platen_penetration(z, self.r, zb, zt)
             fz_b, fz_t = self.wall_k * pen_b, self.wall_k * pen_t
             f[:, 2] += fz_b - fz_t
             self.bottom_force, self.top_force = float(fz_b.sum()), float(fz_t.sum())
@@ -218,11 +219,13 @@ def run(cfg_path: Path) -> int:
     return 0
 
 
+# The reference's own quantities beyond the dataset's declared columns (dataset extras reference.NAME).
+EXTRA_QUANTITIES = ["potential_energy_J", "max_platen_penetration_ratio"]
+SERIES_COLUMNS = dataset.names() + EXTRA_QUANTITIES
+
+
 def _write_series(rows, raw: Path):
-    cols = ["step", "time_s", "top_force_N", "bottom_force_N", "platen_gap_m", "bonds_intact",
-            "bonds_broken_tension", "bonds_broken_compression", "kinetic_energy_J", "potential_energy_J",
-            "max_platen_penetration_ratio"]
-    pd.DataFrame(rows, columns=cols).to_csv(raw / "series.csv", index=False, float_format="%.17g")
+    pd.DataFrame(rows, columns=SERIES_COLUMNS).to_csv(raw / "series.csv", index=False, float_format="%.17g")
 
 
 if __name__ == "__main__":

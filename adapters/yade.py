@@ -51,22 +51,22 @@ from __future__ import annotations
 import json
 import math
 import re
-import subprocess
 from typing import Literal
 
 import numpy as np
 import pandas as pd
 from pydantic import BaseModel, ConfigDict, Field
 
+from demcross import dataset
 from demcross.errors import EngineFailure, InputError
 from demcross.scenario import Scenario
-from demcross.snapshots import write_snapshot
+from demcross.snapshots import SnapshotFrame
 
-from .base import Adapter, EngineInfo, FidelityItem, Job, Level, Profile, read_raw_table, render_template, which
+from .base import BINARY, Adapter, EngineInfo, FidelityItem, Job, Level, Profile, Results, read_raw_table, render_template
 
 SCRIPT = "crush.py"
-SERIES_COLUMNS = ["step", "time_s", "top_force_N", "bottom_force_N", "platen_gap_m", "bonds_intact",
-                  "bonds_broken_tension", "bonds_broken_compression", "kinetic_energy_J"]
+# The script writes the dataset's declared columns, in their order.
+SERIES_COLUMNS = dataset.names()
 # YADE's own start-up lines, on stdout and stderr, which cannot be switched off.
 BANNER = re.compile(
     r"^(Welcome to Yade .*|Using python version: .*|XMLRPC info provider on .*|TCP python prompt on .*"
@@ -90,20 +90,16 @@ class YadeAdapter(Adapter):
     Options = YadeOptions
 
     def default_profile(self) -> Profile:
-        return Profile(binary="yade")
+        return Profile(binary="yade", version_argv=(BINARY, "--version"), version_pattern=r"Yade version:\s*(\S+)")
 
     def probe(self, profile: Profile) -> EngineInfo:
-        binary = which(profile.binary or "yade")
+        binary = profile.found_binary()
         if binary is None:
             return EngineInfo(self.name, False, detail="no `yade` on PATH (Debian package yade)")
-        try:
-            proc = subprocess.run([binary, "--version"], capture_output=True, text=True, timeout=60)
-        except (OSError, subprocess.TimeoutExpired) as exc:
-            return EngineInfo(self.name, False, binary=binary, detail=f"`yade --version` failed: {exc}")
-        found = re.search(r"Yade version:\s*(\S+)", proc.stdout + proc.stderr)
-        if proc.returncode != 0 or not found:
-            return EngineInfo(self.name, False, binary=binary, detail="`yade --version` gave no version")
-        return EngineInfo(self.name, True, version=found.group(1), binary=binary,
+        version = profile.version()
+        if version is None:
+            return EngineInfo(self.name, False, binary=binary, detail="`yade --version` failed or gave no version")
+        return EngineInfo(self.name, True, version=version, binary=binary,
                           detail="JCFpm law, driven by a generated script")
 
     # ------------------------------------------------------------------ what the engine does
@@ -203,21 +199,24 @@ class YadeAdapter(Adapter):
     def command(self, job: Job):
         profile = job.profile
         argv = [profile.binary or "yade", f"-j{profile.threads}", "-n", "-x", f"inputs/{SCRIPT}"]
-        return argv, {"OMP_WAIT_POLICY": "passive", "OMP_NUM_THREADS": str(profile.threads)}
+        return profile.launch(argv, {"OMP_WAIT_POLICY": "passive", "OMP_NUM_THREADS": str(profile.threads)})
 
     def filter_log(self, text: str) -> str:
         return "\n".join(line for line in text.splitlines() if not BANNER.match(line.strip()))
 
     # ------------------------------------------------------------------ outputs
-    def read_outputs(self, job: Job) -> pd.DataFrame:
+    def read_outputs(self, job: Job) -> Results:
         df = read_raw_table("yade", job.raw / "series.csv", SERIES_COLUMNS, job.scenario.output_steps())
         if not job.options.platens:
             df["top_force_N"] = 0.0
             df["bottom_force_N"] = 0.0
+        table = dataset.table(self.name, **{c: df[c] for c in SERIES_COLUMNS})
+        timings = {}
         info = job.raw / "yade_info.json"
         if info.is_file():
             meta = json.loads(info.read_text())
-            job.engine_timings.update({k: v for k, v in meta.items() if k.startswith("yade_")})
+            timings = {k: v for k, v in meta.items() if k.startswith("yade_")}
+        frames = []
         for step in job.scenario.output.snapshots:
             path = job.raw / f"snapshot_{step:06d}.csv"
             if not path.is_file():
@@ -225,10 +224,9 @@ class YadeAdapter(Adapter):
             snap = pd.read_csv(path)
             if len(snap) != job.specimen.n:
                 raise EngineFailure(f"yade's raw/{path.name} has {len(snap)} rows for {job.specimen.n} spheres")
-            write_snapshot(job.run_dir, step, snap[["x", "y", "z"]].to_numpy(float), job.specimen.radii,
-                           job.specimen.positions, broken_bonds=snap["broken_bonds"].to_numpy(),
-                           extra={"velocity": snap[["vx", "vy", "vz"]].to_numpy(float)})
-        return df
+            frames.append(SnapshotFrame(step, snap[["x", "y", "z"]].to_numpy(float), snap["broken_bonds"].to_numpy(),
+                                        {"velocity": snap[["vx", "vy", "vz"]].to_numpy(float)}))
+        return Results(table, tuple(frames), timings)
 
 
 def _py_float(value: float) -> str:

@@ -1,40 +1,111 @@
-"""The normalised dataset: one row per output step, the same columns for every engine."""
+"""The normalised dataset: one row per output step, the same declared columns for every engine.
+
+The columns are declared once, in SCHEMA. Every adapter builds its table with `table()` (unknown names
+are refused there, so a typo cannot drop a column), `normalise` gives it the declared order and types,
+and the README's table is `markdown_table()` (tests/test_dataset.py checks that the two agree).
+
+An engine's own extra quantities (platen penetration, energies, its platen heights) are kept after the
+declared columns as namespaced columns `ENGINE.QUANTITY`, e.g. `reference.max_platen_penetration_ratio`;
+normalise never drops one. A declared column an engine cannot produce is null (pd.NA), never a guess.
+"""
 
 from __future__ import annotations
 
 import os
+import re
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+
+@dataclass(frozen=True)
+class Column:
+    name: str
+    dtype: str  # pandas dtype; the capitalised ones (Int64, Float64) hold nulls
+    unit: str
+    meaning: str
+    nullable: bool = False
+
+
 # Platen forces along z, compression positive on both platens; counts are cumulative.
-COLUMNS = {
-    "step": "int64",
-    "time_s": "float64",
-    "top_force_N": "float64",
-    "bottom_force_N": "float64",
-    "platen_gap_m": "float64",
-    "bonds_intact": "Int64",
-    "bonds_broken_tension": "Int64",
-    "bonds_broken_compression": "Int64",
-    "kinetic_energy_J": "Float64",
-}
-NULLABLE = ("bonds_broken_tension", "bonds_broken_compression", "kinetic_energy_J", "bonds_intact")
+SCHEMA: tuple[Column, ...] = (
+    Column("step", "int64", "1", "output step (step 0 included)"),
+    Column("time_s", "float64", "s", "step x dt"),
+    Column("top_force_N", "float64", "N", "force on the top platen along z, compression positive"),
+    Column("bottom_force_N", "float64", "N", "force on the bottom platen along z, compression positive"),
+    Column("platen_gap_m", "float64", "m", "distance between the platens"),
+    Column("bonds_intact", "Int64", "1", "intact bonds", nullable=True),
+    Column("bonds_broken_tension", "Int64", "1", "bonds broken in tension, cumulative; null where an engine "
+           "cannot tell", nullable=True),
+    Column("bonds_broken_compression", "Int64", "1", "bonds broken in compression, cumulative; null where an "
+           "engine cannot tell or cannot break in compression", nullable=True),
+    Column("kinetic_energy_J", "Float64", "J", "kinetic energy of the spheres; null where not available",
+           nullable=True),
+)
+COLUMNS = {c.name: c.dtype for c in SCHEMA}
+NULLABLE = tuple(c.name for c in SCHEMA if c.nullable)
+# ENGINE.QUANTITY: an engine's extra column, kept as the engine gave it
+EXTRA_COLUMN = re.compile(r"^[a-z][a-z0-9_]*\.[A-Za-z][A-Za-z0-9_]*$")
+
+
+def names() -> list[str]:
+    return [c.name for c in SCHEMA]
+
+
+def extra_name(engine: str, quantity: str) -> str:
+    name = f"{engine}.{quantity}"
+    if not EXTRA_COLUMN.match(name):
+        raise ValueError(f"{name!r} is not a valid extra column name ENGINE.QUANTITY")
+    return name
+
+
+def extra_columns(df: pd.DataFrame, engine: str | None = None) -> list[str]:
+    """The namespaced extra columns of a dataset (of one engine when given), in their order."""
+    return [c for c in df.columns if EXTRA_COLUMN.match(str(c)) and (engine is None or c.startswith(engine + "."))]
+
+
+def table(engine: str, extra: dict | None = None, **columns) -> pd.DataFrame:
+    """THE writer every adapter returns its dataset through: declared columns by name (a nullable one
+    left out is null), the engine's extra quantities as ENGINE.QUANTITY."""
+    unknown = sorted(set(columns) - set(COLUMNS))
+    if unknown:
+        raise ValueError(f"{engine}: {unknown} are not dataset columns (demcross.dataset.SCHEMA)")
+    missing = [c.name for c in SCHEMA if not c.nullable and c.name not in columns]
+    if missing:
+        raise ValueError(f"{engine}: dataset lacks columns {missing}")
+    data = {name: columns[name] for name in COLUMNS if name in columns}
+    for quantity, values in (extra or {}).items():
+        data[extra_name(engine, quantity)] = values
+    return normalise(pd.DataFrame(data))
 
 
 def normalise(df: pd.DataFrame) -> pd.DataFrame:
-    """Check an adapter's table and give it the common column order and types."""
+    """Check an adapter's table and give it the common column order and types; extra columns follow."""
     missing = [c for c in COLUMNS if c not in df.columns and c not in NULLABLE]
     if missing:
         raise ValueError(f"dataset lacks columns {missing}")
+    stray = [c for c in df.columns if c not in COLUMNS and not EXTRA_COLUMN.match(str(c))]
+    if stray:
+        raise ValueError(f"dataset has columns {stray} that are neither declared (demcross.dataset.SCHEMA) "
+                         "nor an engine's extra ENGINE.QUANTITY")
     out = pd.DataFrame()
     for col, dtype in COLUMNS.items():
         values = df[col] if col in df.columns else pd.Series([pd.NA] * len(df))
         out[col] = pd.Series(values.to_numpy(), dtype=dtype) if col not in NULLABLE else values.reset_index(drop=True).astype(dtype)
+    for col in extra_columns(df):
+        out[col] = df[col].reset_index(drop=True)
     if out["step"].duplicated().any() or not out["step"].is_monotonic_increasing:
         raise ValueError("dataset steps must be strictly increasing")
     return out
+
+
+def markdown_table() -> str:
+    """The README's dataset table, generated from SCHEMA."""
+    rows = ["| column | unit | nullable | meaning |", "| --- | --- | --- | --- |"]
+    rows += [f"| `{c.name}` | {c.unit} | {'yes' if c.nullable else 'no'} | {c.meaning} |" for c in SCHEMA]
+    return "\n".join(rows)
 
 
 def write(df: pd.DataFrame, run_dir: Path) -> None:

@@ -17,11 +17,11 @@ import subprocess
 import sys
 import time
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from datetime import datetime, timezone
 from pathlib import Path
 
-from . import __version__, dataset
+from . import __version__, dataset, snapshots
 from .errors import EngineFailure, InputError, Interrupted
 from .blowup import detect_blowup
 from .law import initial_platen_z
@@ -178,7 +178,7 @@ def execute(req: RunRequest) -> Path:
     t0 = time.perf_counter()
     adapter = get_adapter(req.engine)
     options = adapter.parse_options(req.scenario)
-    profile = adapter.default_profile()
+    knobs = {}
     for knob in ("ranks", "threads"):
         value = getattr(req, knob)
         if value is not None:
@@ -186,8 +186,8 @@ def execute(req: RunRequest) -> Path:
                 raise InputError(f"--{knob} {value}: must be >= 1")
             if value > 1 and not adapter.supports.get(knob):
                 raise InputError(f"--{knob} {value}: the {req.engine} adapter does not take {knob}")
-            setattr(profile, knob, value)
-    profile.timeout_s = req.timeout_s
+            knobs[knob] = value
+    profile = replace(adapter.default_profile(), **knobs, timeout_s=req.timeout_s)
 
     target = Path(req.out).resolve()
     if target.exists() and not req.force:
@@ -236,7 +236,7 @@ def _execute_locked(req, adapter, options, profile, target, specimen, scenario, 
             "stability": {**limit.as_dict(), "dt_used": scenario.numeric_dt,
                           "dt_over_limit": scenario.numeric_dt / limit.dt_limit},
             "platen_z0_m": {"bottom": z0[0], "top": z0[1]},
-            "engine": {"name": req.engine, **info.as_dict()},
+            "engine": {"name": req.engine, **info.as_dict(), "emulates": adapter.emulates(scenario)},
             "profile": {"ranks": profile.ranks, "threads": profile.threads, "timeout_s": profile.timeout_s},
             "fidelity": adapter.fidelity_table(scenario, options),
             "host": host_info(),
@@ -275,9 +275,11 @@ def _execute_locked(req, adapter, options, profile, target, specimen, scenario, 
                 raise EngineFailure(f"{req.engine} exited with code {rc}; last lines of its log:\n{tail}")
             t1 = time.perf_counter()
             try:
-                df = dataset.normalise(adapter.read_outputs(job))
+                results = adapter.read_outputs(job)
+                df = dataset.normalise(results.dataset)
             except (ValueError, KeyError) as exc:
                 raise EngineFailure(f"{req.engine} output under raw/ is malformed: {exc}") from None
+            snapshots.write_frames(tmp, results.snapshots, specimen.radii, specimen.positions)
             check_output_steps(df, scenario, req.engine)
             blowup = dataset.finite_or_blowup(df) or detect_blowup(df, scenario, specimen)
             if blowup:
@@ -285,7 +287,7 @@ def _execute_locked(req, adapter, options, profile, target, specimen, scenario, 
             dataset.write(df, tmp)
             t_parse = time.perf_counter() - t1
             meta["timings_s"] = {"setup": t_setup, "solve": t_solve, "parse": t_parse,
-                                 "total": time.perf_counter() - t0, **getattr(job, "engine_timings", {})}
+                                 "total": time.perf_counter() - t0, **results.engine_timings}
             meta["summary"] = summarise(df)
         except EngineFailure as exc:
             status, failure = STATUS_ENGINE_FAILURE, exc

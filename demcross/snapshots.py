@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import meshio
@@ -43,6 +44,22 @@ def write_snapshot(run_dir: Path, step: int, positions, radii, initial_positions
         data["broken_bonds"] = np.asarray(broken_bonds, dtype=np.int32)
     data.update(extra or {})
     return write_particles_vtu(Path(run_dir) / SNAPSHOT_DIR / snapshot_name(step), positions, radii, data)
+
+
+@dataclass(frozen=True)
+class SnapshotFrame:
+    """The particles at one step as an adapter read them from the engine's dump; the runner writes it."""
+
+    step: int
+    positions: np.ndarray  # (N, 3), m, in the specimen's particle order
+    broken_bonds: np.ndarray | None = None  # (N,) broken bonds per particle
+    extra: dict = field(default_factory=dict)  # further point arrays, e.g. velocity, force
+
+
+def write_frames(run_dir: Path, frames, radii, initial_positions) -> list[Path]:
+    """Every frame as snapshots/step_NNNNNN.vtu (write_snapshot)."""
+    return [write_snapshot(run_dir, f.step, f.positions, radii, initial_positions, broken_bonds=f.broken_bonds,
+                           extra=f.extra) for f in frames]
 
 
 def broken_bonds_per_particle(n: int, bonds: np.ndarray, broken_mask: np.ndarray) -> np.ndarray:

@@ -19,7 +19,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import eigsh
 
-from .law import contact_area, sphere_mass, wall_area
+from .law import pair_stiffness, sphere_mass, sphere_wall_stiffness
 
 
 @dataclass(frozen=True)
@@ -61,7 +61,7 @@ def stiffness_matrix(positions, radii, bonds, k_pair: float, k_wall: float) -> s
     i, j = bonds[:, 0], bonds[:, 1]
     d = positions[j] - positions[i]
     nrm = d / np.linalg.norm(d, axis=1)[:, None]
-    kb = k_pair * contact_area(radii[i], radii[j])
+    kb = pair_stiffness(k_pair, radii[i], radii[j])
     block = kb[:, None, None] * nrm[:, :, None] * nrm[:, None, :]  # (M,3,3)
     rows, cols, vals = [], [], []
     a, b = np.meshgrid(np.arange(3), np.arange(3), indexing="ij")
@@ -69,7 +69,7 @@ def stiffness_matrix(positions, radii, bonds, k_pair: float, k_wall: float) -> s
         rows.append((3 * p[:, None, None] + a).ravel())
         cols.append((3 * q[:, None, None] + b).ravel())
         vals.append((sign * block).ravel())
-    diag = np.repeat(k_wall * wall_area(radii), 3)
+    diag = np.repeat(sphere_wall_stiffness(k_wall, radii), 3)
     rows.append(np.arange(3 * n))
     cols.append(np.arange(3 * n))
     vals.append(diag)
@@ -91,10 +91,10 @@ def stability_limit(positions, radii, bonds, law) -> StabilityLimit:
     else:
         lam = float(eigsh(A, k=1, which="LA", return_eigenvectors=False, tol=1e-6, v0=np.ones(A.shape[0]))[0])
     ksum = np.zeros(len(radii))
-    kb = k_pair * contact_area(radii[bonds[:, 0]], radii[bonds[:, 1]])
+    kb = pair_stiffness(k_pair, radii[bonds[:, 0]], radii[bonds[:, 1]])
     np.add.at(ksum, bonds[:, 0], kb)
     np.add.at(ksum, bonds[:, 1], kb)
-    ksum += law.wall_stiffness * wall_area(radii)
+    ksum += sphere_wall_stiffness(law.wall_stiffness, radii)
     single = float(np.min(2.0 * np.sqrt(sphere_mass(radii, law.density) / ksum)))
     omega = math.sqrt(lam)
     return StabilityLimit(

@@ -23,6 +23,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from demcross import dataset
+
 CONTACT_FORCE_FRACTION = 0.01  # of the run's peak mean platen force, on both platens at once
 
 
@@ -115,27 +117,30 @@ def evaluate(df: pd.DataFrame, n_bonds: int | None = None, milestones=MILESTONES
     }
 
 
-def max_penetration_ratio(run_dir: Path) -> float | None:
-    """Deepest platen penetration / that sphere's radius over the run, where the engine reports it.
+# The dataset's extra column (demcross.dataset) in which the reference reports, per step, the deepest
+# platen penetration over that sphere's radius.
+PENETRATION_COLUMN = "reference.max_platen_penetration_ratio"
 
-    The reference solver writes it per step in raw/series.csv; above 1 a platen passed a sphere's centre.
-    """
-    series = Path(run_dir) / "raw" / "series.csv"
-    if not series.is_file():
+
+def max_penetration_ratio(run_dir: Path, df: pd.DataFrame | None = None) -> float | None:
+    """Deepest platen penetration / that sphere's radius over the run, where the engine reports it
+    (the reference, as the dataset column PENETRATION_COLUMN); above 1 a platen passed a sphere's centre."""
+    if df is None:
+        if not (Path(run_dir) / "dataset.parquet").is_file():
+            return None
+        df = dataset.read(run_dir)
+    if PENETRATION_COLUMN not in df.columns:
         return None
-    df = pd.read_csv(series)
-    if "max_platen_penetration_ratio" not in df.columns:
-        return None
-    return float(df["max_platen_penetration_ratio"].max())
+    return float(df[PENETRATION_COLUMN].max())
 
 
 def evaluate_run(run_dir: Path) -> dict:
     """evaluate() on a finished run directory, with the bond count from run.json."""
     run_dir = Path(run_dir)
     meta = json.loads((run_dir / "run.json").read_text())
-    df = pd.read_parquet(run_dir / "dataset.parquet")
+    df = dataset.read(run_dir)
     result = evaluate(df, meta.get("specimen", {}).get("bonds"))
-    result["max_penetration_ratio"] = max_penetration_ratio(run_dir)
+    result["max_penetration_ratio"] = max_penetration_ratio(run_dir, df)
     return result
 
 
