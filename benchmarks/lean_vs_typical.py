@@ -101,8 +101,10 @@ def rerun_variant(lean_dir: Path, target: Path, engine: str, filename: str, edit
     job = Job(scenario=scenario, specimen=read_specimen_folder(target / "inputs"), run_dir=target,
               profile=adapter.default_profile(), options=adapter.parse_options(scenario),
               platen_z0=(meta["platen_z0_m"]["bottom"], meta["platen_z0_m"]["top"]))
-    df = adapter.read_outputs(job) if proc.returncode == 0 else None
-    res = RunResult(engine, target, "ok" if df is not None else f"exit {proc.returncode}", timings=job.engine_timings)
+    results = adapter.read_outputs(job) if proc.returncode == 0 else None
+    df = results.dataset if results is not None else None
+    res = RunResult(engine, target, "ok" if df is not None else f"exit {proc.returncode}",
+                    timings=dict(results.engine_timings) if results is not None else {})
     return {"wall_s": wall, "df": df, "engine_solve_s": engine_solve_seconds(res), "status": res.status}
 
 
