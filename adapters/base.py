@@ -1,9 +1,12 @@
 """The one small interface every engine adapter implements.
 
 As in ASE's file-IO calculators, an adapter is the engine *template* -- how to write the inputs for a
-scenario, which command runs them, how to read the results back -- and it is kept apart from the
-*profile*, which says which binary, which launcher and how many ranks or threads. The runner
-(demcross/runner.py) owns everything else: run directories, child processes, timeouts, the dataset.
+scenario (`write_inputs`), which command runs them (`command`), how to read the results back
+(`read_outputs`, pure: it returns `Results` and writes nothing) -- and it is kept apart from the frozen
+*profile* (`Profile`: which binary, which launcher and its environment, how many ranks or threads, the
+timeout, `version()`). An engine whose law differs from the paper's says how, as data, in
+`emulated_law`, which the reference engine then runs. The runner (demcross/runner.py) owns everything
+else: run directories, child processes, timeouts, writing the dataset and the snapshots.
 
 An adapter module defines one subclass of `Adapter` and registers it in adapters/__init__.py.
 """
