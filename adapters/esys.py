@@ -4,7 +4,7 @@ ESyS-Particle cannot give every bond its own stiffness k*pi*min(ri,rj)^2: its in
 one stiffness (and, for bonds, one break ratio) each. So the spheres are sorted into radius classes and
 the bonds into groups, and each group gets the value that keeps its worst relative error smallest.
 The rule lives in `esys_model` and nowhere else: the adapter writes it into the script, and
-`emulated_bond_law` / `emulated_particle_law` hand the same numbers to the reference adapter
+`EsysAdapter.emulated_law` hands the same numbers to the reference adapter as data
 (`[engines.reference] emulate = "esys"`), which is then the like-for-like oracle for this engine.
 
 How each part of the law is expressed (what is approximate is measured in docs/esys.md):
@@ -237,21 +237,12 @@ def binning_errors(specimen: Specimen, scenario: Scenario, model: EsysModel) -> 
 
 def emulated_bond_law(specimen: Specimen, scenario: Scenario) -> pd.DataFrame:
     """Per bond: the stiffness and tension break distance ESyS really applies; it never breaks in compression."""
-    model = esys_model(specimen, scenario)
-    return pd.DataFrame({
-        "kA": model.bond_k,
-        "break_tension": model.bond_break_tension,
-        "break_compression": np.full(len(specimen.bonds), math.inf),
-    })
+    return EsysAdapter().emulated_law(scenario, specimen).bond_table()
 
 
 def emulated_particle_law(specimen: Specimen, scenario: Scenario) -> pd.DataFrame:
     """Per sphere: repulsion stiffness (a pair takes the smaller of its two values) and wall stiffness, N/m."""
-    model = esys_model(specimen, scenario)
-    return pd.DataFrame({
-        "repulsion_k": model.particle_repulsion_k,
-        "wall_k": model.particle_wall_k(specimen.radii),
-    })
+    return EsysAdapter().emulated_law(scenario, specimen).particle_table()
 
 
 def emulated_law_note(scenario: Scenario) -> dict[str, str]:
