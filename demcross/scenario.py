@@ -55,6 +55,15 @@ class SpecimenSpec(_Strict):
         0.0, ge=0.0, description="m, random displacement of every centre (ensembles); 0 = none"
     )
     seed: int = Field(0, ge=0, description="seed of the perturbation")
+    shape: Literal["box", "cylinder", "disc"] = Field(
+        "box", description="carved from the packing (spheres whose centre lies inside): box; cylinder (axis z, "
+        "diameter = box x, height = box z); disc (axis x, a Brazilian disc: diameter = box z, thickness = box x). "
+        "The box is the packing box (generator) or the spheres' bounding box (file); demcross/shapes.py",
+    )
+    format: Literal["csv", "yade-text", "liggghts-data", "esys-geo"] = Field(
+        "csv", description="format of `file`: csv (x,y,z,r header), yade-text (yade.export.text), liggghts-data "
+        "(read_data, atom_style sphere), esys-geo (gengeo/ESyS-Particle .geo); demcross/formats.py",
+    )
 
     @field_validator("box")
     @classmethod
@@ -124,6 +133,15 @@ class LoadingSpec(_Strict):
     )
     acceleration: float = Field(0.001, description="m/s^2, each platen, for motion = accelerate")
     velocity: float = Field(0.0, description="m/s, each platen, for motion = velocity")
+    case: Literal["platens", "confined", "tension"] = Field(
+        "platens", description="load case (demcross/loadcases/): platens (the crush); confined (platens plus four "
+        "fixed frictionless side walls); tension (grips pull the specimen apart, no platens)",
+    )
+    grip_depth: float | None = Field(
+        None, gt=0, allow_inf_nan=False,
+        description="m, tension only: spheres whose centre lies within grip_depth of the top or bottom face move "
+        "with their grip (default: the largest radius)",
+    )
 
     @field_validator("platen_gap", "acceleration", "velocity")
     @classmethod

@@ -19,7 +19,9 @@ import pandas as pd
 from scipy.spatial import cKDTree
 
 from .errors import EngineFailure, InputError
+from .formats import read_particles
 from .scenario import Scenario, SpecimenSpec
+from .shapes import carve
 
 DEBIAN_PYTHON = "/usr/bin/python3"
 SHIPPED = "demcross.specimens"
@@ -311,7 +313,7 @@ def build_specimen(scenario: Scenario) -> Specimen:
     spec = scenario.specimen
     tol = spec.bond_tolerance
     if spec.file is not None:
-        ids, xyz, r, v = read_particle_file(Path(spec.file))
+        ids, xyz, r, v = read_particles(Path(spec.file), spec.format)
         box, origin = None, str(spec.file)
     else:
         path = generated_particle_file(spec)
@@ -320,6 +322,7 @@ def build_specimen(scenario: Scenario) -> Specimen:
     label = f"specimen ({origin})"
     pairs, _ = check_penetration(xyz, r, tol, label, ids)
     bonds, l0 = read_bond_file(Path(spec.bonds_file), len(r)) if spec.bonds_file else (pairs, None)
+    ids, xyz, r, v, bonds, l0, geometry = carve(spec.shape, ids, xyz, r, v, bonds, l0, box, label)
     # The bond topology is that of the stated packing; a perturbation (ensembles) moves the centres
     # afterwards and l0 follows, so every realisation starts stress-free with the same bonds.
     xyz = perturb(xyz, spec.perturbation, spec.seed)
@@ -332,6 +335,7 @@ def build_specimen(scenario: Scenario) -> Specimen:
         velocities=v,
         box=box,
         origin=origin,
+        extra={"geometry": geometry},
     )
 
 
