@@ -11,8 +11,8 @@
                  them), rows in id order; an optional Velocities section `id vx vy vz [wx wy wz]`
   esys-geo       a gengeo / ESyS-Particle geometry file (LSMGeometry 1.2): the particles between
                  BeginParticles and EndParticles, `x y z r id tag` each, in id order (gengeo writes them
-                 in its grid-cell order, with 6 significant digits: a .geo file holds the spheres to
-                 that precision only)
+                 in its grid-cell order; it writes fewer digits than repr (0.00123456789 survives,
+                 0.0010000000000000002 comes back as 0.001), so a .geo file is not bit-exact)
 
 Every reader is pure: it returns (ids, positions, radii, velocities) exactly as
 read_particle_file does, or raises InputError naming the file and the line. A message never repeats
