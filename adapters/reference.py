@@ -17,6 +17,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from demcross.errors import EngineFailure
 from demcross.law import contact_area
+from demcross.loadcases import boundary as load_case_boundary
 from demcross.scenario import Scenario
 from demcross.snapshots import write_snapshot
 
@@ -36,6 +37,7 @@ class ReferenceOptions(BaseModel):
 class ReferenceAdapter(Adapter):
     name = "reference"
     Options = ReferenceOptions
+    load_cases = ("platens", "confined", "tension")  # demcross/loadcases/: side walls and grips are written
 
     def probe(self, profile: Profile) -> EngineInfo:
         import numpy
@@ -83,13 +85,15 @@ class ReferenceAdapter(Adapter):
     def write_inputs(self, job: Job) -> None:
         sc, opt = job.scenario, job.options
         self.bond_law(job).to_csv(job.inputs / "bond_law.csv", index=False, float_format="%.17g")
+        case = load_case_boundary(sc, job.specimen)
         cfg = {
             "particles": "particles.csv",
             "bonds": "bonds.csv",
             "bond_law": "bond_law.csv",
             "law": {"density": sc.law.density, "repulsion_stiffness": sc.law.repulsion_stiffness,
                     "wall_stiffness": sc.law.wall_stiffness},
-            "platens": {"enabled": opt.platens, "bottom_z0": job.platen_z0[0], "top_z0": job.platen_z0[1],
+            "boundary": case.write(job.inputs),
+            "platens": {"enabled": opt.platens and case.platens, "bottom_z0": job.platen_z0[0], "top_z0": job.platen_z0[1],
                         "motion": sc.loading.motion, "acceleration": sc.loading.acceleration,
                         "velocity": sc.loading.velocity},
             "dt": job.dt,

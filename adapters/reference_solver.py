@@ -25,6 +25,8 @@ import pandas as pd
 from scipy.spatial import cKDTree
 
 from demcross.law import contact_area, platen_travel, sphere_mass, wall_area
+from demcross.loadcases.confined import wall_forces
+from demcross.loadcases.tension import ReferenceGrips
 
 INTACT, BROKEN_TENSION, BROKEN_COMPRESSION = 0, 1, 2
 
@@ -64,6 +66,11 @@ class BondedSpheres:
         # An emulated engine that still applies a bond in the step it breaks (ESyS-Particle).
         self.break_after_acting = bool(cfg.get("break_after_acting", False))
         self.platen = cfg["platens"]
+        # the load case's parts beyond the platens (demcross/loadcases/): fixed side walls, grips
+        case = cfg.get("boundary") or {}
+        self.side_walls = case.get("side_walls") or []
+        self.grips = ReferenceGrips(case["grips"], root, self.x0, self.platen) if case.get("grips") else None
+        self.side_force = 0.0 if self.side_walls else float("nan")
         self.skin = cfg["skin"]
         self.max_radius = float(self.r.max()) if self.n else 0.0
         extent = float(np.ptp(self.x, axis=0).max()) + 2 * self.max_radius if self.n else 1.0
@@ -88,12 +95,16 @@ class BondedSpheres:
 
     # ------------------------------------------------------------------ forces
     def platen_z(self, t: float) -> tuple[float, float]:
+        if self.grips is not None:
+            return self.grips.faces(t)
         s = float(platen_travel(t, self.platen["motion"], self.platen["acceleration"], self.platen["velocity"]))
         return self.platen["bottom_z0"] + s, self.platen["top_z0"] - s
 
     def forces(self, t: float) -> np.ndarray:
         if not np.isfinite(self.x).all():
             raise BlowUp("positions are not finite")
+        if self.grips is not None:
+            self.grips.impose(self.x, self.v, t)
         escaped = np.flatnonzero(np.abs(self.x - self.x0).max(axis=1) > self.escape_distance)
         if len(escaped):
             raise BlowUp(f"sphere {escaped[0]} moved more than {self.escape_distance:.3g} m, ten specimen sizes")
@@ -155,11 +166,17 @@ class BondedSpheres:
             if self.n:
                 self.max_penetration_ratio = float(np.max(np.maximum(pen_b, pen_t) / self.r))
             potential += 0.5 * float(np.sum(self.wall_k * (pen_b**2 + pen_t**2)))
+        if self.side_walls:
+            each, wall_potential = wall_forces(self.x, self.r, self.wall_k, self.side_walls, f)
+            self.side_force, potential = float(np.mean(each)), potential + wall_potential
+        if self.grips is not None:
+            self.top_force, self.bottom_force = self.grips.react(f)
         self.potential = potential
         return f
 
     def kinetic_energy(self) -> float:
-        return 0.5 * float(np.sum(self.m[:, None] * self.v**2))
+        free = slice(None) if self.grips is None else self.grips.free  # gripped spheres move as prescribed
+        return 0.5 * float(np.sum(self.m[free, None] * self.v[free] ** 2))
 
 
 def run(cfg_path: Path) -> int:
@@ -182,7 +199,8 @@ def run(cfg_path: Path) -> int:
         zb, zt = sim.platen_z(t)
         counts = np.bincount(sim.state, minlength=3)
         rows.append((step, t, sim.top_force, sim.bottom_force, zt - zb, counts[INTACT], counts[BROKEN_TENSION],
-                     counts[BROKEN_COMPRESSION], sim.kinetic_energy(), sim.potential, sim.max_penetration_ratio))
+                     counts[BROKEN_COMPRESSION], sim.kinetic_energy(), sim.potential, sim.max_penetration_ratio,
+                     sim.side_force))
 
     def snapshot(step: int):
         broken = sim.state != INTACT
@@ -221,7 +239,7 @@ def run(cfg_path: Path) -> int:
 def _write_series(rows, raw: Path):
     cols = ["step", "time_s", "top_force_N", "bottom_force_N", "platen_gap_m", "bonds_intact",
             "bonds_broken_tension", "bonds_broken_compression", "kinetic_energy_J", "potential_energy_J",
-            "max_platen_penetration_ratio"]
+            "max_platen_penetration_ratio", "side_force_N"]
     pd.DataFrame(rows, columns=cols).to_csv(raw / "series.csv", index=False, float_format="%.17g")
 
 

@@ -19,8 +19,9 @@ COLUMNS = {
     "bonds_broken_tension": "Int64",
     "bonds_broken_compression": "Int64",
     "kinetic_energy_J": "Float64",
+    "side_force_N": "Float64",  # confined: mean force on the four side walls, compression positive; else null
 }
-NULLABLE = ("bonds_broken_tension", "bonds_broken_compression", "kinetic_energy_J", "bonds_intact")
+NULLABLE = ("bonds_broken_tension", "bonds_broken_compression", "kinetic_energy_J", "bonds_intact", "side_force_N")
 
 
 def normalise(df: pd.DataFrame) -> pd.DataFrame:

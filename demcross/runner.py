@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
 
-from . import __version__, dataset
+from . import __version__, dataset, loadcases, response
 from .errors import EngineFailure, InputError, Interrupted
 from .blowup import detect_blowup
 from .law import initial_platen_z
@@ -200,6 +200,7 @@ def execute(req: RunRequest) -> Path:
         raise InputError(f"--out {str(target)!r}: the folder {str(target.parent)!r} is not writable")
 
     specimen = build_specimen(req.scenario)
+    loadcases.check(adapter, req.scenario, specimen)  # the engine runs this case; the case's own refusals
     scenario, limit = resolve_dt(req.scenario, specimen, req.allow_unstable)
     info = adapter.probe(profile)
     if not info.found:
@@ -283,6 +284,7 @@ def _execute_locked(req, adapter, options, profile, target, specimen, scenario, 
             if blowup:
                 raise EngineFailure(f"{req.engine} blew up: {blowup}")
             dataset.write(df, tmp)
+            meta["response"] = response.write(df, scenario, specimen, tmp)
             t_parse = time.perf_counter() - t1
             meta["timings_s"] = {"setup": t_setup, "solve": t_solve, "parse": t_parse,
                                  "total": time.perf_counter() - t0, **getattr(job, "engine_timings", {})}

@@ -1,0 +1,60 @@
+"""Load cases: what moves, what is fixed and which spheres are gripped, one module per case.
+
+`loading.case` names the case; each module (platens.py, confined.py, tension.py) holds that case's
+boundary conditions (`boundary(scenario, specimen)`), its own refusals (`check`), how its macro
+response is measured (`axial`, `lateral`, used by demcross/response.py) and the reference engine's
+implementation of its parts (the reference solver calls them). An engine runs a case only when its
+adapter declares it in `load_cases` (default: platens only); `check` refuses the others, naming the
+engine and the part it lacks. Shapes (demcross/shapes.py) are carved into the specimen before any
+engine sees it, so every engine runs every shape.
+
+Adding a case: a module here with NAME, PARTS, boundary, check, axial and lateral, one line in CASES,
+and each adapter's part (then its name in the adapter's load_cases).
+"""
+
+from __future__ import annotations
+
+import importlib
+from types import ModuleType
+
+from demcross.errors import InputError
+
+# case -> module; the order is the order docs and messages list them in
+CASES = {
+    "platens": "demcross.loadcases.platens",
+    "confined": "demcross.loadcases.confined",
+    "tension": "demcross.loadcases.tension",
+}
+# what an adapter runs when it declares nothing: today's crush
+DEFAULT_SUPPORTED = ("platens",)
+
+
+def case_module(case: str) -> ModuleType:
+    if case not in CASES:
+        raise InputError(f"loading.case = {case!r}: unknown load case; known: {', '.join(CASES)}")
+    return importlib.import_module(CASES[case])
+
+
+def supported_cases(adapter) -> tuple[str, ...]:
+    return tuple(getattr(adapter, "load_cases", DEFAULT_SUPPORTED))
+
+
+def check(adapter, scenario, specimen) -> None:
+    """Refuse (InputError, exit 2) a case the engine cannot run, and what the case itself refuses."""
+    case = scenario.loading.case
+    module = case_module(case)
+    if case not in supported_cases(adapter):
+        raise InputError(
+            f"loading.case = {case!r}: the {adapter.name} engine cannot run it yet: its part for the "
+            f"{' and the '.join(module.PARTS)} is not written (it runs: {', '.join(supported_cases(adapter))}; "
+            f"the reference engine runs every case)"
+        )
+    for other, module_name in CASES.items():
+        if other != case:
+            importlib.import_module(module_name).refuse_fields_of_other_cases(scenario)
+    module.check(scenario, specimen)
+
+
+def boundary(scenario, specimen):
+    """The case's Boundary for this specimen (demcross.loadcases.base.Boundary)."""
+    return case_module(scenario.loading.case).boundary(scenario, specimen)

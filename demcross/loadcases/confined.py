@@ -1,0 +1,84 @@
+"""`loading.case = "confined"`: confined (oedometric) compression.
+
+Boundary: the platens exactly as in `platens`, plus four fixed, frictionless side walls, planes at the
+specimen's x and y faces at t = 0 (min(x - r), max(x + r), min(y - r), max(y + r) of its spheres, so
+they touch the outermost spheres without pushing). A side wall pushes only, with the wall law
+(k_w*pi*r^2*penetration, penetration = r minus the centre's distance inside the wall, as the platens).
+A disc is refused (it is loaded by platens alone).
+
+Dataset: side_force_N, the mean of the four side-wall forces, compression positive.
+Response: axial strain and stress as for `platens`; lateral stress = side_force_N over the mean side-wall
+area at t = 0, H0*(Lx + Ly)/2 (= the sum of the four forces over the total side area); the slope of
+axial stress against strain is the constrained modulus (response.py), not a Young's modulus.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from demcross.errors import InputError
+
+from . import platens
+from .base import Boundary, SideWall
+
+NAME = "confined"
+PARTS = ("side walls",)
+
+
+def side_walls(positions: np.ndarray, radii: np.ndarray) -> tuple[SideWall, ...]:
+    lo = (positions - radii[:, None]).min(axis=0)
+    hi = (positions + radii[:, None]).max(axis=0)
+    return tuple(
+        SideWall(f"{name}_{end}", axis, float(at), inward)
+        for axis, name in ((0, "x"), (1, "y"))
+        for end, at, inward in (("low", lo[axis], +1), ("high", hi[axis], -1))
+    )
+
+
+def boundary(scenario, specimen) -> Boundary:
+    return Boundary(case=NAME, platens=True, side_walls=side_walls(specimen.positions, specimen.radii))
+
+
+def check(scenario, specimen) -> None:
+    if scenario.specimen.shape == "disc":
+        raise InputError(
+            "loading.case = 'confined' with specimen.shape = 'disc': a Brazilian disc is loaded by the platens "
+            "alone; use case = 'platens' (or a box or cylinder for confined compression)"
+        )
+
+
+def refuse_fields_of_other_cases(scenario) -> None:
+    """No field belongs to this case alone."""
+
+
+axial = platens.axial
+
+
+def lateral(df, geometry):
+    """Lateral stress, Pa, compression positive: mean side-wall force over the mean side-wall area."""
+    if "side_force_N" not in df:
+        return None
+    lx = geometry.region_hi[0] - geometry.region_lo[0]
+    ly = geometry.region_hi[1] - geometry.region_lo[1]
+    force = df["side_force_N"].astype("Float64").to_numpy(dtype=float, na_value=np.nan)
+    return force / (geometry.height_m * 0.5 * (lx + ly))
+
+
+# ----------------------------------------------------------------------------- the reference engine's part
+
+
+def wall_forces(x: np.ndarray, r: np.ndarray, wall_k: np.ndarray, walls: list[dict], f: np.ndarray):
+    """Add the side walls' pushes to f (N, 3); returns (each wall's force, compression positive; potential).
+
+    The wall law of the platens (demcross.law: pushing only, penetration = r minus the centre's distance
+    inside the wall) on planes normal to x or y. walls: SideWall.as_dict() items.
+    """
+    forces, potential = [], 0.0
+    for wall in walls:
+        axis, inward = wall["axis"], wall["inward"]
+        penetration = np.maximum(r - inward * (x[:, axis] - wall["position_m"]), 0.0)
+        push = wall_k * penetration
+        f[:, axis] += inward * push
+        forces.append(float(push.sum()))
+        potential += 0.5 * float(np.sum(wall_k * penetration**2))
+    return forces, potential

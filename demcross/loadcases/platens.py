@@ -1,0 +1,46 @@
+"""`loading.case = "platens"`: today's crush, and the default.
+
+Boundary: two rigid platens normal to z, `platen_gap` below and above the specimen at t = 0, move toward
+the centre at `velocity` or with `acceleration` from rest (demcross.law.platen_travel) and push the
+spheres with the wall law. Nothing else is fixed; the side faces are free.
+
+Response (demcross/response.py): axial strain = platen travel since first contact over the initial
+height H0, compression positive: (H0 - gap)/H0, with gap the distance between the platens (they first
+touch the specimen's extreme spheres when gap = H0); axial stress = the mean of the two platen forces
+over the initial cross-section, compression positive.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .base import Boundary
+
+NAME = "platens"
+PARTS = ("platens",)
+
+
+def boundary(scenario, specimen) -> Boundary:
+    return Boundary(case=NAME, platens=True)
+
+
+def check(scenario, specimen) -> None:
+    """Nothing beyond what the scenario already validates."""
+
+
+def refuse_fields_of_other_cases(scenario) -> None:
+    """No field belongs to this case alone."""
+
+
+def axial(df, geometry):
+    """(axial strain, axial stress in Pa) per row, compression positive."""
+    h0 = geometry.height_m
+    gap = df["platen_gap_m"].to_numpy(float)
+    strain = np.maximum(h0 - gap, 0.0) / h0
+    force = 0.5 * (df["top_force_N"].to_numpy(float) + df["bottom_force_N"].to_numpy(float))
+    return strain, force / geometry.cross_section_m2
+
+
+def lateral(df, geometry):
+    return None
+

@@ -1,0 +1,138 @@
+"""The macro response of a run: stress against strain and the properties a lab test reports.
+
+Every run, every case: `response.parquet` and `response.csv` beside the dataset (one row per dataset
+row) and `run.json["response"]`. Pure functions of a dataset, the scenario and the specimen's
+ShapeGeometry (demcross/shapes.py); each load case's module says how it measures strain and stress
+(`axial`, `lateral`, demcross/loadcases/).
+
+Columns: step, time_s, axial_strain, axial_stress_Pa, and lateral_stress_Pa for `confined`.
+
+Properties (None where undefined, with peak_reached = False when the run ends before the peak):
+  peak_stress_Pa, strain_at_peak  the failure peak at the end of the loading branch (loading_branch_end)
+  youngs_modulus_Pa  least-squares slope (with intercept) of stress against strain over the rows before
+                     the peak whose stress lies between FIT_WINDOW = 10 % and 50 % of the peak stress;
+                     for `platens` and `tension`; not for a disc (F/(D t) is not a uniaxial stress)
+  constrained_modulus_Pa  the same slope under `confined` (lateral strain is prevented, so the slope is
+                     the constrained, oedometric modulus; youngs_modulus_Pa is None there)
+  tensile_strength_Pa  a disc under `platens` (the Brazilian test): 2 F_peak / (pi D t), F_peak the mean
+                     platen force at the peak, D and t the disc's diameter and thickness
+
+How the loading branch is found: an undamped specimen whose bonds fail together rebounds, and the
+rebound's force can exceed the failure stress (a simple-cubic lattice with k_r = 0.01 k measured 208 Pa
+after failing at 157 Pa), so the peak is not the maximum of the whole run. The branch ends at the first
+row where the stress has fallen below (1 - PEAK_DROP) of its running maximum while bonds have broken
+(bonds_intact below its first value; where an engine does not count bonds, the drop alone); the peak is
+that running maximum's row. A run whose stress never drops so is still loading: peak_reached = False.
+An oscillation without breaking, however large, does not end the branch.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .loadcases import case_module
+
+FIT_WINDOW = (0.10, 0.50)  # fractions of the peak stress between which the modulus is fitted
+PEAK_DROP = 0.20  # fall below the running maximum, with bonds broken, that ends the loading branch
+MIN_FIT_ROWS = 2
+
+
+def response_table(df: pd.DataFrame, scenario, geometry) -> pd.DataFrame:
+    module = case_module(scenario.loading.case)
+    strain, stress = module.axial(df, geometry)
+    out = pd.DataFrame({"step": df["step"].to_numpy(np.int64), "time_s": df["time_s"].to_numpy(float),
+                        "axial_strain": strain, "axial_stress_Pa": stress})
+    lateral = module.lateral(df, geometry)
+    if lateral is not None:
+        out["lateral_stress_Pa"] = lateral
+    return out
+
+
+def loading_branch_end(stress: np.ndarray, intact: np.ndarray | None = None) -> int | None:
+    """Row of the failure peak (see the module's docstring), or None while the run is still loading."""
+    stress = np.asarray(stress, dtype=float)
+    if intact is not None:
+        intact = np.asarray(intact, dtype=float)
+    best = 0
+    for k in range(len(stress)):
+        if not np.isfinite(stress[k]):
+            return None
+        if stress[k] > stress[best]:
+            best = k
+        peak = stress[best]
+        broken = intact is None or intact[k] < intact[0]
+        if peak > 0 and stress[k] < (1.0 - PEAK_DROP) * peak and broken:
+            return best
+    return None
+
+
+def fitted_slope(strain: np.ndarray, stress: np.ndarray, peak_row: int, peak: float) -> tuple[float | None, int]:
+    """Least-squares slope of stress against strain over the rows before the peak within FIT_WINDOW."""
+    s, e = np.asarray(stress[:peak_row + 1], float), np.asarray(strain[:peak_row + 1], float)
+    lo, hi = FIT_WINDOW[0] * peak, FIT_WINDOW[1] * peak
+    rows = (s >= lo) & (s <= hi)
+    if rows.sum() < MIN_FIT_ROWS or np.ptp(e[rows]) == 0:
+        return None, int(rows.sum())
+    slope = np.polyfit(e[rows], s[rows], 1)[0]
+    return float(slope), int(rows.sum())
+
+
+def properties(table: pd.DataFrame, df: pd.DataFrame, scenario, geometry) -> dict:
+    case, shape = scenario.loading.case, geometry.shape
+    strain = table["axial_strain"].to_numpy(float)
+    stress = table["axial_stress_Pa"].to_numpy(float)
+    intact = df["bonds_intact"] if "bonds_intact" in df else None
+    intact = None if intact is None or intact.isna().any() else intact.to_numpy(float)
+    out = {"case": case, "shape": shape, "peak_reached": False, "peak_step": None, "peak_stress_Pa": None,
+           "strain_at_peak": None, "youngs_modulus_Pa": None, "fit_rows": None,
+           "geometry": geometry.as_dict()}
+    if case == "confined":
+        out["constrained_modulus_Pa"] = None
+    disc = shape == "disc" and case == "platens"
+    if disc:
+        out["tensile_strength_Pa"] = None
+    row = loading_branch_end(stress, intact)
+    if row is None:
+        return out
+    peak = float(stress[row])
+    out.update(peak_reached=True, peak_step=int(table["step"].iloc[row]), peak_stress_Pa=peak,
+               strain_at_peak=float(strain[row]))
+    slope, rows = fitted_slope(strain, stress, row, peak)
+    out["fit_rows"] = rows
+    if case == "confined":
+        out["constrained_modulus_Pa"] = slope
+    elif not disc:
+        out["youngs_modulus_Pa"] = slope
+    if disc:
+        force = peak * geometry.cross_section_m2
+        out["tensile_strength_Pa"] = 2.0 * force / (math.pi * geometry.diameter_m * geometry.thickness_m)
+    return out
+
+
+def specimen_geometry(specimen):
+    """The specimen's ShapeGeometry (demcross.shapes), measured as a box where the build did not record one."""
+    geometry = (specimen.extra or {}).get("geometry")
+    if geometry is not None:
+        return geometry
+    from .shapes import geometry as measure, region
+
+    lo, hi = region(specimen.positions, specimen.radii, specimen.box)
+    return measure("box", specimen.positions, specimen.radii, lo, hi)
+
+
+def write(df: pd.DataFrame, scenario, specimen, run_dir: Path) -> dict:
+    """response.parquet and response.csv (each renamed into place); returns run.json's "response"."""
+    geometry = specimen_geometry(specimen)
+    table = response_table(df, scenario, geometry)
+    for name, writer in (("response.parquet", lambda p: table.to_parquet(p, index=False)),
+                         ("response.csv", lambda p: table.to_csv(p, index=False, float_format="%.17g"))):
+        final = Path(run_dir) / name
+        tmp = final.with_name(name + ".tmp")
+        writer(tmp)
+        os.replace(tmp, final)
+    return properties(table, df, scenario, geometry)
