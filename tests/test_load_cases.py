@@ -1,0 +1,270 @@
+"""Load cases (platens, confined, tension) and the macro response.
+
+The response's measurements are tested on synthetic curves with known answers; the reference engine's
+side walls and grips against closed forms on a simple-cubic bonded lattice (touching equal spheres,
+face-neighbour bonds, k_w = k): under platens and under confinement E = n/(n+1) * k*pi*R/2 (the two
+platen contacts in series with the n-1 bonds of a column), under tension with the end layers gripped
+E = n/(n-1) * k*pi*R/2 and all vertical bonds break together at strain (n-1) d_t / (2 n R).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from types import SimpleNamespace
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from demcross import response
+from demcross.law import sphere_mass
+from demcross.shapes import ShapeGeometry
+from helpers import demcross, run_ok, write_scenario
+
+# ----------------------------------------------------------------------------- synthetic curves
+
+H0, AREA = 0.01, 1e-4
+BOX = ShapeGeometry("box", (0.0, 0.0, 0.0), (0.01, 0.01, 0.01), H0, AREA)
+
+
+def scenario(case="platens"):
+    return SimpleNamespace(loading=SimpleNamespace(case=case))
+
+
+def platen_dataset(strain, stress, intact, side=None, geometry=BOX):
+    """A dataset whose platens give exactly these strains and stresses (compression positive)."""
+    n = len(strain)
+    force = np.asarray(stress) * geometry.cross_section_m2
+    df = pd.DataFrame({"step": np.arange(n) * 10, "time_s": np.arange(n) * 0.01, "top_force_N": force,
+                       "bottom_force_N": force, "platen_gap_m": geometry.height_m * (1 - np.asarray(strain)),
+                       "bonds_intact": pd.array(intact, dtype="Int64")})
+    if side is not None:
+        df["side_force_N"] = pd.array(side, dtype="Float64")
+    return df
+
+
+def failing_curve(modulus=2.0e6, peak_strain=0.01, rebound=1.5, rows=60):
+    """Linear to the peak, a sudden drop with every bond lost, then a rebound spike above the peak."""
+    strain = np.linspace(0.0, 3 * peak_strain, rows)
+    stress = modulus * strain
+    intact = np.full(rows, 100)
+    k = int(np.searchsorted(strain, peak_strain, side="right")) - 1
+    stress[k + 1:] = 0.05 * modulus * peak_strain
+    intact[k + 1:] = 0
+    stress[k + 10] = rebound * modulus * strain[k]  # the rebound's force exceeds the failure stress
+    return strain, stress, intact, k
+
+
+def test_modulus_and_peak_of_a_failing_curve_ignore_the_rebound():
+    strain, stress, intact, k = failing_curve()
+    df = platen_dataset(strain, stress, intact)
+    table = response.response_table(df, scenario(), BOX)
+    np.testing.assert_allclose(table["axial_strain"], strain, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(table["axial_stress_Pa"], stress, rtol=1e-12)
+    props = response.properties(table, df, scenario(), BOX)
+    assert props["peak_reached"] is True
+    assert props["peak_stress_Pa"] == pytest.approx(stress[k], rel=1e-12)
+    assert props["peak_stress_Pa"] < stress.max()  # the rebound is higher, and is not the peak
+    assert props["strain_at_peak"] == pytest.approx(strain[k], rel=1e-12)
+    assert props["peak_step"] == 10 * k
+    assert props["youngs_modulus_Pa"] == pytest.approx(2.0e6, rel=1e-9)
+    assert "constrained_modulus_Pa" not in props and "tensile_strength_Pa" not in props
+
+
+def test_modulus_is_fitted_between_10_and_50_percent_of_the_peak_only():
+    # a soft toe below 10 % and a softening above 55 % of the peak must not change the fitted slope
+    strain = np.linspace(0.0, 0.02, 201)
+    slope = 5000.0 / 0.006
+    row = np.arange(201)  # strain = row x 1e-4
+    stress = np.select(
+        [row < 20, row < 80, row <= 150],
+        [500.0 * strain / 0.002, 500.0 + slope * (strain - 0.002), 5500.0 + 4500.0 * (strain - 0.008) / 0.007],
+        1000.0)
+    intact = np.where(row > 150, 10, 20)
+    df = platen_dataset(strain, stress, intact)
+    props = response.properties(response.response_table(df, scenario(), BOX), df, scenario(), BOX)
+    assert props["peak_stress_Pa"] == pytest.approx(1.0e4, rel=1e-9)
+    assert props["strain_at_peak"] == pytest.approx(0.015, rel=1e-9)
+    assert props["youngs_modulus_Pa"] == pytest.approx(slope, rel=1e-9)
+    assert props["fit_rows"] == 49  # strains 0.0026 .. 0.0074: stresses 1000 .. 5000 Pa
+
+
+def test_a_run_that_ends_before_the_peak_has_no_properties():
+    strain = np.linspace(0, 0.01, 30)
+    df = platen_dataset(strain, 1e6 * strain, np.full(30, 50))
+    props = response.properties(response.response_table(df, scenario(), BOX), df, scenario(), BOX)
+    assert props["peak_reached"] is False
+    assert all(props[k] is None for k in ("peak_stress_Pa", "strain_at_peak", "youngs_modulus_Pa", "peak_step"))
+
+
+def test_an_oscillation_without_breaking_does_not_end_the_loading_branch():
+    strain = np.linspace(0, 0.01, 100)
+    stress = 1e6 * strain * (1 + 0.5 * np.sin(40 * strain / 0.01))  # drops of more than 20 %, no breaks
+    df = platen_dataset(strain, stress, np.full(100, 50))
+    assert response.loading_branch_end(stress, np.full(100, 50.0)) is None
+    assert response.properties(response.response_table(df, scenario(), BOX), df, scenario(), BOX)[
+        "peak_reached"] is False
+    # without bond counts (an engine that cannot count them) the drop alone ends the branch
+    assert response.loading_branch_end(stress, None) is not None
+
+
+def test_disc_gives_the_brazilian_tensile_strength():
+    d, t = 0.05, 0.02
+    disc = ShapeGeometry("disc", (0.0, 0.0, 0.0), (t, d, d), d, d * t, diameter_m=d, thickness_m=t)
+    strain, stress, intact, k = failing_curve()
+    df = platen_dataset(strain, stress, intact, geometry=disc)
+    props = response.properties(response.response_table(df, scenario(), disc), df, scenario(), disc)
+    f_peak = stress[k] * d * t  # the mean platen force at the peak
+    assert props["tensile_strength_Pa"] == pytest.approx(2 * f_peak / (math.pi * d * t), rel=1e-12)
+    assert props["youngs_modulus_Pa"] is None
+
+
+def test_confined_gives_the_constrained_modulus_and_lateral_stress():
+    strain, stress, intact, k = failing_curve(modulus=3.0e6)
+    side = 0.25 * stress * AREA
+    df = platen_dataset(strain, stress, intact, side=side)
+    table = response.response_table(df, scenario("confined"), BOX)
+    # the mean side force over the mean side area H0 * (Lx + Ly) / 2
+    np.testing.assert_allclose(table["lateral_stress_Pa"], side / (H0 * 0.01), rtol=1e-12)
+    props = response.properties(table, df, scenario("confined"), BOX)
+    assert props["constrained_modulus_Pa"] == pytest.approx(3.0e6, rel=1e-9)
+    assert props["youngs_modulus_Pa"] is None
+
+
+def test_tension_signs_extension_and_tension_positive():
+    strain, stress, intact, k = failing_curve()
+    force = -stress * AREA  # compression-positive columns: a specimen in tension pulls the grips inward
+    df = pd.DataFrame({"step": np.arange(len(strain)), "time_s": np.arange(len(strain)) * 1.0,
+                       "top_force_N": force, "bottom_force_N": force, "platen_gap_m": H0 * (1 + strain),
+                       "bonds_intact": pd.array(intact, dtype="Int64")})
+    table = response.response_table(df, scenario("tension"), BOX)
+    np.testing.assert_allclose(table["axial_strain"], strain, rtol=1e-9, atol=1e-15)
+    np.testing.assert_allclose(table["axial_stress_Pa"], stress, rtol=1e-12)
+    props = response.properties(table, df, scenario("tension"), BOX)
+    assert props["youngs_modulus_Pa"] == pytest.approx(2.0e6, rel=1e-9)
+    assert props["peak_stress_Pa"] == pytest.approx(stress[k], rel=1e-12)
+
+
+# ----------------------------------------------------------------------------- refusals
+
+R = 0.002
+K = 1000.0
+
+
+def lattice(n: int, columns: int = 2, r: float = R) -> list[dict]:
+    return [{"x": r + 2 * r * i, "y": r + 2 * r * j, "z": r + 2 * r * k, "r": r}
+            for k in range(n) for j in range(columns) for i in range(columns)]
+
+
+def sc_scenario(folder, n=4, case="platens", steps=100, every=1, acceleration=5e-6, **extra):
+    loading = {"case": case, "motion": "accelerate", "acceleration": acceleration, **extra.pop("loading", {})}
+    return write_scenario(
+        folder, extra.pop("particles", None) or lattice(n), specimen={"bond_tolerance": 1e-6, **extra.pop("specimen", {})},
+        law={"bond_stiffness": K, "repulsion_stiffness": 0.01 * K, "wall_stiffness": K, "density": 1000.0,
+             "break_tension": 1e-4, "break_compression": 1e-4},
+        loading=loading, time={"dt": "auto", "steps": steps}, output={"every": every}, **extra)
+
+
+@pytest.mark.parametrize("changes, words", [
+    ({"case": "confined", "specimen": {"shape": "disc"}, "n": 5, "columns": 5},
+     ["case = 'confined'", "disc", "platens"]),
+    ({"case": "tension", "loading": {"grip_depth": 3.5 * R}}, ["grip takes 8 of the 16", "40 %"]),
+    ({"case": "tension", "loading": {"grip_depth": 0.5 * R}}, ["holds no sphere"]),
+    ({"case": "tension", "n": 2}, ["takes 4 of the 8"]),
+    ({"case": "platens", "loading": {"grip_depth": R}}, ["loading.grip_depth", "only with case = 'tension'"]),
+    ({"case": "tension", "loading": {"platen_gap": 1e-4}}, ["loading.platen_gap", "grips hold"]),
+    ({"case": "shear"}, ["loading.case", "'shear'"]),
+])
+def test_bad_load_cases_are_refused(tmp_path, changes, words):
+    n, columns = changes.pop("n", 4), changes.pop("columns", 2)
+    particles = lattice(n, columns)
+    path = sc_scenario(tmp_path, n=n, case=changes.pop("case"), particles=particles, **changes)
+    proc = demcross("run", path, "--engine", "reference", "--out", tmp_path / "run", "--quiet")
+    assert proc.returncode == 2, proc.stderr
+    assert all(w in proc.stderr for w in words), proc.stderr
+    assert "Traceback" not in proc.stderr and not (tmp_path / "run").exists()
+
+
+@pytest.mark.parametrize("engine", ["yade", "liggghts", "esys"])
+@pytest.mark.parametrize("case, part", [("confined", "side walls"), ("tension", "grips")])
+def test_engines_without_the_case_refuse_it_naming_engine_and_part(tmp_path, engine, case, part):
+    path = sc_scenario(tmp_path, case=case)
+    proc = demcross("run", path, "--engine", engine, "--out", tmp_path / "run", "--quiet")
+    assert proc.returncode == 2, proc.stderr
+    assert f"the {engine} engine cannot run it" in proc.stderr and part in proc.stderr, proc.stderr
+
+
+# ----------------------------------------------------------------------------- the reference, in closed form
+
+
+def lattice_modulus(n: int, series_elements: int) -> float:
+    """k*pi*R^2 springs, series_elements of them per column of height 2nR, columns (2R)^2 apart."""
+    return K * math.pi * R * R / series_elements * (2 * n * R) / (2 * R) ** 2
+
+
+def run_response(tmp_path, **kw):
+    path = sc_scenario(tmp_path, **kw)
+    df = run_ok(path, "reference", tmp_path / "run")
+    meta = json.loads((tmp_path / "run" / "run.json").read_text())
+    return df, pd.read_parquet(tmp_path / "run" / "response.parquet"), meta["response"]
+
+
+@pytest.mark.parametrize("case", ["platens", "confined"])
+def test_simple_cubic_lattice_modulus_under_platens_and_confined(tmp_path, case):
+    n = 4
+    df, table, props = run_response(tmp_path, n=n, case=case, steps=4400, every=20)
+    expected = n / (n + 1) * K * math.pi * R / 2
+    assert expected == pytest.approx(lattice_modulus(n, n + 1), rel=1e-12)
+    measured = props["youngs_modulus_Pa"] if case == "platens" else props["constrained_modulus_Pa"]
+    assert measured == pytest.approx(expected, rel=1e-4)
+    # the peak: every vertical bond compressed by d_c, the platens travelled (n + 1) d_c in all
+    assert props["peak_reached"] and props["strain_at_peak"] == pytest.approx((n + 1) * 1e-4 / (2 * n * R), rel=0.01)
+    assert props["peak_stress_Pa"] == pytest.approx(K * math.pi * R * R * 1e-4 / (2 * R) ** 2, rel=0.01)
+    if case == "confined":
+        # no Poisson coupling in this lattice: the side walls, touching the outer spheres, feel nothing
+        assert df["side_force_N"].notna().all() and float(df["side_force_N"].abs().max()) == 0.0
+        assert (table["lateral_stress_Pa"] == 0).all()
+    else:
+        assert df["side_force_N"].isna().all()
+
+
+def test_simple_cubic_lattice_in_tension_breaks_whole_layers_at_the_closed_form_strain(tmp_path):
+    n, d_t = 4, 1e-4
+    df, table, props = run_response(tmp_path, n=n, case="tension", steps=3300, every=1)
+    columns = 4
+    broken = df["bonds_broken_tension"].to_numpy()
+    first = int(np.flatnonzero(broken > 0)[0])
+    # every vertical bond of a layer breaks in the same step: whole layers, no horizontal bond
+    assert broken[first] % columns == 0 and 0 < broken[first] <= (n - 1) * columns
+    assert int(df["bonds_intact"].iloc[-1]) >= n * 4  # the 4 horizontal bonds of each layer hold
+    strain = table["axial_strain"].to_numpy()
+    closed_form = (n - 1) * d_t / (2 * n * R)  # n - 1 bonds share the grips' travel
+    step_strain = strain[first] - strain[first - 1]
+    assert abs(strain[first] - closed_form) <= 1e-3 * closed_form + step_strain
+    assert props["youngs_modulus_Pa"] == pytest.approx(lattice_modulus(n, n - 1), rel=1e-4)
+    assert props["peak_stress_Pa"] == pytest.approx(K * math.pi * R * R * d_t / (2 * R) ** 2, rel=0.01)
+    # the grips: compression-positive columns, so the specimen in tension pulls them (negative)
+    assert df["top_force_N"].iloc[first - 1] < 0 and df["bottom_force_N"].iloc[first - 1] < 0
+    assert df["platen_gap_m"].iloc[-1] > df["platen_gap_m"].iloc[0] == pytest.approx(2 * n * R, rel=1e-12)
+
+
+def test_a_side_wall_pushes_with_the_wall_law(tmp_path):
+    """One sphere between the four side walls, moving toward x_low: a linear spring impact, so the peak
+    wall force is v * sqrt(m * k_w * pi r^2), and the side force (mean of four walls) a quarter of it."""
+    v, density = 0.01, 1000.0
+    particles = [{"x": 0.0, "y": 0.0, "z": 0.0, "r": R, "vx": -v, "vy": 0.0, "vz": 0.0}]
+    path = write_scenario(tmp_path, particles, specimen={"bond_tolerance": 1e-6},
+                          law={"wall_stiffness": K, "density": density},
+                          # platens far away: only the side walls touch the sphere
+                          loading={"case": "confined", "platen_gap": 0.01, "acceleration": 1e-6},
+                          time={"dt": "auto", "safety": 0.01, "steps": 800}, output={"every": 1})
+    df = run_ok(path, "reference", tmp_path / "run")
+    m = float(sphere_mass(R, density))
+    peak = v * math.sqrt(m * K * math.pi * R * R)
+    assert float(df["side_force_N"].max()) == pytest.approx(peak / 4, rel=1e-4)
+    assert float(df["top_force_N"].abs().max()) == 0.0  # it moves along x only: the platens feel nothing
+    ke = df["kinetic_energy_J"].to_numpy(float)
+    # it bounces between x_low and x_high and keeps its energy: full speed again at every crossing
+    later = ke[len(ke) // 2:]
+    assert ke.min() < 0.05 * ke[0] and later.max() == pytest.approx(ke[0], rel=1e-3)
