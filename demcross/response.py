@@ -23,7 +23,9 @@ after failing at 157 Pa), so the peak is not the maximum of the whole run. The b
 row where the stress has fallen below (1 - PEAK_DROP) of its running maximum while bonds have broken
 (bonds_intact below its first value; where an engine does not count bonds, the drop alone); the peak is
 that running maximum's row. A run whose stress never drops so is still loading: peak_reached = False.
-An oscillation without breaking, however large, does not end the branch.
+An oscillation without breaking, however large, does not end the branch. PEAK_DROP is 10 % because a
+quasi-static random packing softens gradually after its peak (`ucs` on LIGGGHTS: 8 % below the peak
+1200 steps after it), while a rebound follows a fall of most of the stress.
 """
 
 from __future__ import annotations
@@ -38,7 +40,7 @@ import pandas as pd
 from .loadcases import case_module
 
 FIT_WINDOW = (0.10, 0.50)  # fractions of the peak stress between which the modulus is fitted
-PEAK_DROP = 0.20  # fall below the running maximum, with bonds broken, that ends the loading branch
+PEAK_DROP = 0.10  # fall below the running maximum, with bonds broken, that ends the loading branch
 MIN_FIT_ROWS = 2
 
 

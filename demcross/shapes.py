@@ -40,6 +40,8 @@ class ShapeGeometry:
     cross_section_m2: float  # nominal section normal to z
     diameter_m: float | None = None  # cylinder and disc
     thickness_m: float | None = None  # disc
+    volume_m3: float | None = None  # of the nominal shape, for the porosity
+
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -115,8 +117,10 @@ def geometry(shape: str, positions: np.ndarray, radii: np.ndarray, lo, hi) -> Sh
     common = dict(shape=shape, region_lo=tuple(map(float, lo)), region_hi=tuple(map(float, hi)), height_m=height)
     if shape == "cylinder":
         d = float(edge[0])
-        return ShapeGeometry(**common, cross_section_m2=math.pi * d * d / 4.0, diameter_m=d)
+        return ShapeGeometry(**common, cross_section_m2=math.pi * d * d / 4.0, diameter_m=d,
+                             volume_m3=math.pi * d * d / 4.0 * float(edge[2]))
     if shape == "disc":
         d, t = float(edge[2]), float(edge[0])
-        return ShapeGeometry(**common, cross_section_m2=d * t, diameter_m=d, thickness_m=t)
-    return ShapeGeometry(**common, cross_section_m2=float(edge[0] * edge[1]))
+        return ShapeGeometry(**common, cross_section_m2=d * t, diameter_m=d, thickness_m=t,
+                             volume_m3=math.pi * d * d / 4.0 * t)
+    return ShapeGeometry(**common, cross_section_m2=float(edge[0] * edge[1]), volume_m3=float(np.prod(edge)))

@@ -64,13 +64,16 @@ class Specimen:
         lo = (self.positions - r[:, None]).min(axis=0)
         hi = (self.positions + r[:, None]).max(axis=0)
         box = np.array(self.box) if self.box else hi - lo
+        carved = self.extra.get("geometry")  # demcross.shapes.ShapeGeometry
+        shape = getattr(carved, "shape", None)
         counts, edges = np.histogram(2 * r * 1000, bins=8)
         return {
             "particles": self.n,
             "bonds": int(len(self.bonds)),
             "mean_coordination": 2.0 * len(self.bonds) / self.n,
-            "porosity": 1.0 - volume / float(np.prod(box)),
-            "porosity_reference": "packing box" if self.box else "bounding box",
+            "porosity": 1.0 - volume / (float(np.prod(box)) if shape in (None, "box") else carved.volume_m3),
+            "porosity_reference": (f"carved {shape}" if shape not in (None, "box")
+                                   else "packing box" if self.box else "bounding box"),
             "box_m": [float(x) for x in box],
             "radius_m": {
                 "min": float(r.min()),

@@ -268,3 +268,33 @@ def test_a_side_wall_pushes_with_the_wall_law(tmp_path):
     # it bounces between x_low and x_high and keeps its energy: full speed again at every crossing
     later = ke[len(ke) // 2:]
     assert ke.min() < 0.05 * ke[0] and later.max() == pytest.approx(ke[0], rel=1e-3)
+
+
+# ----------------------------------------------------------------------------- presets
+
+SMOKE_PRESETS = {"ucs-smoke": "youngs_modulus_Pa", "brazilian-smoke": "tensile_strength_Pa",
+                 "confined-smoke": "constrained_modulus_Pa", "tension-smoke": "youngs_modulus_Pa"}
+
+
+@pytest.mark.parametrize("preset", list(SMOKE_PRESETS))
+def test_smoke_presets_run_past_their_peak_on_the_reference(tmp_path, preset):
+    df = run_ok(preset, "reference", tmp_path / "run")
+    props = json.loads((tmp_path / "run" / "run.json").read_text())["response"]
+    table = pd.read_csv(tmp_path / "run" / "response.csv")
+    assert len(table) == len(df) and table["step"].tolist() == df["step"].tolist()
+    assert props["peak_reached"] is True
+    assert props["peak_stress_Pa"] > 0 and 0 < props["strain_at_peak"] < 1
+    assert props[SMOKE_PRESETS[preset]] > 0
+    assert ("lateral_stress_Pa" in table) == (preset == "confined-smoke")
+
+
+@pytest.mark.engine("esys")
+@pytest.mark.parametrize("preset", ["brazilian", "brazilian-smoke"])
+def test_regenerating_the_disc_packings_gives_the_shipped_files(tmp_path, preset):
+    from demcross.scenario import load_scenario
+    from demcross.specimen import run_esys_packer, shipped_particle_file
+
+    spec = load_scenario(preset).specimen
+    shipped = shipped_particle_file(spec)
+    assert shipped is not None
+    assert run_esys_packer(spec, tmp_path / "fresh.csv").read_bytes() == shipped.read_bytes()
