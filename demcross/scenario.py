@@ -94,6 +94,8 @@ class SpecimenSpec(_Strict):
             raise ValueError("give exactly one of `generator` and `file`")
         if self.bonds_file is not None and self.file is None:
             raise ValueError("`bonds_file` needs `file`")
+        if self.format != "csv" and self.file is None:
+            raise ValueError(f"`format = {self.format!r}` is the format of `file`; a generator makes its own packing")
         return self
 
 

@@ -220,3 +220,8 @@ def test_unknown_format_is_refused_with_exit_2(tmp_path):
     path = write_scenario(tmp_path, [dict(zip("xyzr", s)) for s in SPHERES], specimen={"format": "xyz"})
     proc = demcross("specimen", path)
     assert proc.returncode == 2 and "specimen.format" in proc.stderr and "'xyz'" in proc.stderr, proc.stderr
+
+
+def test_format_without_file_is_refused():
+    proc = demcross("specimen", "smoke", "--set", "specimen.format=yade-text")
+    assert proc.returncode == 2 and "format of `file`" in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
