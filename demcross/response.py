@@ -12,8 +12,12 @@ Properties (None where undefined, with peak_reached = False when the run ends be
   youngs_modulus_Pa  least-squares slope (with intercept) of stress against strain over the rows before
                      the peak whose stress lies between FIT_WINDOW = 10 % and 50 % of the peak stress;
                      for `platens` and `tension`; not for a disc (F/(D t) is not a uniaxial stress)
-  constrained_modulus_Pa  the same slope under `confined` (lateral strain is prevented, so the slope is
-                     the constrained, oedometric modulus; youngs_modulus_Pa is None there)
+  constrained_modulus_Pa  under `confined` (lateral strain is prevented: the constrained, oedometric
+                     modulus; youngs_modulus_Pa is None there): the same fit, but between 10 % and 50 % of
+                     the stress at the last row with every bond intact (first_break_stress_Pa), because
+                     confined compression of a random packing has no peak (the paper's cube under
+                     `confined` on the reference: the stress still rising at 36 % strain with 5 % of the
+                     bonds broken); None while no bond has broken, or without bond counts
   tensile_strength_Pa  a disc under `platens` (the Brazilian test): 2 F_peak / (pi D t), F_peak the mean
                      platen force at the peak, D and t the disc's diameter and thickness
 
@@ -73,6 +77,14 @@ def loading_branch_end(stress: np.ndarray, intact: np.ndarray | None = None) -> 
     return None
 
 
+def last_intact_row(intact: np.ndarray | None) -> int | None:
+    """The last row before the first bond breaks; None without counts or while every bond holds."""
+    if intact is None:
+        return None
+    broken = np.flatnonzero(np.asarray(intact) < intact[0])
+    return int(broken[0]) - 1 if len(broken) and broken[0] > 0 else None
+
+
 def fitted_slope(strain: np.ndarray, stress: np.ndarray, peak_row: int, peak: float) -> tuple[float | None, int]:
     """Least-squares slope of stress against strain over the rows before the peak within FIT_WINDOW."""
     s, e = np.asarray(stress[:peak_row + 1], float), np.asarray(strain[:peak_row + 1], float)
@@ -94,7 +106,11 @@ def properties(table: pd.DataFrame, df: pd.DataFrame, scenario, geometry) -> dic
            "strain_at_peak": None, "youngs_modulus_Pa": None, "fit_rows": None,
            "geometry": geometry.as_dict()}
     if case == "confined":
-        out["constrained_modulus_Pa"] = None
+        out.update(constrained_modulus_Pa=None, first_break_stress_Pa=None)
+        elastic = last_intact_row(intact)
+        if elastic is not None and stress[elastic] > 0:
+            out["first_break_stress_Pa"] = float(stress[elastic])
+            out["constrained_modulus_Pa"], out["fit_rows"] = fitted_slope(strain, stress, elastic, stress[elastic])
     disc = shape == "disc" and case == "platens"
     if disc:
         out["tensile_strength_Pa"] = None
@@ -104,12 +120,8 @@ def properties(table: pd.DataFrame, df: pd.DataFrame, scenario, geometry) -> dic
     peak = float(stress[row])
     out.update(peak_reached=True, peak_step=int(table["step"].iloc[row]), peak_stress_Pa=peak,
                strain_at_peak=float(strain[row]))
-    slope, rows = fitted_slope(strain, stress, row, peak)
-    out["fit_rows"] = rows
-    if case == "confined":
-        out["constrained_modulus_Pa"] = slope
-    elif not disc:
-        out["youngs_modulus_Pa"] = slope
+    if case != "confined" and not disc:
+        out["youngs_modulus_Pa"], out["fit_rows"] = fitted_slope(strain, stress, row, peak)
     if disc:
         force = peak * geometry.cross_section_m2
         out["tensile_strength_Pa"] = 2.0 * force / (math.pi * geometry.diameter_m * geometry.thickness_m)

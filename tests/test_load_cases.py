@@ -132,6 +132,19 @@ def test_confined_gives_the_constrained_modulus_and_lateral_stress():
     assert props["youngs_modulus_Pa"] is None
 
 
+def test_confined_without_a_peak_fits_below_the_first_break():
+    # oedometric compression stiffens and never peaks: the window is 10-50 % of the stress before the
+    # first break, and the stiffening after it does not count
+    strain = np.arange(100) * 1e-3
+    stress = np.where(strain <= 0.05, 2.0e6 * strain, 1.0e5 + 5.0e6 * (strain - 0.05))
+    intact = np.where(strain > 0.05 + 1e-9, 90, 100)
+    df = platen_dataset(strain, stress, intact, side=0.3 * stress * AREA)
+    props = response.properties(response.response_table(df, scenario("confined"), BOX), df, scenario("confined"), BOX)
+    assert props["peak_reached"] is False and props["peak_stress_Pa"] is None
+    assert props["first_break_stress_Pa"] == pytest.approx(1.0e5, rel=1e-12)
+    assert props["constrained_modulus_Pa"] == pytest.approx(2.0e6, rel=1e-9)
+
+
 def test_tension_signs_extension_and_tension_positive():
     strain, stress, intact, k = failing_curve()
     force = -stress * AREA  # compression-positive columns: a specimen in tension pulls the grips inward
