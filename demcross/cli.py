@@ -174,6 +174,9 @@ def _summary_text(run_dir: Path) -> str:
             f"bonds      {s['bonds_intact_first']} -> {s['bonds_intact_last']} intact",
             f"forces     max top {s['max_top_force_N']:.4g} N, max bottom {s['max_bottom_force_N']:.4g} N",
         ]
+    from .response import summary_lines
+
+    lines += summary_lines(meta.get("response"))
     if t:
         lines.append("time       " + ", ".join(f"{k} {v:.2f} s" for k, v in t.items()))
     if meta.get("error"):

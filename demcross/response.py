@@ -150,3 +150,12 @@ def write(df: pd.DataFrame, scenario, specimen, run_dir: Path) -> dict:
         writer(tmp)
         os.replace(tmp, final)
     return properties(table, df, scenario, geometry)
+
+
+def summary_lines(props: dict | None) -> list[str]:
+    """run.json["response"] as `demcross show` prints it (every value with 4 significant digits)."""
+    if not props:
+        return []
+    shown = {k: v for k, v in props.items() if k not in ("case", "shape", "geometry")}
+    values = ", ".join(f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}" for k, v in shown.items())
+    return [f"response   {props['case']} on a {props['shape']}: {values}"]

@@ -299,6 +299,8 @@ def test_smoke_presets_run_past_their_peak_on_the_reference(tmp_path, preset):
     assert props["peak_stress_Pa"] > 0 and 0 < props["strain_at_peak"] < 1
     assert props[SMOKE_PRESETS[preset]] > 0
     assert ("lateral_stress_Pa" in table) == (preset == "confined-smoke")
+    shown = demcross("show", tmp_path / "run")
+    assert shown.returncode == 0 and f"{SMOKE_PRESETS[preset]} {props[SMOKE_PRESETS[preset]]:.4g}" in shown.stdout
 
 
 @pytest.mark.engine("esys")
