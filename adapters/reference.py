@@ -38,6 +38,11 @@ class ReferenceAdapter(Adapter):
     name = "reference"
     Options = ReferenceOptions
     load_cases = ("platens", "confined", "tension")  # demcross/loadcases/: side walls and grips are written
+    load_case_fidelity = {
+        "side_walls": ("exact", "the platens' wall law on planes normal to x and y (loadcases/confined.py)"),
+        "grips": ("exact", "positions x0 +- s(t) and velocities +-s'(t) set at every force evaluation; the gripped "
+                           "spheres' forces are the grips' reaction (loadcases/tension.py)"),
+    }
 
     def probe(self, profile: Profile) -> EngineInfo:
         import numpy

@@ -239,7 +239,7 @@ def _execute_locked(req, adapter, options, profile, target, specimen, scenario, 
             "platen_z0_m": {"bottom": z0[0], "top": z0[1]},
             "engine": {"name": req.engine, **info.as_dict()},
             "profile": {"ranks": profile.ranks, "threads": profile.threads, "timeout_s": profile.timeout_s},
-            "fidelity": adapter.fidelity_table(scenario, options),
+            "fidelity": adapter.fidelity_table(scenario, options) + loadcases.fidelity_rows(adapter, scenario),
             "host": host_info(),
             "allow_unstable": req.allow_unstable,
         }

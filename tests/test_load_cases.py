@@ -313,3 +313,15 @@ def test_regenerating_the_disc_packings_gives_the_shipped_files(tmp_path, preset
     shipped = shipped_particle_file(spec)
     assert shipped is not None
     assert run_esys_packer(spec, tmp_path / "fresh.csv").read_bytes() == shipped.read_bytes()
+
+
+def test_the_fidelity_table_gains_the_cases_parts(tmp_path):
+    path = sc_scenario(tmp_path, case="tension", steps=5)
+    run_ok(path, "reference", tmp_path / "run")
+    table = json.loads((tmp_path / "run" / "run.json").read_text())["fidelity"]
+    grips = [row for row in table if row["part"] == "grips"]
+    assert len(grips) == 1 and grips[0]["level"] == "exact"
+    assert not any(row["part"] == "side_walls" for row in table)
+    assert (tmp_path / "run" / "inputs" / "grips.csv").is_file()
+    boundary = json.loads((tmp_path / "run" / "inputs" / "boundary.json").read_text())
+    assert boundary["platens"] is False and boundary["grips"]["top"] == 4 == boundary["grips"]["bottom"]

@@ -9,7 +9,9 @@ engine and the part it lacks. Shapes (demcross/shapes.py) are carved into the sp
 engine sees it, so every engine runs every shape.
 
 Adding a case: a module here with NAME, PARTS, boundary, check, axial and lateral, one line in CASES,
-and each adapter's part (then its name in the adapter's load_cases).
+and each adapter's part (then its name in the adapter's load_cases, and how it does each of the case's
+PARTS in the adapter's load_case_fidelity: {part: (level, how)}, which fidelity_rows adds to the run's
+fidelity table).
 """
 
 from __future__ import annotations
@@ -46,7 +48,7 @@ def check(adapter, scenario, specimen) -> None:
     if case not in supported_cases(adapter):
         raise InputError(
             f"loading.case = {case!r}: the {adapter.name} engine cannot run it yet: its part for the "
-            f"{' and the '.join(module.PARTS)} is not written (it runs: {', '.join(supported_cases(adapter))}; "
+            f"{' and the '.join(p.replace('_', ' ') for p in module.PARTS)} is not written (it runs: {', '.join(supported_cases(adapter))}; "
             f"the reference engine runs every case)"
         )
     for other, module_name in CASES.items():
@@ -58,3 +60,14 @@ def check(adapter, scenario, specimen) -> None:
 def boundary(scenario, specimen):
     """The case's Boundary for this specimen (demcross.loadcases.base.Boundary)."""
     return case_module(scenario.loading.case).boundary(scenario, specimen)
+
+
+def fidelity_rows(adapter, scenario) -> list[dict]:
+    """Rows of the run's fidelity table for the case's own parts (side walls, grips), as the adapter
+    declares them in load_case_fidelity; a part it does not declare is unsupported (check refuses it)."""
+    declared = getattr(adapter, "load_case_fidelity", {})
+    rows = []
+    for part, law in case_module(scenario.loading.case).PARTS.items():
+        level, how = declared.get(part, ("unsupported", f"the {adapter.name} adapter has no {part.replace('_', ' ')}"))
+        rows.append({"part": part, "law": law, "level": level, "how": how})
+    return rows

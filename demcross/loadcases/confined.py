@@ -22,7 +22,9 @@ from . import platens
 from .base import Boundary, SideWall
 
 NAME = "confined"
-PARTS = ("side walls",)
+# the parts an engine must implement for this case, and what each must do (fidelity tables)
+PARTS = {"side_walls": "four fixed, frictionless planes at the specimen's x and y faces at t = 0 that push "
+                       "with the wall law k_w*pi*r^2*penetration only"}
 
 
 def side_walls(positions: np.ndarray, radii: np.ndarray) -> tuple[SideWall, ...]:

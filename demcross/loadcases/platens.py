@@ -17,7 +17,7 @@ import numpy as np
 from .base import Boundary
 
 NAME = "platens"
-PARTS = ("platens",)
+PARTS: dict[str, str] = {}  # the platens are part of the law (LAW_PARTS wall_law, platen_motion)
 
 
 def boundary(scenario, specimen) -> Boundary:

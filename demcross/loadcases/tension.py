@@ -29,7 +29,8 @@ from demcross.law import platen_speed, platen_travel
 from .base import BOTTOM_GRIP, FREE, TOP_GRIP, Boundary
 
 NAME = "tension"
-PARTS = ("grips",)
+PARTS = {"grips": "the spheres within grip_depth of the top and bottom faces move rigidly with their grip, "
+                  "apart, exactly by the platen travel s(t) at every step"}
 MAX_GRIP_FRACTION = 0.40
 # a centre exactly grip_depth from the face (a lattice layer) is in the grip whatever the last bit says
 DEPTH_TOLERANCE = 1e-9
