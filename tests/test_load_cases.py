@@ -325,3 +325,16 @@ def test_the_fidelity_table_gains_the_cases_parts(tmp_path):
     assert (tmp_path / "run" / "inputs" / "grips.csv").is_file()
     boundary = json.loads((tmp_path / "run" / "inputs" / "boundary.json").read_text())
     assert boundary["platens"] is False and boundary["grips"]["top"] == 4 == boundary["grips"]["bottom"]
+
+
+@pytest.mark.parametrize("engine", [pytest.param("liggghts", marks=pytest.mark.engine("liggghts")),
+                                    pytest.param("yade", marks=pytest.mark.engine("yade"))])
+def test_simple_cubic_lattice_modulus_under_platens_on_the_exact_engines(tmp_path, engine):
+    """The closed form on the engines that break bonds in compression as the paper does (ESyS-Particle
+    cannot, so its lattice never peaks)."""
+    n = 4
+    path = sc_scenario(tmp_path, n=n, case="platens", steps=4400, every=20)
+    run_ok(path, engine, tmp_path / "run")
+    props = json.loads((tmp_path / "run" / "run.json").read_text())["response"]
+    assert props["youngs_modulus_Pa"] == pytest.approx(n / (n + 1) * K * math.pi * R / 2, rel=1e-4)
+    assert props["strain_at_peak"] == pytest.approx((n + 1) * 1e-4 / (2 * n * R), rel=0.01)
