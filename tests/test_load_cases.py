@@ -185,6 +185,7 @@ def sc_scenario(folder, n=4, case="platens", steps=100, every=1, acceleration=5e
     ({"case": "tension", "loading": {"grip_depth": 3.5 * R}}, ["grip takes 8 of the 16", "40 %"]),
     ({"case": "tension", "loading": {"grip_depth": 0.5 * R}}, ["holds no sphere"]),
     ({"case": "tension", "n": 2}, ["takes 4 of the 8"]),
+    ({"case": "tension", "n": 2, "loading": {"grip_depth": 3 * R}}, ["would share 8 of the 8"]),
     ({"case": "platens", "loading": {"grip_depth": R}}, ["loading.grip_depth", "only with case = 'tension'"]),
     ({"case": "tension", "loading": {"platen_gap": 1e-4}}, ["loading.platen_gap", "grips hold"]),
     ({"case": "shear"}, ["loading.case", "'shear'"]),

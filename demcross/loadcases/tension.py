@@ -34,6 +34,7 @@ PARTS = {"grips": "the spheres within grip_depth of the top and bottom faces mov
 MAX_GRIP_FRACTION = 0.40
 # a centre exactly grip_depth from the face (a lattice layer) is in the grip whatever the last bit says
 DEPTH_TOLERANCE = 1e-9
+BOTH_GRIPS = 2  # a sphere within grip_depth of both faces: refused by check
 
 
 def grip_depth(scenario, specimen) -> float:
@@ -53,7 +54,7 @@ def grip_membership(positions: np.ndarray, radii: np.ndarray, depth: float) -> n
     in_top, in_bottom = top - z <= reach, z - bottom <= reach
     grip[in_top] = TOP_GRIP
     grip[in_bottom] = BOTTOM_GRIP
-    grip[in_top & in_bottom] = 2  # both: refused by check
+    grip[in_top & in_bottom] = BOTH_GRIPS
     return grip
 
 
@@ -73,8 +74,8 @@ def check(scenario, specimen) -> None:
                                                    if scenario.loading.grip_depth is None else "")
     grip = grip_membership(specimen.positions, specimen.radii, depth)
     n = len(grip)
-    if np.any(grip == 2):
-        raise InputError(f"{shown}: the two grips would share {int(np.sum(grip == 2))} of the {n} spheres; "
+    if np.any(grip == BOTH_GRIPS):
+        raise InputError(f"{shown}: the two grips would share {int(np.sum(grip == BOTH_GRIPS))} of the {n} spheres; "
                          "use a smaller grip_depth")
     for name, value in (("top", TOP_GRIP), ("bottom", BOTTOM_GRIP)):
         held = int(np.sum(grip == value))
