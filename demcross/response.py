@@ -28,8 +28,8 @@ row where the stress has fallen below (1 - PEAK_DROP) of its running maximum whi
 (bonds_intact below its first value; where an engine does not count bonds, the drop alone); the peak is
 that running maximum's row. A run whose stress never drops so is still loading: peak_reached = False.
 An oscillation without breaking, however large, does not end the branch. PEAK_DROP is 10 % because a
-quasi-static random packing softens gradually after its peak (`ucs` on LIGGGHTS: 8 % below the peak
-1200 steps after it), while a rebound follows a fall of most of the stress.
+quasi-static random packing softens gradually after its peak (`ucs` on LIGGGHTS, run for 9000 steps:
+only 8 % below its peak at the end), while a rebound follows a fall of most of the stress.
 """
 
 from __future__ import annotations
