@@ -20,6 +20,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator
 from demcross import dataset
 from demcross.errors import EngineFailure
 from demcross.law import pair_stiffness
+from demcross.loadcases import boundary as load_case_boundary
 from demcross.scenario import Scenario
 from demcross.snapshots import SnapshotFrame
 
@@ -67,6 +68,12 @@ def emulated_law(scenario: Scenario, specimen, options: ReferenceOptions) -> Emu
 class ReferenceAdapter(Adapter):
     name = "reference"
     Options = ReferenceOptions
+    load_cases = ("platens", "confined", "tension")  # demcross/loadcases/: side walls and grips are written
+    load_case_fidelity = {
+        "side_walls": ("exact", "the platens' wall law on planes normal to x and y (loadcases/confined.py)"),
+        "grips": ("exact", "positions x0 +- s(t) and velocities +-s'(t) set at every force evaluation; the gripped "
+                           "spheres' forces are the grips' reaction (loadcases/tension.py)"),
+    }
 
     def probe(self, profile: Profile) -> EngineInfo:
         import numpy
@@ -118,13 +125,15 @@ class ReferenceAdapter(Adapter):
         sc, opt = job.scenario, job.options
         emulated = emulated_law(sc, job.specimen, opt)
         self.bond_law(job, emulated).to_csv(job.inputs / "bond_law.csv", index=False, float_format="%.17g")
+        case = load_case_boundary(sc, job.specimen)
         cfg = {
             "particles": "particles.csv",
             "bonds": "bonds.csv",
             "bond_law": "bond_law.csv",
             "law": {"density": sc.law.density, "repulsion_stiffness": sc.law.repulsion_stiffness,
                     "wall_stiffness": sc.law.wall_stiffness},
-            "platens": {"enabled": opt.platens, "bottom_z0": job.platen_z0[0], "top_z0": job.platen_z0[1],
+            "boundary": case.write(job.inputs),
+            "platens": {"enabled": opt.platens and case.platens, "bottom_z0": job.platen_z0[0], "top_z0": job.platen_z0[1],
                         "motion": sc.loading.motion, "acceleration": sc.loading.acceleration,
                         "velocity": sc.loading.velocity},
             "dt": job.dt,

@@ -27,6 +27,8 @@ from scipy.spatial import cKDTree
 from demcross import dataset
 from demcross.law import (bond_breaks, central_force, overlap, pair_stiffness, platen_heights,
                           platen_penetration, sphere_mass, sphere_wall_stiffness)
+from demcross.loadcases.confined import wall_forces
+from demcross.loadcases.tension import ReferenceGrips
 
 INTACT, BROKEN_TENSION, BROKEN_COMPRESSION = 0, 1, 2
 
@@ -66,6 +68,11 @@ class BondedSpheres:
         # An emulated engine that still applies a bond in the step it breaks (ESyS-Particle).
         self.break_after_acting = bool(cfg.get("break_after_acting", False))
         self.platen = cfg["platens"]
+        # the load case's parts beyond the platens (demcross/loadcases/): fixed side walls, grips
+        case = cfg.get("boundary") or {}
+        self.side_walls = case.get("side_walls") or []
+        self.grips = ReferenceGrips(case["grips"], root, self.x0, self.platen) if case.get("grips") else None
+        self.side_force = 0.0 if self.side_walls else float("nan")
         self.skin = cfg["skin"]
         self.max_radius = float(self.r.max()) if self.n else 0.0
         extent = float(np.ptp(self.x, axis=0).max()) + 2 * self.max_radius if self.n else 1.0
@@ -90,6 +97,8 @@ class BondedSpheres:
 
     # ------------------------------------------------------------------ forces
     def platen_z(self, t: float) -> tuple[float, float]:
+        if self.grips is not None:
+            return self.grips.faces(t)
         p = self.platen
         bottom, top = platen_heights(t, p["bottom_z0"], p["top_z0"], p["motion"], p["acceleration"], p["velocity"])
         return float(bottom), float(top)
@@ -97,6 +106,8 @@ class BondedSpheres:
     def forces(self, t: float) -> np.ndarray:
         if not np.isfinite(self.x).all():
             raise BlowUp("positions are not finite")
+        if self.grips is not None:
+            self.grips.impose(self.x, self.v, t)
         escaped = np.flatnonzero(np.abs(self.x - self.x0).max(axis=1) > self.escape_distance)
         if len(escaped):
             raise BlowUp(f"sphere {escaped[0]} moved more than {self.escape_distance:.3g} m, ten specimen sizes")
@@ -156,11 +167,17 @@ class BondedSpheres:
             if self.n:
                 self.max_penetration_ratio = float(np.max(np.maximum(pen_b, pen_t) / self.r))
             potential += 0.5 * float(np.sum(self.wall_k * (pen_b**2 + pen_t**2)))
+        if self.side_walls:
+            each, wall_potential = wall_forces(self.x, self.r, self.wall_k, self.side_walls, f)
+            self.side_force, potential = float(np.mean(each)), potential + wall_potential
+        if self.grips is not None:
+            self.top_force, self.bottom_force = self.grips.react(f)
         self.potential = potential
         return f
 
     def kinetic_energy(self) -> float:
-        return 0.5 * float(np.sum(self.m[:, None] * self.v**2))
+        free = slice(None) if self.grips is None else self.grips.free  # gripped spheres move as prescribed
+        return 0.5 * float(np.sum(self.m[free, None] * self.v[free] ** 2))
 
 
 def run(cfg_path: Path) -> int:
@@ -183,7 +200,8 @@ def run(cfg_path: Path) -> int:
         zb, zt = sim.platen_z(t)
         counts = np.bincount(sim.state, minlength=3)
         rows.append((step, t, sim.top_force, sim.bottom_force, zt - zb, counts[INTACT], counts[BROKEN_TENSION],
-                     counts[BROKEN_COMPRESSION], sim.kinetic_energy(), sim.potential, sim.max_penetration_ratio))
+                     counts[BROKEN_COMPRESSION], sim.kinetic_energy(), sim.side_force, sim.potential,
+                     sim.max_penetration_ratio))  # in SERIES_COLUMNS' order
 
     def snapshot(step: int):
         broken = sim.state != INTACT

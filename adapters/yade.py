@@ -66,7 +66,9 @@ from .base import BINARY, Adapter, EngineInfo, FidelityItem, Job, Level, Profile
 
 SCRIPT = "crush.py"
 # The script writes the dataset's declared columns, in their order.
-SERIES_COLUMNS = dataset.names()
+# what the driver writes to raw/series.csv: the dataset columns a platen crush has
+SERIES_COLUMNS = ["step", "time_s", "top_force_N", "bottom_force_N", "platen_gap_m", "bonds_intact",
+                  "bonds_broken_tension", "bonds_broken_compression", "kinetic_energy_J"]
 # YADE's own start-up lines, on stdout and stderr, which cannot be switched off.
 BANNER = re.compile(
     r"^(Welcome to Yade .*|Using python version: .*|XMLRPC info provider on .*|TCP python prompt on .*"

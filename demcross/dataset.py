@@ -43,6 +43,8 @@ SCHEMA: tuple[Column, ...] = (
            "engine cannot tell or cannot break in compression", nullable=True),
     Column("kinetic_energy_J", "Float64", "J", "kinetic energy of the spheres; null where not available",
            nullable=True),
+    Column("side_force_N", "Float64", "N", "`confined`: mean force on the four side walls, compression "
+           "positive; null otherwise", nullable=True),
 )
 COLUMNS = {c.name: c.dtype for c in SCHEMA}
 NULLABLE = tuple(c.name for c in SCHEMA if c.nullable)

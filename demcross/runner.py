@@ -21,7 +21,7 @@ from dataclasses import dataclass, field, replace
 from datetime import datetime, timezone
 from pathlib import Path
 
-from . import __version__, dataset, snapshots
+from . import __version__, dataset, loadcases, response, snapshots
 from .errors import EngineFailure, InputError, Interrupted
 from .blowup import detect_blowup
 from .law import initial_platen_z
@@ -200,6 +200,7 @@ def execute(req: RunRequest) -> Path:
         raise InputError(f"--out {str(target)!r}: the folder {str(target.parent)!r} is not writable")
 
     specimen = build_specimen(req.scenario)
+    loadcases.check(adapter, req.scenario, specimen)  # the engine runs this case; the case's own refusals
     scenario, limit = resolve_dt(req.scenario, specimen, req.allow_unstable)
     info = adapter.probe(profile)
     if not info.found:
@@ -238,7 +239,7 @@ def _execute_locked(req, adapter, options, profile, target, specimen, scenario, 
             "platen_z0_m": {"bottom": z0[0], "top": z0[1]},
             "engine": {"name": req.engine, **info.as_dict(), "emulates": adapter.emulates(scenario)},
             "profile": {"ranks": profile.ranks, "threads": profile.threads, "timeout_s": profile.timeout_s},
-            "fidelity": adapter.fidelity_table(scenario, options),
+            "fidelity": adapter.fidelity_table(scenario, options) + loadcases.fidelity_rows(adapter, scenario),
             "host": host_info(),
             "allow_unstable": req.allow_unstable,
         }
@@ -285,6 +286,7 @@ def _execute_locked(req, adapter, options, profile, target, specimen, scenario, 
             if blowup:
                 raise EngineFailure(f"{req.engine} blew up: {blowup}")
             dataset.write(df, tmp)
+            meta["response"] = response.write(df, scenario, specimen, tmp)
             t_parse = time.perf_counter() - t1
             meta["timings_s"] = {"setup": t_setup, "solve": t_solve, "parse": t_parse,
                                  "total": time.perf_counter() - t0, **results.engine_timings}
