@@ -7,6 +7,7 @@ set -euo pipefail
 cd "$(dirname "$0")"
 
 APT_PACKAGES=(yade esys-particle python3-gengeo openmpi-bin libopenmpi-dev cmake g++ make libjpeg-dev xz-utils)
+APT_PACKAGES+=(slurm-wlm slurmdbd munge mariadb-server)  # the local SLURM cluster of tests/test_cluster.py
 VENV=.venv
 
 say() { printf '\033[1m[demcross setup]\033[0m %s\n' "$*" >&2; }

@@ -245,7 +245,9 @@ def mpirun_env() -> dict[str, str]:
     """Environment for Open MPI's mpirun: idle ranks yield their core instead of spinning (on a loaded
     2-core machine spinning made 2 LIGGGHTS ranks 4-5x slower than 1, docs/liggghts.md), and root,
     which CI runs as, is allowed."""
-    env = {"OMPI_MCA_mpi_yield_when_idle": "1"}
+    from demcross.cluster import slurm_mpi_env
+
+    env = {"OMPI_MCA_mpi_yield_when_idle": "1", **slurm_mpi_env()}  # inside a SLURM job: ranks on its node
     if os.geteuid() == 0:
         env.update({"OMPI_ALLOW_RUN_AS_ROOT": "1", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1"})
     return env

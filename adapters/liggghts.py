@@ -40,6 +40,7 @@ import numpy as np
 import pandas as pd
 from pydantic import BaseModel, ConfigDict, Field
 
+from demcross.cluster import in_slurm_job
 from demcross.errors import EngineFailure
 from demcross.scenario import Scenario
 from demcross.snapshots import broken_bonds_per_particle, write_snapshot
@@ -234,7 +235,8 @@ class LiggghtsAdapter(Adapter):
         binary = self.probe(job.profile).binary
         argv = [binary, "-in", "inputs/deck.in", "-log", f"raw/{LOG}", "-echo", "none"]
         env = {}
-        if job.profile.ranks > 1:
+        # In a SLURM job a process started without mpirun aborts in MPI_Init (demcross.cluster.slurm_mpi_env)
+        if job.profile.ranks > 1 or in_slurm_job():
             mpirun = ["mpirun", "-np", str(job.profile.ranks)]
             if job.profile.ranks > (os.cpu_count() or 1):
                 mpirun.append("--oversubscribe")

@@ -234,32 +234,70 @@ def build(engine, force):
     click.echo(get_adapter(engine).build(force=force))
 
 
+def _slurm_options(command):
+    """--profile slurm and the cluster's settings, each also read from its DEMCROSS_SLURM_* variable."""
+    from .cluster import ENV
+
+    options = [
+        click.option("--profile", default=None, metavar="NAME|DIR",
+                     help="a profile under workflows/profiles (local, slurm) or a folder of your own"),
+        click.option("--slurm-account", envvar=ENV["account"], default=None, show_envvar=True,
+                     help="SLURM account of the jobs (default: the cluster's)"),
+        click.option("--slurm-partition", envvar=ENV["partition"], default=None, show_envvar=True,
+                     help="SLURM partition of the jobs (default: the cluster's)"),
+        click.option("--slurm-runtime", envvar=ENV["runtime_min"], type=click.IntRange(min=1), default=None,
+                     show_envvar=True, help="time limit of every job, minutes (default: each run's estimate)"),
+        click.option("--slurm-mem-mb", envvar=ENV["mem_mb"], type=click.IntRange(min=1), default=None,
+                     show_envvar=True, help="memory of every job, MB (default: each run's estimate)"),
+        click.option("--slurm-jobs", envvar=ENV["jobs"], type=click.IntRange(min=1), default=100, show_default=True,
+                     show_envvar=True, help="jobs queued at once"),
+        click.option("--slurm-poll", envvar=ENV["poll_s"], type=click.IntRange(min=1), default=None,
+                     show_envvar=True, help="seconds between job status checks (default: the profile's)"),
+    ]
+    for option in reversed(options):
+        command = option(command)
+    return command
+
+
+def _slurm_settings(kw: dict):
+    from .cluster import SlurmSettings
+
+    return SlurmSettings(account=kw.pop("slurm_account"), partition=kw.pop("slurm_partition"),
+                         runtime_min=kw.pop("slurm_runtime"), mem_mb=kw.pop("slurm_mem_mb"),
+                         jobs=kw.pop("slurm_jobs"), poll_s=kw.pop("slurm_poll"))
+
+
 @main.command()
 @click.option("--out", type=click.Path(path_type=Path), default=Path("results/reproduce"), show_default=True)
-@click.option("--engine", "engines", multiple=True, help="only these engines (default: every installed one)")
+@click.option("--engine", "engines", multiple=True,
+              help="only these engines, repeated or comma-separated (default: every installed one)")
 @click.option("--realisations", type=int, default=5, show_default=True, help="ensemble size per engine")
 @click.option("--preset", "presets", multiple=True, help="scenarios to run (default: paper-literal and paper)")
-@click.option("--cores", type=int, default=2, show_default=True, help="engine runs at once")
-@click.option("--profile", default=None, help="a profile under workflows/profiles, e.g. slurm")
+@click.option("--cores", type=int, default=2, show_default=True, help="engine runs at once (local profile)")
+@_slurm_options
 @click.option("--force", is_flag=True, help="redo every run, even finished ones")
-def reproduce(out, engines, realisations, presets, cores, profile, force):
+def reproduce(out, engines, realisations, presets, cores, profile, force, **slurm):
     """The main job: paper-literal and paper on every installed engine, and the comparison report."""
-    from .reproduce import reproduce as run_reproduction
+    from .reproduce import parse_engines, reproduce as run_reproduction
 
-    report = run_reproduction(out, force=force, engines=list(engines) or None, realisations=realisations,
-                              presets=tuple(presets) or ("paper-literal", "paper"), cores=cores, profile=profile)
+    report = run_reproduction(out, force=force, engines=parse_engines(engines), realisations=realisations,
+                              presets=tuple(presets) or ("paper-literal", "paper"), cores=cores, profile=profile,
+                              slurm=_slurm_settings(slurm))
     click.echo(f"report: {report.resolve()}")
 
 
 @main.command()
 @click.option("--out", type=click.Path(path_type=Path), default=Path("results/smoke"), show_default=True)
-@click.option("--engine", "engines", multiple=True, help="only these engines (default: every installed one)")
+@click.option("--engine", "engines", multiple=True,
+              help="only these engines, repeated or comma-separated (default: every installed one)")
 @click.option("--realisations", type=int, default=3, show_default=True)
-def smoke(out, engines, realisations):
+@_slurm_options
+def smoke(out, engines, realisations, profile, **slurm):
     """CI smoke pipeline: every installed engine on the smoke preset, fails if an engine disagrees."""
-    from .reproduce import smoke as run_smoke
+    from .reproduce import parse_engines, smoke as run_smoke
 
-    click.echo(f"report: {run_smoke(out, list(engines) or None, realisations).resolve()}")
+    report = run_smoke(out, parse_engines(engines), realisations, profile=profile, slurm=_slurm_settings(slurm))
+    click.echo(f"report: {report.resolve()}")
 
 
 @main.command()

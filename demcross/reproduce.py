@@ -7,13 +7,16 @@ SLURM. Its own progress lines ("N of M steps done") are what the user sees.
 
 from __future__ import annotations
 
+import json
 import shlex
+import shutil
 import subprocess
 import sys
 from importlib import resources
 from pathlib import Path
 
-from .errors import EngineFailure, Interrupted
+from .cluster import SlurmSettings
+from .errors import EngineFailure, InputError, Interrupted
 
 WORKFLOWS = "demcross.workflows"
 
@@ -42,12 +45,41 @@ def installed_engines() -> tuple[list[str], dict[str, str]]:
     return found, missing
 
 
-def with_emulations(engines: list[str]) -> list[str]:
-    """Each engine whose law differs from the paper's brings its like-for-like oracle, reference~NAME."""
+def parse_engines(values: list[str] | tuple[str, ...] | None) -> list[str] | None:
+    """`--engine a,b` and `--engine a --engine b` are the same list; an unknown name is refused (exit 2)
+    before anything starts. None = every installed engine."""
+    from demcross.adapters import engine_names
+
+    names = []
+    for value in values or ():
+        for name in value.split(","):
+            name = name.strip()
+            if not name:
+                raise InputError(f"--engine {value!r}: an empty engine name; give names such as reference,liggghts")
+            if name not in engine_names():
+                raise InputError(f"--engine {name!r}: unknown engine; known: {', '.join(engine_names())}")
+            if name not in names:
+                names.append(name)
+    return names or None
+
+
+def run_table(engines: list[str]) -> dict[str, dict]:
+    """The pipeline's runs, by the label that names their folder: each engine as it is, and for each engine
+    whose law differs from the paper's the reference emulating it (the like-for-like oracle), labelled
+    `reference~NAME`. The label is only a name: what a run is, is the data beside it."""
     from demcross.adapters import get_adapter
 
-    extra = [f"reference~{e}" for e in engines if get_adapter(e).reference_emulation]
-    return engines + extra
+    table = {e: {"engine": e, "emulates": None, "overrides": {}} for e in engines}
+    for e in engines:
+        emulation = get_adapter(e).reference_emulation
+        if emulation:
+            table[f"reference~{e}"] = {"engine": "reference", "emulates": e, "overrides": dict(emulation)}
+    return table
+
+
+def with_emulations(engines: list[str]) -> list[str]:
+    """The run labels of these engines (run_table): each engine and the oracles they bring."""
+    return list(run_table(engines))
 
 
 def demcross_command() -> str:
@@ -55,26 +87,107 @@ def demcross_command() -> str:
 
 
 def run_workflow(snakefile: str, out: Path, config: dict, force: bool = False, cores: int = 2,
-                 profile: str | None = None) -> None:
+                 profile: str | None = None, slurm: SlurmSettings | None = None) -> None:
+    """Run a pipeline as a child. Its configuration is written to OUT/pipeline.json, so that the same
+    pipeline can be run by hand (`snakemake -s ... --configfile OUT/pipeline.json`)."""
     out = Path(out).resolve()
     out.mkdir(parents=True, exist_ok=True)
+    config_file = out / "pipeline.json"
+    tmp = config_file.with_name(config_file.name + ".tmp")
+    tmp.write_text(json.dumps({"demcross": demcross_command(), **config}, indent=2) + "\n")
+    tmp.replace(config_file)
+    profile_path = profile_dir(profile or "local")
     argv = [sys.executable, "-m", "snakemake", "-s", str(workflow_file(snakefile)), "--directory", str(out),
-            "--profile", str(workflow_file(f"profiles/{profile or 'local'}")), "--cores", str(cores),
-            "--resources", f"engine_runs={cores}", "--config",
-            *[f"{k}={v}" for k, v in {"demcross": demcross_command(), **config}.items()]]
+            "--profile", str(profile_path), "--configfile", str(config_file)]
+    if profile_executor(profile_path) == "slurm":
+        argv += (slurm or SlurmSettings()).snakemake_args()
+    else:
+        argv += ["--cores", str(cores), "--resources", f"engine_runs={cores}"]
     if force:
         argv.append("--forceall")
-    try:
-        proc = subprocess.run(argv)
-    except KeyboardInterrupt:
-        raise Interrupted("interrupted: finished runs are kept; run the same command again to resume") from None
-    if proc.returncode != 0:
-        raise EngineFailure(f"the {snakefile} pipeline failed (snakemake exit {proc.returncode}); "
+    runs = [(out / rel, info) for rel, info in expected_runs(config)]
+    clear_lost_runs(runs)
+    rc = _snakemake(argv)
+    if rc != 0:
+        lost = mark_lost_runs(runs, out)
+        if lost:
+            print(f"demcross: {len(lost)} run(s) ended without a result (job cancelled, failed or over its time "
+                  f"limit): {', '.join(str(p.relative_to(out)) for p in lost)}. They are failed runs in the report; "
+                  "the same command runs them again.", file=sys.stderr)
+            rc = _snakemake([a for a in argv if a != "--forceall"])  # the report, now that every run has a result
+    if rc != 0:
+        raise EngineFailure(f"the {snakefile} pipeline failed (snakemake exit {rc}); "
                             f"its log is under {out / '.snakemake' / 'log'}")
 
 
-def reproduce(out: Path, force: bool = False, engines: list[str] | None = None, realisations: int = 5,
-              presets: tuple[str, ...] = ("paper-literal", "paper"), cores: int = 2, profile: str | None = None) -> Path:
+def _snakemake(argv: list[str]) -> int:
+    try:
+        return subprocess.run(argv).returncode
+    except KeyboardInterrupt:
+        raise Interrupted("interrupted: finished runs are kept; run the same command again to resume") from None
+
+
+# The status of a run.json written for a run whose job ended without writing its own.
+LOST = "job-lost"
+
+
+def expected_runs(config: dict) -> list[tuple[str, dict]]:
+    """Every run folder the pipeline makes (relative to OUT), with the run's table entry and scenario."""
+    scenarios = config.get("presets") or ["smoke"]
+    return [(f"runs/{sc}/{label}/r{real}", {**info, "scenario": sc})
+            for sc in scenarios for label, info in config["runs"].items() for real in range(config["realisations"])]
+
+
+def clear_lost_runs(runs: list[tuple[Path, dict]]) -> None:
+    """A run that was lost last time is run again: its stand-in run.json goes."""
+    for run_dir, _ in runs:
+        try:
+            lost = json.loads((run_dir / "run.json").read_text()).get("status") == LOST
+        except (OSError, ValueError):
+            continue
+        if lost:
+            shutil.rmtree(run_dir)
+
+
+def mark_lost_runs(runs: list[tuple[Path, dict]], out: Path) -> list[Path]:
+    """Give each run whose job ended without a run.json a stand-in one, so the report lists it as failed."""
+    lost = []
+    for run_dir, info in runs:
+        if (run_dir / "run.json").exists():
+            continue
+        run_dir.mkdir(parents=True, exist_ok=True)
+        meta = {"status": LOST, "engine": {"name": info["engine"], "emulates": info["emulates"]},
+                "scenario": {"name": info["scenario"]},
+                "error": f"the run's job ended without a result (cancelled, failed or over its time limit); "
+                         f"Snakemake's log under {out / '.snakemake'} says which"}
+        tmp = run_dir / "run.json.tmp"
+        tmp.write_text(json.dumps(meta, indent=2) + "\n")
+        tmp.replace(run_dir / "run.json")
+        lost.append(run_dir)
+    return lost
+
+
+def profile_dir(profile: str) -> Path:
+    """A profile shipped under workflows/profiles, or a folder of the user's own."""
+    shipped = workflow_file(f"profiles/{profile}")
+    if "/" not in profile and shipped.is_dir():
+        return shipped
+    if Path(profile).is_dir():
+        return Path(profile).resolve()
+    names = sorted(p.name for p in Path(str(resources.files(WORKFLOWS) / "profiles")).iterdir() if p.is_dir())
+    raise InputError(f"--profile {profile!r}: neither a shipped profile ({', '.join(names)}) nor a folder")
+
+
+def profile_executor(profile: Path) -> str:
+    import yaml
+
+    try:
+        return str((yaml.safe_load((profile / "config.yaml").read_text()) or {}).get("executor", "local"))
+    except (OSError, yaml.YAMLError) as exc:
+        raise InputError(f"--profile {profile}: cannot read its config.yaml: {exc}") from None
+
+
+def choose_engines(engines: list[str] | None) -> tuple[list[str], dict[str, str]]:
     found, missing = installed_engines()
     chosen = [e for e in (engines or found) if e in found]
     for e in engines or []:
@@ -83,18 +196,26 @@ def reproduce(out: Path, force: bool = False, engines: list[str] | None = None, 
     if missing:
         print("demcross: engines not installed: " + ", ".join(f"{k} ({v})" for k, v in missing.items()),
               file=sys.stderr)
+    if not chosen:
+        raise EngineFailure("no engine to run: " + (", ".join(engines) if engines else "none is installed"))
+    return chosen, missing
+
+
+def reproduce(out: Path, force: bool = False, engines: list[str] | None = None, realisations: int = 5,
+              presets: tuple[str, ...] = ("paper-literal", "paper"), cores: int = 2, profile: str | None = None,
+              slurm: SlurmSettings | None = None) -> Path:
+    chosen, missing = choose_engines(engines)
     print(f"demcross: reproducing {', '.join(presets)} on {', '.join(chosen)}, {realisations} realisations each",
           file=sys.stderr)
     run_workflow("reproduce.smk", out, {
-        "engines": ",".join(with_emulations(chosen)), "presets": ",".join(presets), "realisations": realisations,
-        "missing": ",".join(f"{k}" for k in missing),
-    }, force=force, cores=cores, profile=profile)
+        "runs": run_table(chosen), "presets": list(presets), "realisations": realisations, "missing": list(missing),
+    }, force=force, cores=cores, profile=profile, slurm=slurm)
     return Path(out) / "report.html"
 
 
-def smoke(out: Path, engines: list[str] | None = None, realisations: int = 3, cores: int = 2) -> Path:
-    found, missing = installed_engines()
-    chosen = [e for e in (engines or found) if e in found]
-    run_workflow("smoke.smk", out, {"engines": ",".join(with_emulations(chosen)), "realisations": realisations}, force=True,
-                 cores=cores)
+def smoke(out: Path, engines: list[str] | None = None, realisations: int = 3, cores: int = 2,
+          profile: str | None = None, slurm: SlurmSettings | None = None) -> Path:
+    chosen, _ = choose_engines(engines)
+    run_workflow("smoke.smk", out, {"runs": run_table(chosen), "realisations": realisations}, force=True,
+                 cores=cores, profile=profile, slurm=slurm)
     return Path(out) / "report.html"

@@ -9,10 +9,17 @@
 
 include: "runs.smk"
 
-ENGINES = config["engines"].split(",")
-PRESETS = config.get("presets", "paper-literal,paper").split(",")
+LABELS = list(RUNS)
+PRESETS = config.get("presets") or ["paper-literal", "paper"]
+if isinstance(PRESETS, str):
+    PRESETS = PRESETS.split(",")
 REALISATIONS = int(config.get("realisations", 5))
-MISSING = config.get("missing") or ""  # snakemake reads an empty value as None
+MISSING = config.get("missing") or []  # snakemake reads an empty value as None
+if isinstance(MISSING, str):
+    MISSING = MISSING.split(",")
+
+# The report is made where the pipeline runs, not as a cluster job.
+localrules: all, report
 
 
 rule all:
@@ -22,14 +29,14 @@ rule all:
 
 rule report:
     input:
-        expand("runs/{scenario}/{engine}/r{real}/run.json", scenario=PRESETS, engine=ENGINES,
+        expand("runs/{scenario}/{label}/r{real}/run.json", scenario=PRESETS, label=LABELS,
                real=range(REALISATIONS)),
     output:
         "report.html",
         "summary.md",
     params:
         runs=lambda w, input: " ".join(str(p).removesuffix("/run.json") for p in input),
-        missing=" ".join(f"--missing {m}" for m in MISSING.split(",") if m),
+        missing=" ".join(f"--missing {m}" for m in MISSING if m),
     shell:
         "{DEMCROSS} compare {params.runs} --out . --title 'demcross: reproduction of Nowicki cube crush' "
         "--specimen paper-literal {params.missing}"

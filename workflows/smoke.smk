@@ -5,8 +5,11 @@
 
 include: "runs.smk"
 
-ENGINES = config["engines"].split(",")
+LABELS = list(RUNS)
 REALISATIONS = int(config.get("realisations", 3))
+
+# The report is made where the pipeline runs, not as a cluster job.
+localrules: all, check
 
 
 rule all:
@@ -16,7 +19,7 @@ rule all:
 
 rule check:
     input:
-        expand("runs/smoke/{engine}/r{real}/run.json", engine=ENGINES, real=range(REALISATIONS)),
+        expand("runs/smoke/{label}/r{real}/run.json", label=LABELS, real=range(REALISATIONS)),
     output:
         "report.html",
         "summary.md",

@@ -1,15 +1,14 @@
-# Run the same pipelines on a SLURM cluster, unchanged:
-#   pip install snakemake-executor-plugin-slurm
-#   snakemake -s workflows/reproduce.smk --directory results/reproduce --profile workflows/profiles/slurm \
-#       --config demcross="demcross" engines=reference,liggghts,yade,esys
-# Each demcross run is one job; set your account and partition here.
+# Run the same pipelines on a SLURM cluster, unchanged: each demcross run is one job.
+#   demcross reproduce --profile slurm --slurm-account ACCOUNT --slurm-partition PARTITION
+# (or DEMCROSS_SLURM_ACCOUNT / DEMCROSS_SLURM_PARTITION in the environment). Nothing here is specific
+# to a cluster: the account, partition and limits come from those options, and each run's cores,
+# memory and time limit from the run itself (demcross.cluster.run_resources). By hand:
+#   snakemake -s workflows/reproduce.smk --directory OUT --profile workflows/profiles/slurm \
+#       --configfile OUT/pipeline.json --default-resources slurm_account=ACCOUNT slurm_partition=PARTITION
 executor: slurm
 jobs: 100
 rerun-incomplete: true
 keep-going: true
-default-resources:
-  slurm_account: "CHANGE_ME"
-  slurm_partition: "CHANGE_ME"
-  runtime: 30
-  mem_mb: 4000
-  cpus_per_task: 1
+# sacct is queried every 10 s, the first time 20 s after a submission (the plugin's default is 40 s).
+seconds-between-status-checks: 10
+slurm-init-seconds-before-status-checks: 20
