@@ -252,7 +252,7 @@ def _slurm_options(command):
         click.option("--slurm-jobs", envvar=ENV["jobs"], type=click.IntRange(min=1), default=100, show_default=True,
                      show_envvar=True, help="jobs queued at once"),
         click.option("--slurm-poll", envvar=ENV["poll_s"], type=click.IntRange(min=1), default=None,
-                     show_envvar=True, help="seconds between job status checks (default: the profile's)"),
+                     show_envvar=True, help="seconds to the first job status check (default: the profile's 20)"),
     ]
     for option in reversed(options):
         command = option(command)

@@ -32,7 +32,7 @@ class SlurmSettings:
     runtime_min: int | None = None  # every run's time limit, instead of the estimate
     mem_mb: int | None = None  # every run's memory, instead of the estimate
     jobs: int = 100  # jobs queued at once
-    poll_s: int | None = None  # seconds between status checks (and before the first)
+    poll_s: int | None = None  # seconds before the first status check (the pause between checks starts there)
 
     def snakemake_args(self) -> list[str]:
         """Arguments added to the profile's: Snakemake's own names for these settings."""
@@ -52,8 +52,7 @@ class SlurmSettings:
         if not self.account:
             args.append("--slurm-no-account")  # the cluster's default account, if it has accounts at all
         if self.poll_s is not None:
-            args += ["--seconds-between-status-checks", str(self.poll_s),
-                     "--slurm-init-seconds-before-status-checks", str(max(1, self.poll_s))]
+            args += ["--slurm-init-seconds-before-status-checks", str(self.poll_s)]
         return args
 
 

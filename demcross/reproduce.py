@@ -87,8 +87,8 @@ def demcross_command() -> str:
 
 
 def run_workflow(snakefile: str, out: Path, config: dict, force: bool = False, cores: int = 2,
-                 profile: str | None = None, slurm: SlurmSettings | None = None) -> None:
-    """Run a pipeline as a child. Its configuration is written to OUT/pipeline.json, so that the same
+                 profile: str | None = None, slurm: SlurmSettings | None = None, timeout_s: float | None = None) -> None:
+    """Run a pipeline as a child (ended after timeout_s, if given). Its configuration is written to OUT/pipeline.json, so that the same
     pipeline can be run by hand (`snakemake -s ... --configfile OUT/pipeline.json`)."""
     out = Path(out).resolve()
     out.mkdir(parents=True, exist_ok=True)
@@ -107,22 +107,24 @@ def run_workflow(snakefile: str, out: Path, config: dict, force: bool = False, c
         argv.append("--forceall")
     runs = [(out / rel, info) for rel, info in expected_runs(config)]
     clear_lost_runs(runs)
-    rc = _snakemake(argv)
+    rc = _snakemake(argv, timeout_s)
     if rc != 0:
         lost = mark_lost_runs(runs, out)
         if lost:
             print(f"demcross: {len(lost)} run(s) ended without a result (job cancelled, failed or over its time "
                   f"limit): {', '.join(str(p.relative_to(out)) for p in lost)}. They are failed runs in the report; "
                   "the same command runs them again.", file=sys.stderr)
-            rc = _snakemake([a for a in argv if a != "--forceall"])  # the report, now that every run has a result
+            rc = _snakemake([a for a in argv if a != "--forceall"], timeout_s)  # the report, now that every run has a result
     if rc != 0:
         raise EngineFailure(f"the {snakefile} pipeline failed (snakemake exit {rc}); "
                             f"its log is under {out / '.snakemake' / 'log'}")
 
 
-def _snakemake(argv: list[str]) -> int:
+def _snakemake(argv: list[str], timeout_s: float | None = None) -> int:
     try:
-        return subprocess.run(argv).returncode
+        return subprocess.run(argv, timeout=timeout_s).returncode
+    except subprocess.TimeoutExpired:
+        raise EngineFailure(f"the pipeline took longer than {timeout_s:g} s and was ended") from None
     except KeyboardInterrupt:
         raise Interrupted("interrupted: finished runs are kept; run the same command again to resume") from None
 
@@ -136,6 +138,22 @@ def expected_runs(config: dict) -> list[tuple[str, dict]]:
     scenarios = config.get("presets") or ["smoke"]
     return [(f"runs/{sc}/{label}/r{real}", {**info, "scenario": sc})
             for sc in scenarios for label, info in config["runs"].items() for real in range(config["realisations"])]
+
+
+def slurm_job_of(out: Path, run_dir: Path) -> tuple[str, str, Path] | None:
+    """The last SLURM job of a run (id, state from sacct, log), from the SLURM executor's log folder."""
+    scenario, label, real = run_dir.relative_to(out).parts[1:]
+    logs = sorted((out / ".snakemake" / "slurm_logs" / "rule_run" / f"{scenario}_{label}_{real[1:]}").glob("*.log"),
+                  key=lambda p: p.stat().st_mtime)
+    if not logs:
+        return None
+    job = logs[-1].stem
+    try:
+        state = subprocess.run(["sacct", "-n", "-X", "-P", "-j", job, "-o", "State"], capture_output=True,
+                               text=True, timeout=30).stdout.strip() or "in an unknown state"
+    except (OSError, subprocess.SubprocessError):
+        state = "in an unknown state"
+    return job, state, logs[-1]
 
 
 def clear_lost_runs(runs: list[tuple[Path, dict]]) -> None:
@@ -156,10 +174,12 @@ def mark_lost_runs(runs: list[tuple[Path, dict]], out: Path) -> list[Path]:
         if (run_dir / "run.json").exists():
             continue
         run_dir.mkdir(parents=True, exist_ok=True)
+        job = slurm_job_of(out, run_dir)
+        why = (f"SLURM job {job[0]} ended {job[1]} without a result; its log: {job[2]}" if job else
+               f"the run's job ended without a result (cancelled, failed or over its time limit); "
+               f"Snakemake's log under {out / '.snakemake' / 'log'} says which")
         meta = {"status": LOST, "engine": {"name": info["engine"], "emulates": info["emulates"]},
-                "scenario": {"name": info["scenario"]},
-                "error": f"the run's job ended without a result (cancelled, failed or over its time limit); "
-                         f"Snakemake's log under {out / '.snakemake'} says which"}
+                "scenario": {"name": info["scenario"]}, "error": why}
         tmp = run_dir / "run.json.tmp"
         tmp.write_text(json.dumps(meta, indent=2) + "\n")
         tmp.replace(run_dir / "run.json")

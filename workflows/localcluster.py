@@ -86,13 +86,16 @@ class LocalCluster:
 
     # ------------------------------------------------------------------ start
     @classmethod
-    def start(cls, root: Path | None = None) -> "LocalCluster":
+    def start(cls, root: Path | None = None, die_with_parent: bool = False) -> "LocalCluster":
+        """Start every daemon; with die_with_parent (the test fixture) the kernel ends them if the
+        starting process dies without calling stop()."""
         missing = [p for p in PROGRAMS if shutil.which(p) is None]
         if missing:
             raise ClusterError("missing programs for the local SLURM cluster: " + ", ".join(missing)
                                + " (Debian: slurm-wlm slurmdbd munge mariadb-server; ./run.sh setup installs them)")
         root = Path(root) if root else Path(tempfile.mkdtemp(prefix="demcross-slurm-"))
         cluster = cls(root=root)
+        cluster._die_with_parent = die_with_parent
         try:
             cluster._configure()
             cluster._start_munge()
@@ -153,6 +156,7 @@ class LocalCluster:
             "AccountingStoragePort": self.ports["slurmdbd"],
             "AccountingStoragePass": self.munge_socket,  # the munge socket of connections to slurmdbd
             "AccountingStorageEnforce": "associations",
+            "AccountingStoreFlags": "job_comment",  # Snakemake's executor names a job's rule and wildcards there
             "ReturnToService": 2,
             "KillWait": 5,  # a cancelled or timed-out job gets SIGTERM, then SIGKILL 5 s later
             "MinJobAge": 300,
@@ -190,8 +194,9 @@ class LocalCluster:
 
     def _spawn(self, name: str, argv: list[str], slurm_conf: bool = True) -> None:
         log = open(self.log(name + ".console"), "ab")
-        proc = subprocess.Popen(argv, env=self.env(slurm_conf), stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT,
-                                start_new_session=True)
+        proc = subprocess.Popen(argv, env=self.env(slurm_conf), stdin=subprocess.DEVNULL, stdout=log,
+                                stderr=subprocess.STDOUT, start_new_session=True,
+                                preexec_fn=_die_with_parent if getattr(self, "_die_with_parent", False) else None)
         log.close()
         self.pids[name] = proc.pid
         self._save()
@@ -343,6 +348,13 @@ def _end(pid: int, grace_s: float = 10) -> None:
             return
         while _alive(pid):
             time.sleep(0.05)
+
+
+def _die_with_parent() -> None:
+    import ctypes
+
+    PR_SET_PDEATHSIG = 1
+    ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
 
 
 def _alive(pid: int) -> bool:

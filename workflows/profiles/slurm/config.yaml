@@ -9,6 +9,10 @@ executor: slurm
 jobs: 100
 rerun-incomplete: true
 keep-going: true
-# sacct is queried every 10 s, the first time 20 s after a submission (the plugin's default is 40 s).
-seconds-between-status-checks: 10
+# Job states come from squeue, not sacct: the executor (2.8) takes sacct's "CANCELLED by UID" for a
+# running job, so a cancelled job would hang the pipeline (docs/cluster.md). squeue keeps a finished
+# job for MinJobAge (300 s by default), longer than the executor's longest pause between checks (180 s).
+slurm-status-command: squeue
+# The first check 20 s after a submission (the executor's default is 40 s); the pause between checks
+# starts at that and grows by 10 s after each check that finds no job finished.
 slurm-init-seconds-before-status-checks: 20
