@@ -71,8 +71,9 @@ def run_resources(scenario_source: str, engine: str, overrides: list[str] = ()) 
     cores = max(1, profile.ranks) * max(1, profile.threads)
     spheres = _spheres(sc)
     work = spheres * sc.time.steps
-    # 2e-5 s per sphere-step is ~10x the slowest engine measured in docs/benchmarks.md; 5 minutes floor
-    # for start-up and the specimen build.
+    # 2e-5 s per sphere-step is ~5x the slowest engine time per particle-step in docs/benchmarks.md
+    # (3.4 us), 1000 MB + 0.05 MB per sphere is above every peak memory there (1.2 GB at 1e5 spheres);
+    # 5 minutes floor for start-up and the specimen build.
     runtime_min = 5 + math.ceil(2e-5 * work / 60)
     mem_mb = 1000 + math.ceil(spheres * 0.05)
     return {"cores": cores, "mem_mb": mem_mb, "runtime": runtime_min}

@@ -12,6 +12,8 @@ import shlex
 import subprocess
 import sys
 
+from demcross.cluster import run_resources
+
 DEMCROSS = config["demcross"]
 STAGE = config.get("stage") or "all"
 SCRIPT = workflow.source_path("calibrate_paper.py")
@@ -30,6 +32,10 @@ rule candidate:
         "runs/{tag}/run.json",
     params:
         sets=lambda w: " ".join(f"--set {shlex.quote(s)}" for s in CANDIDATES[w.tag]),
+    resources:
+        # what the job asks a cluster for (--profile slurm), from the run itself
+        mem_mb=lambda w: run_resources("paper-literal", "reference", CANDIDATES[w.tag])["mem_mb"],
+        runtime=lambda w: run_resources("paper-literal", "reference", CANDIDATES[w.tag])["runtime"],
     shell:
         # a candidate above the stability limit is refused (exit 2): the table says so, the search goes on
         "{DEMCROSS} run paper-literal --engine reference --out runs/{wildcards.tag} --force --quiet {params.sets}"

@@ -12,8 +12,9 @@
 #
 # A run whose engine fails (exit 3) still counts as done: its run directory holds the status and the
 # engine's log, and the report lists it. Invalid input (exit 2) stops the pipeline. A run whose job
-# dies without a run.json (cancelled, over its time limit, node lost) is one failed run too: the
-# `run` rule's failure handler writes a run.json saying so, and the next call runs it again.
+# dies without a run.json (cancelled, over its time limit, node lost) is one failed run too: demcross
+# then writes a stand-in run.json saying so (demcross.reproduce.mark_lost_runs), and the next call
+# runs it again.
 #
 # On a cluster (--profile slurm) each run is one job; its cores, memory and time limit come from the
 # run itself (demcross.cluster.run_resources).
