@@ -8,6 +8,7 @@ What one run asks for (cores, memory, time) comes from the run itself: `run_reso
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 from dataclasses import dataclass
@@ -56,13 +57,18 @@ class SlurmSettings:
         return args
 
 
-def run_resources(scenario_source: str, engine: str, overrides: list[str] = ()) -> dict[str, int]:
+def run_resources(scenario_source: str, engine: str, overrides=()) -> dict[str, int]:
     """Cores, memory (MB) and time limit (minutes) of one `demcross run`, from its scenario and engine.
 
     Cores are the engine's ranks x threads. Memory and time are a deliberately generous size/cost
     estimate (spheres from the specimen box and radii, steps from the time section); it is the one place
     to switch to demcross/budget.py's estimate when that lands.
     """
+    return dict(_run_resources(scenario_source, engine, tuple(overrides)))
+
+
+@functools.lru_cache(maxsize=None)  # a pipeline asks for each job's cores, memory and time separately
+def _run_resources(scenario_source: str, engine: str, overrides: tuple[str, ...]) -> dict[str, int]:
     from demcross.adapters import get_adapter
     from demcross.scenario import load_scenario
 

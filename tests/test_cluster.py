@@ -160,7 +160,8 @@ def test_cancelled_and_timed_out_jobs_are_one_failed_run_each_and_the_rerun_resu
     finished = out / "runs/smoke/reference/r0/dataset.parquet"
     stamp = finished.stat().st_mtime_ns
 
-    # The second call: the two lost runs run again (now short enough), the finished one is kept.
+    # The second call: the two lost runs run again (now short enough), the finished one is kept. A killed
+    # run must not leave a lock that blocks this: the kernel-released (flock) run lock does that.
     config["runs"]["timeout"]["overrides"] = config["runs"]["cancel"]["overrides"] = {}
     run_workflow("reproduce.smk", out, config, profile="slurm", slurm=settings, timeout_s=300)
     for label in ("reference", "timeout", "cancel"):
