@@ -308,6 +308,10 @@ class LocalCluster:
         leftover = processes_of(self.root)
         if CONFIGLESS_LINK.is_symlink() and str(self.root) in os.readlink(CONFIGLESS_LINK):
             CONFIGLESS_LINK.unlink()
+            try:
+                CONFIGLESS_LINK.parent.rmdir()  # only if nothing else is in /run/slurm
+            except OSError:
+                pass
         shutil.rmtree(self.root, ignore_errors=True)
         try:
             if json.loads(POINTER.read_text()).get("root") == str(self.root):
