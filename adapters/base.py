@@ -29,6 +29,7 @@ import numpy as np
 import pandas as pd
 from pydantic import BaseModel, ConfigDict, ValidationError
 
+from demcross.cluster import in_slurm_job
 from demcross.errors import EngineFailure, InputError
 from demcross.scenario import Scenario
 from demcross.snapshots import SnapshotFrame
@@ -114,7 +115,8 @@ class Profile:
         """The engine's argv under the launcher (when it needs more than one process) and the whole extra
         environment: the launcher's, the profile's, then the adapter's own."""
         argv, merged = list(argv), {}
-        if processes > 1:
+        # inside a SLURM job a process started without mpirun aborts in MPI_Init (docs/cluster.md)
+        if processes > 1 or (self.launcher is not None and in_slurm_job()):
             if self.launcher is None:
                 raise InputError(f"{processes} processes need a launcher (mpirun), and this profile has none")
             argv = self.launcher.argv(processes) + argv
@@ -372,7 +374,9 @@ def mpirun_env() -> dict[str, str]:
     """Environment for Open MPI's mpirun: idle ranks yield their core instead of spinning (on a loaded
     2-core machine spinning made 2 LIGGGHTS ranks 4-5x slower than 1, docs/liggghts.md), and root,
     which CI runs as, is allowed."""
-    env = {"OMPI_MCA_mpi_yield_when_idle": "1"}
+    from demcross.cluster import slurm_mpi_env
+
+    env = {"OMPI_MCA_mpi_yield_when_idle": "1", **slurm_mpi_env()}  # inside a SLURM job: ranks on its node
     if os.geteuid() == 0:
         env.update({"OMPI_ALLOW_RUN_AS_ROOT": "1", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1"})
     return env
