@@ -87,20 +87,27 @@ def stability(scenario, overrides, as_json):
     """The stable time step of SCENARIO's specimen: eigenvalue limit and simple estimates."""
     from .scenario import load_scenario
     from .specimen import build_specimen
-    from .stability import specimen_stability_limit
+    from .runner import resolve_dt
 
     sc = load_scenario(scenario, list(overrides))
     sp = build_specimen(sc)
-    limit = specimen_stability_limit(sp, sc.law).as_dict()
-    limit["dt_auto"] = sc.time.safety * limit["dt_limit"]
+    _, step = resolve_dt(sc, sp, allow_unstable=True)
+    auto = sc.model_copy(deep=True)
+    auto.time.dt = "auto"
+    _, auto_step = resolve_dt(auto, sp, allow_unstable=True)
+    limit = {**step.as_dict(), "dt_auto": auto_step.dt,
+             "dt_auto_predicted_error": auto_step.predicted_error}
     if as_json:
         click.echo(json.dumps(limit, indent=2))
         return
+    how = (f"safety {sc.time.safety}" if sc.time.safety is not None else
+           f"accuracy {sc.time.accuracy:g}, predicted error {auto_step.predicted_error:.2g}")
     click.echo(
-        f"stability limit 2/omega_max   {limit['dt_limit']:.5g} s  (largest eigenvalue of M^-1 K, sparse solver)\n"
+        f"stability limit 2/omega_max   {limit['dt_limit']:.5g} s  (largest eigenvalue of M^-1 K, sparse solver; "
+        f"platen springs on {limit['spheres_in_platen_reach']:.0f} of {sp.n} spheres)\n"
         f"Gershgorin bound              {limit['dt_gershgorin']:.5g} s  (never above the limit)\n"
         f"single-spring estimate        {limit['dt_single_spring']:.5g} s  (min 2*sqrt(m/sum k) per sphere)\n"
-        f"dt = \"auto\"                  {limit['dt_auto']:.5g} s  (safety {sc.time.safety})"
+        f"dt = \"auto\"                  {limit['dt_auto']:.5g} s  ({how})"
     )
 
 

@@ -27,7 +27,8 @@ from .blowup import detect_blowup
 from .law import initial_platen_z
 from .scenario import Scenario
 from .specimen import Specimen, build_specimen
-from .stability import StabilityLimit, specimen_stability_limit
+from .stability import (TimeStep, dt_limit_upper_bound, dt_over_limit_for_accuracy, platen_reach,
+                        predicted_error, specimen_stability_limit)
 
 STATUS_OK = "ok"
 STATUS_ENGINE_FAILURE = "engine-failure"
@@ -49,19 +50,33 @@ class RunRequest:
     quiet: bool = False
 
 
-def resolve_dt(scenario: Scenario, specimen: Specimen, allow_unstable: bool) -> tuple[Scenario, StabilityLimit]:
-    """Replace dt = "auto" by safety x limit; refuse an explicit dt above the limit."""
-    limit = specimen_stability_limit(specimen, scenario.law)
+def resolve_dt(scenario: Scenario, specimen: Specimen, allow_unstable: bool) -> tuple[Scenario, TimeStep]:
+    """Replace dt = "auto" by the largest dt whose predicted error meets time.accuracy (or, when
+    time.safety is given, by safety x limit); refuse an explicit dt above the limit. The limit counts a
+    platen spring on the spheres a platen can reach within the run, so it needs the run's length: for
+    "auto" that is bounded with an upper bound of any limit of this specimen."""
+    spec, law = scenario.time, scenario.law
     resolved = scenario.model_copy(deep=True)
-    if scenario.time.dt == "auto":
-        resolved.time.dt = scenario.time.safety * limit.dt_limit
-    elif scenario.time.dt > limit.dt_limit and not allow_unstable:
+    if spec.dt == "auto":
+        rule = "safety" if spec.safety is not None else "accuracy"
+        fraction = spec.safety if spec.safety is not None else dt_over_limit_for_accuracy(spec.accuracy)
+        duration = spec.steps * fraction * dt_limit_upper_bound(specimen, law)
+    else:
+        rule, duration = "explicit", spec.steps * float(spec.dt)
+    limit = specimen_stability_limit(specimen, law, platen_reach(specimen, scenario.loading, duration))
+    if spec.dt == "auto":
+        resolved.time.dt = fraction * limit.dt_limit
+    elif spec.dt > limit.dt_limit and not allow_unstable:
         raise InputError(
-            f"time.dt = {scenario.time.dt:g} s is above this specimen's stability limit "
-            f"{limit.dt_limit:.4g} s (2/omega_max of the bonded system); use dt = \"auto\" "
-            f"(= {scenario.time.safety} x limit) or pass --allow-unstable to run it anyway"
+            f"time.dt = {spec.dt:g} s is above this specimen's stability limit "
+            f"{limit.dt_limit:.4g} s (2/omega_max of the linearised bonded system, platen springs on the "
+            f"{limit.spheres_in_platen_reach:.0f} spheres a platen can reach); use dt = \"auto\" "
+            f"(time.accuracy = {spec.accuracy:g}: {dt_over_limit_for_accuracy(spec.accuracy):.3g} x limit) "
+            "or pass --allow-unstable to run it anyway"
         )
-    return resolved, limit
+    dt = float(resolved.time.dt)
+    return resolved, TimeStep(limit=limit, dt=dt, rule=rule, accuracy_target=spec.accuracy if rule == "accuracy" else None,
+                              predicted_error=predicted_error(dt / limit.dt_limit))
 
 
 def host_info() -> dict:

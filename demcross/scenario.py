@@ -142,12 +142,19 @@ class LoadingSpec(_Strict):
 
 
 class TimeSpec(_Strict):
-    dt: float | Literal["auto"] = Field(0.001, description='s, or "auto" (stability limit x safety)')
+    dt: float | Literal["auto"] = Field(
+        0.001, description='s, or "auto": the largest dt whose predicted error meets `accuracy` (or safety x limit)'
+    )
     steps: int = Field(100, gt=0)
-    safety: float = Field(
-        0.05, gt=0, le=1,
-        description='dt = safety x stability limit when dt = "auto"; 0.05 keeps velocity Verlet within 1e-3 '
-        "of energy conservation (tests/test_reference_law.py)",
+    accuracy: float = Field(
+        1e-4, gt=0, lt=1,
+        description='relative pre-break platen-force error that dt = "auto" aims at, from the measured error '
+        "law of demcross/stability.py (docs/benchmarks.md)",
+    )
+    safety: float | None = Field(
+        None,
+        description='if given, dt = "auto" is safety x stability limit instead (0 < safety <= 1); 0.05 keeps '
+        "velocity Verlet within 1e-3 of energy conservation (tests/test_reference_law.py)",
     )
 
     @field_validator("dt")
@@ -156,6 +163,13 @@ class TimeSpec(_Strict):
         if v == "auto":
             return v
         return _finite_positive("dt", v)
+
+    @field_validator("safety")
+    @classmethod
+    def _safety(cls, v):
+        if v is not None and not (math.isfinite(v) and 0 < v <= 1):
+            raise ValueError("safety must be a fraction of the stability limit, 0 < safety <= 1")
+        return v
 
 
 class OutputSpec(_Strict):

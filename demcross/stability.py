@@ -1,10 +1,24 @@
-"""Stable time step of a specimen, from its linearised bonded system.
+"""Stable time step of a specimen, from its linearised bonded system, and dt from an accuracy target.
 
-For central linear springs the undamped system M x'' = -K x is integrated stably by velocity Verlet
-(and by symplectic Euler) while dt < 2 / omega_max, omega_max^2 the largest eigenvalue of M^-1 K.
-K is assembled with the stiffer of the bond and repulsion law on every bonded pair (a bond that fails
-in compression keeps pushing with k_r) and with every sphere against a platen (k_w*pi*r^2), so the
-limit holds through the crush as long as new contacts are no stiffer than the bonds they replace.
+For linear springs the undamped system M x'' = -K x is integrated stably by velocity Verlet (and by
+symplectic Euler) while dt < 2 / omega_max, omega_max^2 the largest eigenvalue of M^-1 K. K is the
+tangent stiffness of the law (demcross/law.py) at the specimen's geometry:
+
+* each bonded pair: its centre-line stiffness k_ij n n^T, k_ij = max(k, k_r) * A_ij (a bond that fails in
+  compression keeps pushing with k_r, so the stiffer of the two);
+* each bond under tension F also stiffens sideways, F / l (I - n n^T). F is bounded by what the bond
+  carries before it breaks, k * A_ij * break_tension, and l > l0 under tension, so the term taken is
+  k * A_ij * break_tension / l0: the limit then holds in every deformed state the bond survives (an
+  unbreakable bond gets its initial tension only; compression softens sideways and is left out, which
+  only lowers the limit);
+* a platen spring k_w * pi * r^2 on each sphere that a platen can reach during the run
+  (`platen_reach`), none on the others.
+
+New contacts between unbonded spheres are not in K: the limit holds through a crush as long as they are
+no stiffer than the bonds they replace (benchmarks/stability.py measures where each engine fails).
+
+The largest dt whose predicted pre-break platen-force error meets a target comes from the error law
+ERROR_CONSTANT * (dt / limit)^ERROR_EXPONENT measured by benchmarks/accuracy.py (docs/benchmarks.md).
 """
 
 from __future__ import annotations
@@ -19,7 +33,24 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import eigsh
 
-from .law import contact_area, sphere_mass, wall_area
+from .law import contact_area, initial_platen_z, platen_travel, sphere_mass, wall_area
+
+# Cache entries of an earlier K (every sphere against a platen, no sideways term) must not be read back.
+CACHE_VERSION = 2
+
+# Beyond the platen's own travel a sphere is counted as reachable when its face is within this many of
+# the largest sphere diameters of the platen: the spheres in front of it may be pushed aside or break off.
+PLATEN_REACH_MARGIN_DIAMETERS = 1.0
+
+# Pre-break platen-force error (relative L1 before the first break, against a converged run) of velocity
+# Verlet at dt = x * limit: ERROR_CONSTANT * x^ERROR_EXPONENT, the upper envelope of the fit specimens
+# in benchmarks/accuracy.py (docs/benchmarks.md, "dt from an accuracy target").
+ERROR_CONSTANT = 0.01
+ERROR_EXPONENT = 2.0
+# dt = "auto" never goes above this fraction of the limit, whatever the target: near the limit the error
+# grows faster than the law, and the limit ignores new contacts.
+AUTO_DT_CAP = 0.5
+DEFAULT_ACCURACY = 1e-4
 
 
 @dataclass(frozen=True)
@@ -28,24 +59,43 @@ class StabilityLimit:
     omega_max: float
     dt_gershgorin: float  # a cheap bound that never exceeds the true limit
     dt_single_spring: float  # min over particles of 2*sqrt(m / sum k): the textbook estimate
+    spheres_in_platen_reach: float  # how many spheres carry a platen spring in K
 
     def as_dict(self) -> dict:
         return {k: float(v) for k, v in self.__dict__.items()}
 
 
-def specimen_stability_limit(specimen, law) -> StabilityLimit:
-    """stability_limit() of a specimen, kept on disk by specimen hash and law: a dt sweep or an
-    ensemble rerun pays for the eigensolver once (at 1e5 spheres it is most of the wrapper's set-up)."""
+def platen_reach(specimen, loading, duration: float) -> np.ndarray:
+    """Which spheres a platen can touch within `duration` s: those whose face is within the platen's
+    travel (by the scenario's motion) plus PLATEN_REACH_MARGIN_DIAMETERS x the largest diameter, and
+    whatever drift their initial velocities add, of either platen's starting face."""
+    z, r = specimen.positions[:, 2], specimen.radii
+    bottom, top = initial_platen_z(z, r, loading.platen_gap)
+    travel = float(platen_travel(duration, loading.motion, loading.acceleration, loading.velocity))
+    drift = 0.0
+    if specimen.velocities is not None and len(r):
+        drift = float(np.max(np.abs(specimen.velocities[:, 2]))) * duration
+    reach = travel + drift + PLATEN_REACH_MARGIN_DIAMETERS * 2.0 * float(np.max(r, initial=0.0))
+    return ((z - r) - bottom <= reach) | (top - (z + r) <= reach)
+
+
+def specimen_stability_limit(specimen, law, in_platen_reach: np.ndarray | None = None) -> StabilityLimit:
+    """stability_limit() of a specimen, kept on disk by specimen hash, law and the spheres in platen
+    reach: a dt sweep or an ensemble rerun pays for the eigensolver once (at 1e5 spheres it is most of
+    the wrapper's set-up)."""
     from .specimen import cache_dir
 
-    key = json.dumps([specimen.hash, law.bond_stiffness, law.repulsion_stiffness, law.wall_stiffness,
-                      law.density])
+    reach = np.ones(specimen.n, dtype=bool) if in_platen_reach is None else np.asarray(in_platen_reach, dtype=bool)
+    key = json.dumps([CACHE_VERSION, specimen.hash, law.bond_stiffness, law.repulsion_stiffness,
+                      law.wall_stiffness, law.density, str(law.break_tension),
+                      hashlib.sha256(np.packbits(reach).tobytes()).hexdigest(), int(reach.size)])
     path = cache_dir() / "stability" / f"{hashlib.sha256(key.encode()).hexdigest()[:24]}.json"
     try:
         return StabilityLimit(**json.loads(path.read_text()))
     except (OSError, ValueError, TypeError):
         pass
-    limit = stability_limit(specimen.positions, specimen.radii, specimen.bonds, law)
+    limit = stability_limit(specimen.positions, specimen.radii, specimen.bonds, law,
+                            rest_lengths=specimen.rest_lengths, in_platen_reach=reach)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
@@ -56,47 +106,143 @@ def specimen_stability_limit(specimen, law) -> StabilityLimit:
     return limit
 
 
-def stiffness_matrix(positions, radii, bonds, k_pair: float, k_wall: float) -> sp.csr_matrix:
+def bond_tension_bound(length, rest_length, law, area) -> np.ndarray:
+    """Largest tension each bond can carry before it breaks (N); an unbreakable bond: its initial one."""
+    stretch = law.break_distance("tension")
+    if math.isfinite(stretch):
+        return law.bond_stiffness * area * stretch
+    return law.bond_stiffness * area * np.maximum(length - rest_length, 0.0)
+
+
+def stiffness_matrix(positions, radii, bonds, k_axial, k_sideways, k_wall) -> sp.csr_matrix:
+    """K = sum over bonds of k_axial n n^T + k_sideways (I - n n^T) (as +block on ii, jj and -block on
+    ij, ji), plus k_wall on each sphere's diagonal; per-bond and per-sphere arrays in N/m."""
     n = len(radii)
     i, j = bonds[:, 0], bonds[:, 1]
     d = positions[j] - positions[i]
     nrm = d / np.linalg.norm(d, axis=1)[:, None]
-    kb = k_pair * contact_area(radii[i], radii[j])
-    block = kb[:, None, None] * nrm[:, :, None] * nrm[:, None, :]  # (M,3,3)
+    nn = nrm[:, :, None] * nrm[:, None, :]
+    block = (np.asarray(k_axial) - np.asarray(k_sideways))[:, None, None] * nn
+    block += np.asarray(k_sideways)[:, None, None] * np.eye(3)[None]
     rows, cols, vals = [], [], []
     a, b = np.meshgrid(np.arange(3), np.arange(3), indexing="ij")
     for p, q, sign in ((i, i, 1.0), (j, j, 1.0), (i, j, -1.0), (j, i, -1.0)):
         rows.append((3 * p[:, None, None] + a).ravel())
         cols.append((3 * q[:, None, None] + b).ravel())
         vals.append((sign * block).ravel())
-    diag = np.repeat(k_wall * wall_area(radii), 3)
     rows.append(np.arange(3 * n))
     cols.append(np.arange(3 * n))
-    vals.append(diag)
+    vals.append(np.repeat(np.broadcast_to(np.asarray(k_wall, dtype=float), (n,)), 3))
     return sp.csr_matrix(
         (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(3 * n, 3 * n)
     )
 
 
-def stability_limit(positions, radii, bonds, law) -> StabilityLimit:
-    k_pair = max(law.bond_stiffness, law.repulsion_stiffness)
+def stability_limit(positions, radii, bonds, law, rest_lengths=None, in_platen_reach=None) -> StabilityLimit:
+    """2/omega_max of the linearised system (module docstring). rest_lengths default to the current
+    centre distances (a specimen at rest); in_platen_reach (bool per sphere) defaults to every sphere,
+    the safe choice when the loading is not known."""
+    positions = np.asarray(positions, dtype=float)
+    radii = np.asarray(radii, dtype=float)
+    bonds = np.asarray(bonds, dtype=int).reshape(-1, 2)
+    n = len(radii)
+    reach = np.ones(n, dtype=bool) if in_platen_reach is None else np.asarray(in_platen_reach, dtype=bool)
+    i, j = bonds[:, 0], bonds[:, 1]
+    length = np.linalg.norm(positions[j] - positions[i], axis=1)
+    l0 = length if rest_lengths is None else np.asarray(rest_lengths, dtype=float)
+    area = contact_area(radii[i], radii[j])
+    k_axial = max(law.bond_stiffness, law.repulsion_stiffness) * area
+    k_sideways = bond_tension_bound(length, l0, law, area) / l0
+    k_wall = np.where(reach, law.wall_stiffness * wall_area(radii), 0.0)
     m = np.repeat(sphere_mass(radii, law.density), 3)
-    K = stiffness_matrix(positions, radii, bonds, k_pair, law.wall_stiffness)
+    K = stiffness_matrix(positions, radii, bonds, k_axial, k_sideways, k_wall)
     inv_sqrt_m = sp.diags(1.0 / np.sqrt(m))
     A = (inv_sqrt_m @ K @ inv_sqrt_m).tocsr()
     # Gershgorin: every eigenvalue lies below the largest absolute row sum.
     gersh = float(np.max(np.abs(A).sum(axis=1)))
-    if A.shape[0] <= 6:
+    if A.shape[0] <= 60:
         lam = float(np.linalg.eigvalsh(A.toarray()).max())
     else:
         lam = float(eigsh(A, k=1, which="LA", return_eigenvectors=False, tol=1e-6, v0=np.ones(A.shape[0]))[0])
-    ksum = np.zeros(len(radii))
-    kb = k_pair * contact_area(radii[bonds[:, 0]], radii[bonds[:, 1]])
-    np.add.at(ksum, bonds[:, 0], kb)
-    np.add.at(ksum, bonds[:, 1], kb)
-    ksum += law.wall_stiffness * wall_area(radii)
-    single = float(np.min(2.0 * np.sqrt(sphere_mass(radii, law.density) / ksum)))
+    ksum = np.zeros(n)
+    np.add.at(ksum, i, k_axial)
+    np.add.at(ksum, j, k_axial)
+    ksum += k_wall
+    with np.errstate(divide="ignore"):
+        single = float(np.min(2.0 * np.sqrt(sphere_mass(radii, law.density) / ksum)))
+    if lam <= 0.0:  # nothing stiff in reach (no bonds, platens far): a platen is the stiffest partner left
+        return stability_limit(positions, radii, bonds, law, rest_lengths, None)
     omega = math.sqrt(lam)
     return StabilityLimit(
-        dt_limit=2.0 / omega, omega_max=omega, dt_gershgorin=2.0 / math.sqrt(gersh), dt_single_spring=single
+        dt_limit=2.0 / omega, omega_max=omega, dt_gershgorin=2.0 / math.sqrt(gersh), dt_single_spring=single,
+        spheres_in_platen_reach=float(np.count_nonzero(reach)),
     )
+
+
+def dt_limit_upper_bound(specimen, law) -> float:
+    """A dt the limit with no platen spring never exceeds, in O(N): lambda_max >= every diagonal entry of
+    M^-1 K (Rayleigh quotient of a unit vector). It bounds the length of a dt = "auto" run before its
+    platen reach, and so its limit, is known."""
+    x, r, bonds = specimen.positions, specimen.radii, specimen.bonds
+    if not len(bonds):
+        return math.inf
+    i, j = bonds[:, 0], bonds[:, 1]
+    d = x[j] - x[i]
+    length = np.linalg.norm(d, axis=1)
+    area = contact_area(r[i], r[j])
+    k_axial = max(law.bond_stiffness, law.repulsion_stiffness) * area
+    k_sideways = bond_tension_bound(length, specimen.rest_lengths, law, area) / specimen.rest_lengths
+    n2 = (d / length[:, None]) ** 2
+    per_bond = k_sideways[:, None] + (k_axial - k_sideways)[:, None] * n2  # (M, 3) diagonal of the block
+    diag = np.zeros((len(r), 3))
+    np.add.at(diag, i, per_bond)
+    np.add.at(diag, j, per_bond)
+    lam = float(np.max(diag / sphere_mass(r, law.density)[:, None]))
+    return 2.0 / math.sqrt(lam) if lam > 0 else math.inf
+
+
+def predicted_error(dt_over_limit: float) -> float:
+    """Pre-break platen-force error the measured error law predicts at dt = dt_over_limit x limit."""
+    return ERROR_CONSTANT * dt_over_limit**ERROR_EXPONENT
+
+
+def dt_over_limit_for_accuracy(target: float) -> float:
+    """The largest dt / limit whose predicted error meets `target`, at most AUTO_DT_CAP."""
+    return min(AUTO_DT_CAP, (target / ERROR_CONSTANT) ** (1.0 / ERROR_EXPONENT))
+
+
+@dataclass(frozen=True)
+class TimeStep:
+    """The dt a run uses and why: what run.json records under "stability"."""
+
+    limit: StabilityLimit
+    dt: float
+    rule: str  # "explicit", "safety" (dt = safety x limit) or "accuracy" (dt from time.accuracy)
+    accuracy_target: float | None
+    predicted_error: float
+
+    @property
+    def dt_limit(self) -> float:
+        return self.limit.dt_limit
+
+    def as_dict(self) -> dict:
+        return {**self.limit.as_dict(), "dt_rule": self.rule, "accuracy_target": self.accuracy_target,
+                "predicted_prebreak_force_error": self.predicted_error, "auto_dt_cap": AUTO_DT_CAP,
+                "error_law": {"constant": ERROR_CONSTANT, "exponent": ERROR_EXPONENT}}
+
+
+def prebreak_force_error(run, converged) -> float:
+    """The quantity the error law predicts: L1 distance of the mean platen force over the run's output
+    rows before the converged run's first bond break, relative to the converged force there. Both are
+    datasets (time_s, top_force_N, bottom_force_N, bonds_intact); the converged run, at a much smaller
+    dt and with dense output, is interpolated onto the run's times. Nothing breaks: the whole run."""
+    t_ref = converged["time_s"].to_numpy(float)
+    f_ref = 0.5 * (converged["top_force_N"].to_numpy(float) + converged["bottom_force_N"].to_numpy(float))
+    bonds = converged["bonds_intact"].to_numpy(float)
+    broken = np.flatnonzero(bonds < bonds[0])
+    t_break = t_ref[broken[0]] if len(broken) else t_ref[-1]
+    t = run["time_s"].to_numpy(float)
+    f = 0.5 * (run["top_force_N"].to_numpy(float) + run["bottom_force_N"].to_numpy(float))
+    window = t < t_break if len(broken) else t <= t_break
+    reference = np.interp(t[window], t_ref, f_ref)
+    return float(np.sum(np.abs(f[window] - reference)) / np.sum(np.abs(reference)))

@@ -33,7 +33,8 @@ def test_rerun_script_reproduces_the_raw_output(tmp_path):
 
 def test_auto_dt_is_resolved_in_run_json(tmp_path):
     out = tmp_path / "run"
-    assert demcross("run", "smoke", "--out", out, "--quiet", "--set", 'time.dt="auto"').returncode == 0
+    assert demcross("run", "smoke", "--out", out, "--quiet", "--set", 'time.dt="auto"',
+                    "--set", "time.safety=0.05").returncode == 0
     meta = json.loads((out / "run.json").read_text())
     assert meta["scenario"]["time"]["dt"] == meta["stability"]["dt_limit"] * 0.05
 

@@ -148,7 +148,7 @@ def test_energy_is_conserved_without_damping(tmp_path):
     out = tmp_path / "run"
     run_ok("smoke", "reference", out,
            "--set", 'law.break_tension="none"', "--set", 'law.break_compression="none"',
-           "--set", 'time.dt="auto"', "--set", "time.steps=10000", "--set", "output.every=100",
+           "--set", 'time.dt="auto"', "--set", "time.safety=0.05", "--set", "time.steps=10000", "--set", "output.every=100",
            "--set", "output.snapshots=[]",
            "--set", "engines.reference.platens=false", "--set", "engines.reference.initial_velocity_std=3e-4")
     series = pd.read_csv(out / "raw" / "series.csv")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -70,3 +71,179 @@ def test_limit_is_cached_by_specimen_and_law():
     stiffer = load_scenario("smoke", ["law.bond_stiffness=4000.0"]).law
     assert specimen_stability_limit(sp, stiffer) == stability_limit(sp.positions, sp.radii, sp.bonds, stiffer)
     assert specimen_stability_limit(sp, stiffer).dt_limit < fresh.dt_limit
+
+
+# ---------------------------------------------------------------- the linearised system, exactly
+
+K_BOND, RHO = 1000.0, 1000.0
+
+
+def sphere_row(x, r, z=0.0):
+    return {"x": x, "y": 0.0, "z": z, "r": r}
+
+
+def mass(r):
+    return RHO * 4 / 3 * math.pi * r**3
+
+
+def far_platens():
+    """Platens 1 cm away moving 1 nm/s: no sphere is in reach over any of these runs."""
+    return {"platen_gap": 0.01, "motion": "velocity", "velocity": 1e-9}
+
+
+def resolved(tmp_path, particles, bonds, **sections):
+    from demcross.runner import resolve_dt
+
+    sc = load_scenario(write_scenario(tmp_path, particles, bonds=bonds, **sections))
+    return resolve_dt(sc, build_specimen(sc), allow_unstable=True)
+
+
+@pytest.mark.parametrize("r1,r2,k_r", [(0.001, 0.001, 1000.0), (0.002, 0.001, 1000.0), (0.0015, 0.0015, 3000.0)])
+def test_bonded_dimer_at_rest_is_its_axial_mode(tmp_path, r1, r2, k_r):
+    """Two bonded spheres, platens out of reach: only the stretching mode, omega^2 = k' A (1/m1 + 1/m2)
+    with k' = max(k, k_r) and A = pi min(r1, r2)^2 (= 2 k' A / m for equal spheres); the sideways
+    modes, k A break_tension / l0 (1/m1 + 1/m2), are softer when break_tension < l0."""
+    l0 = r1 + r2
+    _, step = resolved(tmp_path, [sphere_row(0.0, r1), sphere_row(l0, r2)], [{"i": 0, "j": 1}],
+                       law={"repulsion_stiffness": k_r}, loading=far_platens(), time={"dt": 0.001, "steps": 100})
+    area = math.pi * min(r1, r2) ** 2
+    omega2 = max(K_BOND, k_r) * area * (1 / mass(r1) + 1 / mass(r2))
+    assert step.limit.spheres_in_platen_reach == 0
+    assert step.dt_limit == pytest.approx(2 / math.sqrt(omega2), rel=1e-9)
+
+
+def test_a_bond_that_can_carry_a_large_tension_stiffens_sideways(tmp_path):
+    """break_tension = 2 l0: a bond about to break pulls with F = 2 k A l0, so sideways it is
+    F / l0 = 2 k A, twice its axial stiffness: the sideways mode sets the limit."""
+    r = 0.001
+    l0 = 2 * r
+    _, step = resolved(tmp_path, [sphere_row(0.0, r), sphere_row(l0, r)], [{"i": 0, "j": 1}],
+                       law={"break_tension": 2 * l0}, loading=far_platens(), time={"dt": 0.001, "steps": 100})
+    area = math.pi * r**2
+    assert step.dt_limit == pytest.approx(2 / math.sqrt(2 * (2 * K_BOND * area) / mass(r)), rel=1e-9)
+
+
+def test_bonded_chain_of_ten_is_the_path_graph_laplacian(tmp_path):
+    """Ten equal bonded spheres in a line: K along the line is k A L, L the path graph's Laplacian,
+    whose largest eigenvalue is 2 + 2 cos(pi / 10); the sideways part (k A bt/l0) L is softer."""
+    n, r = 10, 0.001
+    _, step = resolved(tmp_path, [sphere_row(2 * r * q, r) for q in range(n)],
+                       [{"i": q, "j": q + 1} for q in range(n - 1)], loading=far_platens(),
+                       time={"dt": 0.001, "steps": 100})
+    omega2 = K_BOND * math.pi * r**2 / mass(r) * (2 + 2 * math.cos(math.pi / n))
+    assert step.dt_limit == pytest.approx(2 / math.sqrt(omega2), rel=1e-9)
+
+
+def test_platen_spring_only_on_spheres_in_reach(tmp_path):
+    """A bonded dimer standing on z between platens that touch it: its stretching mode gets both walls,
+    omega^2 = (2 k A + k_w pi r^2) / m; the same dimer with the platens 1 cm away gets none."""
+    r = 0.001
+    parts = [sphere_row(0.0, r, z=0.0), sphere_row(0.0, r, z=2 * r)]
+    touching = {"platen_gap": 0.0, "motion": "velocity", "velocity": 1e-9}
+    _, step = resolved(tmp_path / "touch", parts, [{"i": 0, "j": 1}], law={"wall_stiffness": 5000.0},
+                       loading=touching, time={"dt": 0.001, "steps": 100})
+    area = math.pi * r**2
+    assert step.limit.spheres_in_platen_reach == 2
+    assert step.dt_limit == pytest.approx(2 / math.sqrt((2 * K_BOND * area + 5000.0 * area) / mass(r)), rel=1e-9)
+    _, free = resolved(tmp_path / "far", parts, [{"i": 0, "j": 1}], law={"wall_stiffness": 5000.0},
+                       loading=far_platens(), time={"dt": 0.001, "steps": 100})
+    assert free.limit.spheres_in_platen_reach == 0
+    assert free.dt_limit == pytest.approx(2 / math.sqrt(2 * K_BOND * area / mass(r)), rel=1e-9)
+
+
+def test_platen_reach_follows_the_motion_and_the_margin():
+    """Spheres count when their face is within the travel over the run plus one largest diameter."""
+    from demcross.scenario import LoadingSpec
+    from demcross.specimen import Specimen
+    from demcross.stability import PLATEN_REACH_MARGIN_DIAMETERS, platen_reach
+
+    r = 0.001
+    z = np.arange(0, 0.05, 2 * r)  # a column of 25 spheres, faces at z - r
+    sp = Specimen(ids=np.arange(len(z)), positions=np.c_[np.zeros_like(z), np.zeros_like(z), z],
+                  radii=np.full(len(z), r), bonds=np.zeros((0, 2), int), rest_lengths=np.zeros(0))
+    margin = PLATEN_REACH_MARGIN_DIAMETERS * 2 * r
+    loading = LoadingSpec(platen_gap=0.0, motion="velocity", velocity=0.001)
+    reach = platen_reach(sp, loading, duration=5.0)  # 5 mm travel
+    depth = np.minimum(z, z.max() - z)  # face distance from the nearer platen
+    assert np.array_equal(reach, depth <= 0.005 + margin + 1e-12)
+    accel = LoadingSpec(platen_gap=0.0, motion="accelerate", acceleration=0.4)
+    assert np.array_equal(platen_reach(sp, accel, duration=0.5), depth <= 0.05 + margin + 1e-12)
+
+
+@pytest.mark.parametrize("factor,accepted", [(0.999, True), (1.001, False)])
+def test_a_dt_just_above_the_chain_limit_is_refused(tmp_path, factor, accepted):
+    n, r = 10, 0.001
+    sc = write_scenario(tmp_path, [sphere_row(2 * r * q, r) for q in range(n)],
+                        bonds=[{"i": q, "j": q + 1} for q in range(n - 1)], loading=far_platens(),
+                        time={"dt": 0.001, "steps": 50}, output={"every": 10})
+    limit = 2 / math.sqrt(K_BOND * math.pi * r**2 / mass(r) * (2 + 2 * math.cos(math.pi / n)))
+    proc = demcross("run", sc, "--out", tmp_path / "run", "--quiet", "--set", f"time.dt={factor * limit!r}")
+    if accepted:
+        assert proc.returncode == 0, proc.stderr
+    else:
+        assert proc.returncode == 2
+        assert "time.dt" in proc.stderr and "stability limit" in proc.stderr and f"{limit:.4g}" in proc.stderr
+        assert not (tmp_path / "run").exists()
+
+
+def test_the_cache_key_holds_the_platen_reach():
+    from demcross.stability import specimen_stability_limit
+
+    sc = load_scenario("smoke")
+    sp = build_specimen(sc)
+    none = specimen_stability_limit(sp, sc.law, np.zeros(sp.n, bool))
+    every = specimen_stability_limit(sp, sc.law, np.ones(sp.n, bool))
+    assert none.spheres_in_platen_reach == 0 and every.spheres_in_platen_reach == sp.n
+    assert none.dt_limit > every.dt_limit
+    assert specimen_stability_limit(sp, sc.law, np.zeros(sp.n, bool)) == none  # read back, not mixed up
+
+
+# ---------------------------------------------------------------- dt from an accuracy target
+
+
+def test_auto_dt_follows_the_target_the_cap_and_the_safety_override():
+    from demcross.runner import resolve_dt
+    from demcross.stability import AUTO_DT_CAP, ERROR_CONSTANT, ERROR_EXPONENT
+
+    sp = build_specimen(load_scenario("smoke"))
+    for target in (1e-6, 1e-4):
+        sc, step = resolve_dt(load_scenario("smoke", ['time.dt="auto"', f"time.accuracy={target}"]), sp, False)
+        assert step.rule == "accuracy" and step.accuracy_target == target
+        assert sc.numeric_dt / step.dt_limit == pytest.approx((target / ERROR_CONSTANT) ** (1 / ERROR_EXPONENT))
+        assert step.predicted_error == pytest.approx(target)
+    sc, step = resolve_dt(load_scenario("smoke", ['time.dt="auto"', "time.accuracy=0.5"]), sp, False)
+    assert sc.numeric_dt == pytest.approx(AUTO_DT_CAP * step.dt_limit) and step.predicted_error < 0.5
+    sc, step = resolve_dt(load_scenario("smoke", ['time.dt="auto"', "time.safety=0.05"]), sp, False)
+    assert step.rule == "safety" and sc.numeric_dt == pytest.approx(0.05 * step.dt_limit)
+
+
+def test_auto_dt_run_json_records_the_choice(tmp_path):
+    out = tmp_path / "run"
+    assert demcross("run", "smoke", "--out", out, "--quiet", "--set", 'time.dt="auto"',
+                    "--set", "time.accuracy=1e-3", "--set", "time.steps=20",
+                    "--set", "output.snapshots=[]").returncode == 0
+    st = json.loads((out / "run.json").read_text())["stability"]
+    assert st["dt_rule"] == "accuracy" and st["accuracy_target"] == 1e-3
+    assert st["predicted_prebreak_force_error"] == pytest.approx(1e-3)
+    assert st["dt_used"] == pytest.approx(st["dt_over_limit"] * st["dt_limit"])
+
+
+def test_auto_dt_meets_its_target_on_smoke(tmp_path):
+    """The smoke crush at dt = "auto" (accuracy 1e-4) against the same crush at 1/20 of that dt, both
+    with a row every step: the pre-break platen-force error is within the target."""
+    from demcross.stability import prebreak_force_error
+
+    target = 1e-4
+    auto = tmp_path / "auto"
+    assert demcross("run", "smoke", "--out", auto, "--quiet", "--set", 'time.dt="auto"',
+                    "--set", f"time.accuracy={target}", "--set", "time.steps=80", "--set", "output.every=1",
+                    "--set", "output.snapshots=[]").returncode == 0
+    dt = json.loads((auto / "run.json").read_text())["stability"]["dt_used"]
+    fine = tmp_path / "fine"
+    assert demcross("run", "smoke", "--out", fine, "--quiet", "--set", f"time.dt={dt / 20!r}",
+                    "--set", "time.steps=1600", "--set", "output.every=1",
+                    "--set", "output.snapshots=[]").returncode == 0
+    run, converged = pd.read_parquet(auto / "dataset.parquet"), pd.read_parquet(fine / "dataset.parquet")
+    assert converged["bonds_intact"].iloc[-1] < converged["bonds_intact"].iloc[0], "the window must end in a break"
+    error = prebreak_force_error(run, converged)
+    assert 0 < error <= target
