@@ -4,8 +4,15 @@ Specimen: the `smoke` preset's packing (127 spheres, 324 bonds, 15 mm cube). A r
 run ends as an engine failure: the adapter's own detection (YADE, the reference and ESyS stop when
 spheres escape), the runner's dataset checks (non-finite numbers; demcross/blowup.py: kinetic energy
 from nowhere, spurious tension breaks) or a hang past the timeout (an unstable LIGGGHTS run grows its
-shrink-wrapped box and memory without bound). Bisection on dt/limit in [LOW, HIGH], geometric, to
-within TOLERANCE; every run gets --allow-unstable.
+shrink-wrapped box and memory without bound). Every run gets --allow-unstable.
+
+Limits per case: the old one (every bonded pair k n n^T with the stiffer of bond and repulsion, every
+sphere against a platen, no sideways term) and the new one the runner enforces (demcross/stability.py:
+sideways stiffness of the largest tension a bond carries, platen springs only on the spheres in reach),
+the latter from resolve_dt on the case's scenario. Bisection on dt / new limit, geometric: the first
+engine (the reference: run it first) from [LOW, HIGH] to within TOLERANCE; every later engine first at
+LOW, then at the first engine's bracket, and only if it behaves otherwise bisected to within
+TOLERANCE_OTHERS (the fewest runs that still show its margin on a shared machine).
 
 Cases (a fixed number of steps, so that an unstable mode has the same number of steps to grow):
   no-load      1000 steps at rest with random velocities of 1e-5 m/s (kinetic energy ~1e-13 J, far
@@ -35,9 +42,10 @@ import pandas as pd  # noqa: E402
 from common import ENGINES, host_record, markdown_table, run_case, write_table  # noqa: E402
 from demcross.scenario import load_scenario  # noqa: E402
 from demcross.specimen import build_specimen  # noqa: E402
+from demcross.runner import resolve_dt  # noqa: E402
 from demcross.stability import stability_limit  # noqa: E402
 
-LOW, HIGH, TOLERANCE = 0.5, 4.0, 0.02
+LOW, HIGH, TOLERANCE, TOLERANCE_OTHERS = 0.99, 1.6, 0.01, 0.03
 CASES = ("no-load", "crush", "contrast", "impact", "d0-limit")
 TIMEOUT_S = 60
 
@@ -103,10 +111,15 @@ def run_overrides(case: str, steps: int, ratio: float, limit: float) -> list[str
                    "output.snapshots=[]"]
 
 
-def limit_of(scenario: Path) -> float:
+def limits_of(case: str, scenario: Path, steps: int) -> tuple[float, float, float]:
+    """(old limit, new limit, spheres in platen reach) of a case; the new one as the runner computes it
+    for a run at the old limit (the platen travel per run is fixed, so the reach is the same at any dt)."""
     sc = load_scenario(scenario)
     sp = build_specimen(sc)
-    return stability_limit(sp.positions, sp.radii, sp.bonds, sc.law).dt_limit
+    no_sideways = sc.law.model_copy(update={"break_tension": "none"})  # rest lengths = distances: no tension
+    old = stability_limit(sp.positions, sp.radii, sp.bonds, no_sideways).dt_limit
+    _, step = resolve_dt(load_scenario(scenario, run_overrides(case, steps, 1.0, old)), sp, allow_unstable=True)
+    return old, step.dt_limit, step.limit.spheres_in_platen_reach
 
 
 def main(argv=None) -> int:
@@ -123,45 +136,67 @@ def main(argv=None) -> int:
     rows, trials = [], []
     for case in args.cases.split(","):
         base, steps = case_scenario(case, files)
-        limit = limit_of(base)
+        old, limit, reach = limits_of(case, base, steps)
+        print(f"{case}: old limit {old:.5g} s, new limit {limit:.5g} s ({limit / old:.3f} x old), "
+              f"platen springs on {reach:.0f} spheres", flush=True)
+        first = None
         for engine in args.engines.split(","):
             def attempt(ratio: float) -> bool:
                 name = f"{case}__{engine}__{ratio:.4f}"
                 ov = run_overrides(case, steps, ratio, limit)
                 res = run_case(engine, runs / name, ov, base=str(base), allow_unstable=True, timeout_s=TIMEOUT_S)
                 failed = res.status != "ok"
-                trials.append({"case": case, "engine": engine, "ratio": ratio, "failed": failed,
+                trials.append({"case": case, "engine": engine, "ratio": ratio, "dt_s": ratio * limit, "failed": failed,
                                "status": res.status, "message": res.error[:300], "wall_s": res.wall_s})
                 print(f"{case:9s} {engine:9s} dt/limit {ratio:6.3f} {'FAILS' if failed else 'ok   '} "
                       f"{res.wall_s:6.1f} s {res.error[:140]}", flush=True)
                 return failed
 
+            row = {"case": case, "engine": engine, "old_limit_s": old, "new_limit_s": limit,
+                   "spheres_in_platen_reach": reach}
+            tolerance = TOLERANCE if first is None else TOLERANCE_OTHERS
             lo, hi = LOW, HIGH
-            row = {"case": case, "engine": engine, "dt_limit_s": limit}
             if attempt(lo):
-                row.update(measured_over_theory=f"<{lo}", note="fails at the lowest ratio tried")
-            elif not attempt(hi):
-                row.update(measured_over_theory=f">{hi}", note="stable at the highest ratio tried")
-            else:
-                while hi / lo > 1 + TOLERANCE:
-                    mid = math.sqrt(lo * hi)
-                    if attempt(mid):
-                        hi = mid
-                    else:
-                        lo = mid
-                row.update(measured_over_theory=round(math.sqrt(lo * hi), 3), stable_up_to=round(lo, 3),
-                           fails_from=round(hi, 3))
-                first_fail = next(t for t in reversed(trials) if t["engine"] == engine and t["case"] == case
-                                  and t["failed"] and abs(t["ratio"] - hi) < 1e-12)
-                row["how_it_failed"] = first_fail["message"]
+                row.update(failure_over_new=f"<{lo}", note="fails below the new limit")
+                rows.append(row)
+                continue
+            if first is not None:  # the first engine's bracket, then bisect only if it differs
+                a, b = first
+                if not attempt(a):
+                    lo = a
+                    hi = b if attempt(b) else hi
+                else:
+                    hi = a
+            if hi == HIGH and attempt(hi):
+                pass
+            elif hi == HIGH:
+                row.update(failure_over_new=f">{hi}", note="stable at the highest ratio tried")
+                rows.append(row)
+                continue
+            while hi / lo > 1 + tolerance:
+                mid = math.sqrt(lo * hi)
+                if attempt(mid):
+                    hi = mid
+                else:
+                    lo = mid
+            if first is None:
+                first = (lo, hi)
+            fail = math.sqrt(lo * hi)
+            row.update(failure_over_new=round(fail, 3), failure_over_old=round(fail * limit / old, 3),
+                       failure_dt_s=fail * limit, stable_up_to=round(lo, 3), fails_from=round(hi, 3))
+            first_fail = next(t for t in reversed(trials) if t["engine"] == engine and t["case"] == case
+                              and t["failed"] and abs(t["ratio"] - hi) < 1e-12)
+            row["how_it_failed"] = first_fail["message"]
             rows.append(row)
     pd.DataFrame(trials).to_csv(out / "trials.csv", index=False)
     df = write_table(rows, out, "stability")
     host["end"] = host_record()
-    (out / "summary.json").write_text(json.dumps({"host": host, "low": LOW, "high": HIGH, "tolerance": TOLERANCE},
+    (out / "summary.json").write_text(json.dumps({"host": host, "low": LOW, "high": HIGH, "tolerance": TOLERANCE,
+                                                  "tolerance_others": TOLERANCE_OTHERS},
                                                  indent=2) + "\n")
     (out / "stability.md").write_text(markdown_table(df, [c for c in [
-        "case", "engine", "dt_limit_s", "measured_over_theory", "how_it_failed"] if c in df]) + "\n")
+        "case", "engine", "old_limit_s", "new_limit_s", "failure_dt_s", "failure_over_new", "failure_over_old",
+        "how_it_failed"] if c in df]) + "\n")
     print(f"load at end: {host['end']['uptime']}")
     return 0
 

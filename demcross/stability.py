@@ -45,7 +45,7 @@ PLATEN_REACH_MARGIN_DIAMETERS = 1.0
 # Pre-break platen-force error (relative L1 before the first break, against a converged run) of velocity
 # Verlet at dt = x * limit: ERROR_CONSTANT * x^ERROR_EXPONENT, the upper envelope of the fit specimens
 # in benchmarks/accuracy.py (docs/benchmarks.md, "dt from an accuracy target").
-ERROR_CONSTANT = 0.01
+ERROR_CONSTANT = 0.04
 ERROR_EXPONENT = 2.0
 # dt = "auto" never goes above this fraction of the limit, whatever the target: near the limit the error
 # grows faster than the law, and the limit ignores new contacts.

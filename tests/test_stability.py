@@ -236,12 +236,12 @@ def test_auto_dt_meets_its_target_on_smoke(tmp_path):
     target = 1e-4
     auto = tmp_path / "auto"
     assert demcross("run", "smoke", "--out", auto, "--quiet", "--set", 'time.dt="auto"',
-                    "--set", f"time.accuracy={target}", "--set", "time.steps=80", "--set", "output.every=1",
+                    "--set", f"time.accuracy={target}", "--set", "time.steps=200", "--set", "output.every=1",
                     "--set", "output.snapshots=[]").returncode == 0
     dt = json.loads((auto / "run.json").read_text())["stability"]["dt_used"]
     fine = tmp_path / "fine"
     assert demcross("run", "smoke", "--out", fine, "--quiet", "--set", f"time.dt={dt / 20!r}",
-                    "--set", "time.steps=1600", "--set", "output.every=1",
+                    "--set", "time.steps=4000", "--set", "output.every=1",
                     "--set", "output.snapshots=[]").returncode == 0
     run, converged = pd.read_parquet(auto / "dataset.parquet"), pd.read_parquet(fine / "dataset.parquet")
     assert converged["bonds_intact"].iloc[-1] < converged["bonds_intact"].iloc[0], "the window must end in a break"

@@ -1,0 +1,196 @@
+"""dt from an accuracy target: fit the pre-break platen-force error law, then check dt = "auto" against it.
+
+The error is demcross.stability.prebreak_force_error: the relative L1 distance of the mean platen force,
+over the output rows before the first bond break, from a converged run of the same scenario at
+X_CONVERGED x the stability limit, both with a row every step (the converged one is interpolated onto
+the run's times). All runs are on the reference engine (LIGGGHTS and YADE give its numbers to
+round-off: docs/benchmarks.md section 1), through demcross.runner.execute like `demcross run`.
+
+fit     FIT cases (specimens and laws that are none of the presets): dt = x * limit for x in X_SWEEP;
+        one exponent for all cases, one constant per case (least squares on log error), and the law's
+        constant is the largest per-case constant (an upper envelope).
+verify  VERIFY cases (the smoke, paper, paper-literal and quasistatic families, shortened): for each
+        target in TARGETS a run with dt = "auto" and time.accuracy = target, and one run with
+        time.safety = 0.05 (the old "auto"); measured against predicted error, and the speed-up
+        (steps and wall time) against safety 0.05.
+
+    .venv/bin/python benchmarks/accuracy.py --out results/bench/accuracy [--stage fit|verify|both]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+from common import host_record, markdown_table, run_case, write_table  # noqa: E402
+from demcross.runner import resolve_dt  # noqa: E402
+from demcross.scenario import load_scenario  # noqa: E402
+from demcross.specimen import build_specimen  # noqa: E402
+from demcross.stability import ERROR_CONSTANT, ERROR_EXPONENT, prebreak_force_error  # noqa: E402
+
+X_SWEEP = [0.05, 0.1, 0.2, 0.4]
+X_CONVERGED = 0.01
+TARGETS = [1e-3, 1e-4, 1e-5]
+
+# name: (base preset, overrides, simulated time in s: past the first break)
+FIT = {
+    "fast-small (12 mm, r 0.8-2 mm, k 2000, bt 0.2 mm, 5 mm/s)": (
+        "quasistatic", ["specimen.box=[0.012, 0.012, 0.012]", "specimen.radius=[0.0008, 0.002]",
+                        "law.bond_stiffness=2000.0", "law.repulsion_stiffness=2000.0", "law.wall_stiffness=2000.0",
+                        "law.density=800.0", "law.break_tension=2e-4", "law.break_compression=2e-4",
+                        "loading.velocity=0.005"], 0.25),
+    "accelerating (20 mm, r 1-3 mm, paper law, 0.05 m/s^2)": (
+        "quasistatic", ["specimen.box=[0.02, 0.02, 0.02]", "specimen.radius=[0.001, 0.003]",
+                        'loading.motion="accelerate"', "loading.acceleration=0.05"], 0.8),
+    "stiff contacts (15 mm, r 1-2.5 mm, k_r = k_w = 10 k, 2 mm/s)": (
+        "quasistatic", ["specimen.box=[0.015, 0.015, 0.015]", "specimen.radius=[0.001, 0.0025]",
+                        "law.repulsion_stiffness=10000.0", "law.wall_stiffness=10000.0",
+                        "law.break_tension=3e-4", "law.break_compression=3e-4", "loading.velocity=0.002"], 0.5),
+}
+VERIFY = {
+    "smoke (preset)": ("smoke", [], 0.3),
+    "paper (preset, 3348 spheres)": ("paper", [], 0.1),
+    "paper-literal (preset, nothing breaks)": ("paper-literal", [], 0.1),
+    "quasistatic (law and loading; 20 mm cube)": ("quasistatic", ["specimen.box=[0.02, 0.02, 0.02]"], 4.0),
+}
+
+
+def dense(base: str, overrides: list[str], dt, steps: int) -> list[str]:
+    return overrides + [f"time.dt={json.dumps(dt) if isinstance(dt, str) else repr(dt)}", f"time.steps={steps}",
+                        "output.every=1", "output.snapshots=[]"]
+
+
+def limit_for(base: str, overrides: list[str], duration: float) -> float:
+    """The limit the runner uses for a run of this length (its platen reach depends on the length)."""
+    sc = load_scenario(base, overrides)
+    sp = build_specimen(sc)
+    guess = 0.01
+    for _ in range(3):
+        _, step = resolve_dt(load_scenario(base, dense(base, overrides, guess, max(1, math.ceil(duration / guess)))),
+                             sp, allow_unstable=True)
+        guess = 0.1 * step.dt_limit
+    return step.dt_limit
+
+
+def auto_steps(base: str, overrides: list[str], duration: float, extra: list[str]) -> tuple[int, float]:
+    """steps so that a dt = "auto" run covers `duration` (its dt depends on the steps through the reach)."""
+    sc = load_scenario(base, overrides)
+    sp = build_specimen(sc)
+    steps = 100
+    for _ in range(4):
+        resolved, _ = resolve_dt(load_scenario(base, dense(base, overrides + extra, "auto", steps)), sp, False)
+        new = max(1, math.ceil(duration / resolved.numeric_dt))
+        if new == steps:
+            break
+        steps = new
+    return steps, resolved.numeric_dt
+
+
+def converged_run(out: Path, name: str, base: str, overrides: list[str], duration: float):
+    limit = limit_for(base, overrides, duration)
+    dt = X_CONVERGED * limit
+    res = run_case("reference", out / "runs" / f"{slug(name)}__converged", dense(base, overrides, dt, math.ceil(duration / dt)),
+                   base=base, timeout_s=1800)
+    if not res.ok:
+        raise SystemExit(f"{name}: the converged run failed: {res.error}")
+    bonds = res.df["bonds_intact"].to_numpy(float)
+    if not (bonds < bonds[0]).any() and "nothing breaks" not in name:
+        print(f"warning: {name}: no bond broke within {duration} s; the whole run is the window", flush=True)
+    return limit, res
+
+
+def slug(name: str) -> str:
+    return "".join(c if c.isalnum() else "_" for c in name.split(" (")[0])
+
+
+def fit(out: Path) -> dict:
+    rows = []
+    for name, (base, overrides, duration) in FIT.items():
+        limit, conv = converged_run(out, name, base, overrides, duration)
+        for x in X_SWEEP:
+            dt = x * limit
+            res = run_case("reference", out / "runs" / f"{slug(name)}__{x}", dense(base, overrides, dt, math.ceil(duration / dt)),
+                           base=base, allow_unstable=True)
+            err = prebreak_force_error(res.df, conv.df) if res.ok else float("nan")
+            rows.append({"case": name, "limit_s": limit, "dt_over_limit": x, "dt_s": dt, "error": err,
+                         "particles": res.meta.get("specimen", {}).get("particles"), "wall_s": res.wall_s})
+            print(f"fit {name[:40]:40s} x {x:5.3f} error {err:.3g}", flush=True)
+    df = write_table(rows, out, "accuracy_fit")
+    ok = df[np.isfinite(df["error"]) & (df["error"] > 0)]
+    cases = sorted(ok["case"].unique())
+    # log e = log C_case + p log x: one exponent, one intercept per case
+    design = np.column_stack([np.log(ok["dt_over_limit"])] + [(ok["case"] == c).astype(float) for c in cases])
+    coef, *_ = np.linalg.lstsq(design, np.log(ok["error"]), rcond=None)
+    exponent = float(coef[0])
+    constants = {c: float(math.exp(v)) for c, v in zip(cases, coef[1:])}
+    # per-point constant at the fitted exponent, to see the envelope is not set by one point
+    ok = ok.assign(constant_at_fit=ok["error"] / ok["dt_over_limit"] ** exponent,
+                   constant_at_2=ok["error"] / ok["dt_over_limit"] ** 2)
+    ok.to_csv(out / "accuracy_fit_points.csv", index=False)
+    result = {"exponent": exponent, "constants": constants, "envelope_constant": max(constants.values()),
+              "largest_point_constant_at_2": float(ok["constant_at_2"].max())}
+    print(json.dumps(result, indent=1), flush=True)
+    return result
+
+
+def verify(out: Path) -> list[dict]:
+    rows = []
+    for name, (base, overrides, duration) in VERIFY.items():
+        limit, conv = converged_run(out, name, base, overrides, duration)
+        safety_steps, safety_dt = auto_steps(base, overrides, duration, ["time.safety=0.05"])
+        safe = run_case("reference", out / "runs" / f"{slug(name)}__safety0.05",
+                        dense(base, overrides + ["time.safety=0.05"], "auto", safety_steps), base=base)
+        safe_err = prebreak_force_error(safe.df, conv.df) if safe.ok else float("nan")
+        for target in TARGETS:
+            steps, _ = auto_steps(base, overrides, duration, [f"time.accuracy={target!r}"])
+            res = run_case("reference", out / "runs" / f"{slug(name)}__{target:g}",
+                           dense(base, overrides + [f"time.accuracy={target!r}"], "auto", steps), base=base)
+            st = res.meta.get("stability", {})
+            err = prebreak_force_error(res.df, conv.df) if res.ok else float("nan")
+            rows.append({"case": name, "target": target, "limit_s": st.get("dt_limit"), "dt_s": st.get("dt_used"),
+                         "dt_over_limit": st.get("dt_over_limit"),
+                         "predicted": st.get("predicted_prebreak_force_error"), "measured": err,
+                         "measured_over_target": err / target, "steps": steps, "wall_s": res.wall_s,
+                         "safety_0.05_steps": safety_steps, "safety_0.05_error": safe_err,
+                         "safety_0.05_wall_s": safe.wall_s, "speedup_steps": safety_steps / steps,
+                         "speedup_wall": safe.wall_s / res.wall_s, "status": res.status})
+            print(f"verify {name[:40]:40s} target {target:g} dt/limit {st.get('dt_over_limit', float('nan')):.3f} "
+                  f"measured {err:.3g} ({err / target:.2f} x target), {safety_steps / steps:.2f}x fewer steps", flush=True)
+    df = write_table(rows, out, "accuracy_verify")
+    (out / "accuracy_verify.md").write_text(markdown_table(df, [
+        "case", "target", "dt_s", "dt_over_limit", "predicted", "measured", "measured_over_target",
+        "speedup_steps", "speedup_wall"]) + "\n")
+    return rows
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--stage", choices=["fit", "verify", "both"], default="both")
+    args = ap.parse_args(argv)
+    out = args.out.resolve()
+    (out / "runs").mkdir(parents=True, exist_ok=True)
+    summary = {"host": {"start": host_record()}, "x_sweep": X_SWEEP, "x_converged": X_CONVERGED,
+               "law_in_use": {"constant": ERROR_CONSTANT, "exponent": ERROR_EXPONENT}}
+    print(f"load at start: {summary['host']['start']['uptime']}", flush=True)
+    if args.stage in ("fit", "both"):
+        summary["fit"] = fit(out)
+    if args.stage in ("verify", "both"):
+        rows = verify(out)
+        summary["worst_measured_over_target"] = max(r["measured_over_target"] for r in rows)
+    summary["host"]["end"] = host_record()
+    print(f"load at end: {summary['host']['end']['uptime']}")
+    (out / f"summary_{args.stage}.json").write_text(json.dumps(summary, indent=2, default=float) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
