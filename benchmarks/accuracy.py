@@ -7,8 +7,9 @@ the run's times). All runs are on the reference engine (LIGGGHTS and YADE give i
 round-off: docs/benchmarks.md section 1), through demcross.runner.execute like `demcross run`.
 
 fit     FIT cases (specimens and laws that are none of the presets): dt = x * limit for x in X_SWEEP;
-        one exponent for all cases, one constant per case (least squares on log error), and the law's
-        constant is the largest per-case constant (an upper envelope).
+        one exponent for all cases (least squares on log error, one intercept per case); then, at
+        exponent 2, the largest error / x^2 and error / (omega_platen dt)^2 over the fit points: the two
+        constants of the law in demcross/stability.py (an upper envelope).
 verify  VERIFY cases (the smoke, paper, paper-literal and quasistatic families, shortened): for each
         target in TARGETS a run with dt = "auto" and time.accuracy = target, and one run with
         time.safety = 0.05 (the old "auto"); measured against predicted error, and the speed-up
@@ -34,7 +35,8 @@ from common import host_record, markdown_table, run_case, write_table  # noqa: E
 from demcross.runner import resolve_dt  # noqa: E402
 from demcross.scenario import load_scenario  # noqa: E402
 from demcross.specimen import build_specimen  # noqa: E402
-from demcross.stability import ERROR_CONSTANT, ERROR_EXPONENT, prebreak_force_error  # noqa: E402
+from demcross.stability import (ERROR_CONSTANT, ERROR_EXPONENT, PLATEN_ERROR_CONSTANT,  # noqa: E402
+                                prebreak_force_error)
 
 X_SWEEP = [0.05, 0.1, 0.2, 0.4]
 X_CONVERGED = 0.01
@@ -97,8 +99,18 @@ def auto_steps(base: str, overrides: list[str], duration: float, extra: list[str
 def converged_run(out: Path, name: str, base: str, overrides: list[str], duration: float):
     limit = limit_for(base, overrides, duration)
     dt = X_CONVERGED * limit
-    res = run_case("reference", out / "runs" / f"{slug(name)}__converged", dense(base, overrides, dt, math.ceil(duration / dt)),
-                   base=base, timeout_s=1800)
+    folder = out / "runs" / f"{slug(name)}__converged"
+    ov = dense(base, overrides, dt, math.ceil(duration / dt))
+    try:  # the converged run of an earlier stage, if it is the same run
+        meta = json.loads((folder / "run.json").read_text())
+        if meta["overrides"] == ov and meta["status"] == "ok":
+            from common import RunResult
+            from demcross import dataset
+
+            return limit, RunResult("reference", folder, "ok", meta=meta, df=dataset.read(folder))
+    except (OSError, KeyError, ValueError):
+        pass
+    res = run_case("reference", folder, ov, base=base, timeout_s=1800)
     if not res.ok:
         raise SystemExit(f"{name}: the converged run failed: {res.error}")
     bonds = res.df["bonds_intact"].to_numpy(float)
@@ -121,6 +133,7 @@ def fit(out: Path) -> dict:
                            base=base, allow_unstable=True)
             err = prebreak_force_error(res.df, conv.df) if res.ok else float("nan")
             rows.append({"case": name, "limit_s": limit, "dt_over_limit": x, "dt_s": dt, "error": err,
+                         "omega_platen": res.meta.get("stability", {}).get("omega_platen"),
                          "particles": res.meta.get("specimen", {}).get("particles"), "wall_s": res.wall_s})
             print(f"fit {name[:40]:40s} x {x:5.3f} error {err:.3g}", flush=True)
     df = write_table(rows, out, "accuracy_fit")
@@ -133,10 +146,14 @@ def fit(out: Path) -> dict:
     constants = {c: float(math.exp(v)) for c, v in zip(cases, coef[1:])}
     # per-point constant at the fitted exponent, to see the envelope is not set by one point
     ok = ok.assign(constant_at_fit=ok["error"] / ok["dt_over_limit"] ** exponent,
-                   constant_at_2=ok["error"] / ok["dt_over_limit"] ** 2)
+                   constant_at_2=ok["error"] / ok["dt_over_limit"] ** 2,
+                   platen_constant_at_2=ok["error"] / (ok["omega_platen"] * ok["dt_s"]) ** 2)
     ok.to_csv(out / "accuracy_fit_points.csv", index=False)
-    result = {"exponent": exponent, "constants": constants, "envelope_constant": max(constants.values()),
-              "largest_point_constant_at_2": float(ok["constant_at_2"].max())}
+    per_case = ok.groupby("case")[["constant_at_2", "platen_constant_at_2"]].max()
+    result = {"exponent": exponent, "constants_at_fitted_exponent": constants,
+              "largest_constant_at_2": float(ok["constant_at_2"].max()),
+              "largest_platen_constant_at_2": float(ok["platen_constant_at_2"].max()),
+              "per_case_largest": per_case.to_dict(orient="index")}
     print(json.dumps(result, indent=1), flush=True)
     return result
 
@@ -179,7 +196,8 @@ def main(argv=None) -> int:
     out = args.out.resolve()
     (out / "runs").mkdir(parents=True, exist_ok=True)
     summary = {"host": {"start": host_record()}, "x_sweep": X_SWEEP, "x_converged": X_CONVERGED,
-               "law_in_use": {"constant": ERROR_CONSTANT, "exponent": ERROR_EXPONENT}}
+               "law_in_use": {"constant": ERROR_CONSTANT, "platen_constant": PLATEN_ERROR_CONSTANT,
+                              "exponent": ERROR_EXPONENT}}
     print(f"load at start: {summary['host']['start']['uptime']}", flush=True)
     if args.stage in ("fit", "both"):
         summary["fit"] = fit(out)

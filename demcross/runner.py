@@ -27,8 +27,8 @@ from .blowup import detect_blowup
 from .law import initial_platen_z
 from .scenario import Scenario
 from .specimen import Specimen, build_specimen
-from .stability import (TimeStep, dt_limit_upper_bound, dt_over_limit_for_accuracy, platen_reach,
-                        predicted_error, specimen_stability_limit)
+from .stability import (TimeStep, dt_for_accuracy, dt_limit_upper_bound, largest_dt_over_limit_for_accuracy,
+                        platen_reach, predicted_error, specimen_stability_limit)
 
 STATUS_OK = "ok"
 STATUS_ENGINE_FAILURE = "engine-failure"
@@ -59,24 +59,26 @@ def resolve_dt(scenario: Scenario, specimen: Specimen, allow_unstable: bool) -> 
     resolved = scenario.model_copy(deep=True)
     if spec.dt == "auto":
         rule = "safety" if spec.safety is not None else "accuracy"
-        fraction = spec.safety if spec.safety is not None else dt_over_limit_for_accuracy(spec.accuracy)
+        fraction = spec.safety if spec.safety is not None else largest_dt_over_limit_for_accuracy(spec.accuracy)
         duration = spec.steps * fraction * dt_limit_upper_bound(specimen, law)
     else:
         rule, duration = "explicit", spec.steps * float(spec.dt)
     limit = specimen_stability_limit(specimen, law, platen_reach(specimen, scenario.loading, duration))
-    if spec.dt == "auto":
-        resolved.time.dt = fraction * limit.dt_limit
+    if rule == "safety":
+        resolved.time.dt = spec.safety * limit.dt_limit
+    elif rule == "accuracy":
+        resolved.time.dt = dt_for_accuracy(spec.accuracy, limit)
     elif spec.dt > limit.dt_limit and not allow_unstable:
         raise InputError(
             f"time.dt = {spec.dt:g} s is above this specimen's stability limit "
             f"{limit.dt_limit:.4g} s (2/omega_max of the linearised bonded system, platen springs on the "
             f"{limit.spheres_in_platen_reach:.0f} spheres a platen can reach); use dt = \"auto\" "
-            f"(time.accuracy = {spec.accuracy:g}: {dt_over_limit_for_accuracy(spec.accuracy):.3g} x limit) "
+            f"(time.accuracy = {spec.accuracy:g}: {dt_for_accuracy(spec.accuracy, limit):.4g} s) "
             "or pass --allow-unstable to run it anyway"
         )
     dt = float(resolved.time.dt)
     return resolved, TimeStep(limit=limit, dt=dt, rule=rule, accuracy_target=spec.accuracy if rule == "accuracy" else None,
-                              predicted_error=predicted_error(dt / limit.dt_limit))
+                              predicted_error=predicted_error(dt, limit))
 
 
 def host_info() -> dict:

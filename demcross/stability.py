@@ -18,7 +18,13 @@ New contacts between unbonded spheres are not in K: the limit holds through a cr
 no stiffer than the bonds they replace (benchmarks/stability.py measures where each engine fails).
 
 The largest dt whose predicted pre-break platen-force error meets a target comes from the error law
-ERROR_CONSTANT * (dt / limit)^ERROR_EXPONENT measured by benchmarks/accuracy.py (docs/benchmarks.md).
+measured by benchmarks/accuracy.py (docs/benchmarks.md, "dt from an accuracy target"):
+
+    error = max(ERROR_CONSTANT * (dt / limit)^2, PLATEN_ERROR_CONSTANT * (omega_platen * dt)^2)
+
+omega_platen = max sqrt(k_w pi r^2 / m) over the spheres in platen reach: the platen force is the wall
+springs' force, and with walls much stiffer than the bonds (the `paper` preset) it oscillates at close
+to omega_max, which the first term alone under-predicts by 2.4x.
 """
 
 from __future__ import annotations
@@ -36,16 +42,18 @@ from scipy.sparse.linalg import eigsh
 from .law import contact_area, initial_platen_z, platen_travel, sphere_mass, wall_area
 
 # Cache entries of an earlier K (every sphere against a platen, no sideways term) must not be read back.
-CACHE_VERSION = 2
+CACHE_VERSION = 3
 
 # Beyond the platen's own travel a sphere is counted as reachable when its face is within this many of
 # the largest sphere diameters of the platen: the spheres in front of it may be pushed aside or break off.
 PLATEN_REACH_MARGIN_DIAMETERS = 1.0
 
 # Pre-break platen-force error (relative L1 before the first break, against a converged run) of velocity
-# Verlet at dt = x * limit: ERROR_CONSTANT * x^ERROR_EXPONENT, the upper envelope of the fit specimens
-# in benchmarks/accuracy.py (docs/benchmarks.md, "dt from an accuracy target").
-ERROR_CONSTANT = 0.04
+# Verlet: the module docstring's law. Fitted on the three FIT specimens of benchmarks/accuracy.py (none
+# of them a preset; reference engine): exponent 2.01 (both terms use 2), each constant the largest
+# error / (dt/limit)^2 resp. error / (omega_platen dt)^2 over the fit points, rounded up.
+ERROR_CONSTANT = 0.042
+PLATEN_ERROR_CONSTANT = 0.05
 ERROR_EXPONENT = 2.0
 # dt = "auto" never goes above this fraction of the limit, whatever the target: near the limit the error
 # grows faster than the law, and the limit ignores new contacts.
@@ -60,6 +68,7 @@ class StabilityLimit:
     dt_gershgorin: float  # a cheap bound that never exceeds the true limit
     dt_single_spring: float  # min over particles of 2*sqrt(m / sum k): the textbook estimate
     spheres_in_platen_reach: float  # how many spheres carry a platen spring in K
+    omega_platen: float  # max sqrt(k_w pi r^2 / m) over them (0 if none): the error law's second term
 
     def as_dict(self) -> dict:
         return {k: float(v) for k, v in self.__dict__.items()}
@@ -176,6 +185,7 @@ def stability_limit(positions, radii, bonds, law, rest_lengths=None, in_platen_r
     return StabilityLimit(
         dt_limit=2.0 / omega, omega_max=omega, dt_gershgorin=2.0 / math.sqrt(gersh), dt_single_spring=single,
         spheres_in_platen_reach=float(np.count_nonzero(reach)),
+        omega_platen=float(np.sqrt(np.max(k_wall / sphere_mass(radii, law.density), initial=0.0))),
     )
 
 
@@ -201,13 +211,22 @@ def dt_limit_upper_bound(specimen, law) -> float:
     return 2.0 / math.sqrt(lam) if lam > 0 else math.inf
 
 
-def predicted_error(dt_over_limit: float) -> float:
-    """Pre-break platen-force error the measured error law predicts at dt = dt_over_limit x limit."""
-    return ERROR_CONSTANT * dt_over_limit**ERROR_EXPONENT
+def predicted_error(dt: float, limit: StabilityLimit) -> float:
+    """Pre-break platen-force error the measured error law predicts for a run at dt."""
+    return max(ERROR_CONSTANT * (dt / limit.dt_limit) ** ERROR_EXPONENT,
+               PLATEN_ERROR_CONSTANT * (limit.omega_platen * dt) ** ERROR_EXPONENT)
 
 
-def dt_over_limit_for_accuracy(target: float) -> float:
-    """The largest dt / limit whose predicted error meets `target`, at most AUTO_DT_CAP."""
+def dt_for_accuracy(target: float, limit: StabilityLimit) -> float:
+    """The largest dt whose predicted error meets `target`, at most AUTO_DT_CAP x the limit."""
+    dt = min(AUTO_DT_CAP, (target / ERROR_CONSTANT) ** (1.0 / ERROR_EXPONENT)) * limit.dt_limit
+    if limit.omega_platen > 0:
+        dt = min(dt, (target / PLATEN_ERROR_CONSTANT) ** (1.0 / ERROR_EXPONENT) / limit.omega_platen)
+    return dt
+
+
+def largest_dt_over_limit_for_accuracy(target: float) -> float:
+    """An upper bound of dt_for_accuracy / limit, known before the limit is: it bounds a run's length."""
     return min(AUTO_DT_CAP, (target / ERROR_CONSTANT) ** (1.0 / ERROR_EXPONENT))
 
 
@@ -228,7 +247,8 @@ class TimeStep:
     def as_dict(self) -> dict:
         return {**self.limit.as_dict(), "dt_rule": self.rule, "accuracy_target": self.accuracy_target,
                 "predicted_prebreak_force_error": self.predicted_error, "auto_dt_cap": AUTO_DT_CAP,
-                "error_law": {"constant": ERROR_CONSTANT, "exponent": ERROR_EXPONENT}}
+                "error_law": {"constant": ERROR_CONSTANT, "platen_constant": PLATEN_ERROR_CONSTANT,
+                              "exponent": ERROR_EXPONENT}}
 
 
 def prebreak_force_error(run, converged) -> float:

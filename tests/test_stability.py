@@ -203,18 +203,31 @@ def test_the_cache_key_holds_the_platen_reach():
 
 def test_auto_dt_follows_the_target_the_cap_and_the_safety_override():
     from demcross.runner import resolve_dt
-    from demcross.stability import AUTO_DT_CAP, ERROR_CONSTANT, ERROR_EXPONENT
+    from demcross.stability import AUTO_DT_CAP, ERROR_CONSTANT, PLATEN_ERROR_CONSTANT
 
     sp = build_specimen(load_scenario("smoke"))
     for target in (1e-6, 1e-4):
         sc, step = resolve_dt(load_scenario("smoke", ['time.dt="auto"', f"time.accuracy={target}"]), sp, False)
         assert step.rule == "accuracy" and step.accuracy_target == target
-        assert sc.numeric_dt / step.dt_limit == pytest.approx((target / ERROR_CONSTANT) ** (1 / ERROR_EXPONENT))
+        by_limit = math.sqrt(target / ERROR_CONSTANT) * step.dt_limit
+        by_platen = math.sqrt(target / PLATEN_ERROR_CONSTANT) / step.limit.omega_platen
+        assert sc.numeric_dt == pytest.approx(min(by_limit, by_platen))
         assert step.predicted_error == pytest.approx(target)
     sc, step = resolve_dt(load_scenario("smoke", ['time.dt="auto"', "time.accuracy=0.5"]), sp, False)
     assert sc.numeric_dt == pytest.approx(AUTO_DT_CAP * step.dt_limit) and step.predicted_error < 0.5
     sc, step = resolve_dt(load_scenario("smoke", ['time.dt="auto"', "time.safety=0.05"]), sp, False)
     assert step.rule == "safety" and sc.numeric_dt == pytest.approx(0.05 * step.dt_limit)
+
+
+def test_stiff_platens_lower_the_auto_dt_through_the_platen_term(tmp_path):
+    """The paper preset's walls are 30x stiffer than its bonds: the platen term of the error law sets dt."""
+    from demcross.runner import resolve_dt
+    from demcross.stability import ERROR_CONSTANT, PLATEN_ERROR_CONSTANT
+
+    sc = load_scenario("paper", ['time.dt="auto"'])
+    resolved, step = resolve_dt(sc, build_specimen(sc), False)
+    assert resolved.numeric_dt == pytest.approx(math.sqrt(1e-4 / PLATEN_ERROR_CONSTANT) / step.limit.omega_platen)
+    assert resolved.numeric_dt < math.sqrt(1e-4 / ERROR_CONSTANT) * step.dt_limit
 
 
 def test_auto_dt_run_json_records_the_choice(tmp_path):
