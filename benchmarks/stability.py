@@ -33,6 +33,7 @@ import json
 import math
 import sys
 from pathlib import Path
+from types import SimpleNamespace
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
@@ -111,6 +112,47 @@ def run_overrides(case: str, steps: int, ratio: float, limit: float) -> list[str
                    "output.snapshots=[]"]
 
 
+def esys_limit(case: str, scenario: Path, steps: int, old: float) -> float:
+    """The new limit with the stiffnesses ESyS really applies (its radius-class binning: adapters/esys.py)."""
+    from adapters.esys import emulated_bond_law, emulated_particle_law
+    from demcross.stability import engine_stiffness, platen_reach
+
+    sc = load_scenario(scenario, run_overrides(case, steps, 1.0, old))
+    sp = build_specimen(sc)
+    bonds, particles = emulated_bond_law(sp, sc), emulated_particle_law(sp, sc)
+    stiffness = engine_stiffness(sp, SimpleNamespace(
+        bond_stiffness=bonds["kA"], break_tension=bonds["break_tension"],
+        repulsion_stiffness=particles["repulsion_k"], wall_stiffness=particles["wall_k"]))
+    reach = platen_reach(sp, sc.loading, sc.time.steps * sc.numeric_dt)
+    return stability_limit(sp.positions, sp.radii, sp.bonds, sc.law, sp.rest_lengths, reach, stiffness).dt_limit
+
+
+def tabulate(out: Path) -> None:
+    """The docs table from stability.csv: failure dt over the old, the new and (ESyS) its own limit."""
+    df = pd.read_csv(out / "stability.csv")
+    files = out / "specimens"
+    lines = ["| case | old limit (s) | new limit (s) | new / old | engine | failure dt (s) | failure / new | "
+             "failure / old | ESyS: failure / limit with its binned stiffnesses |", "|" + "---|" * 9]
+    for case, g in df.groupby("case", sort=False):
+        base, steps = case_scenario(case, files)
+        old, new = float(g["old_limit_s"].iloc[0]), float(g["new_limit_s"].iloc[0])
+        for _, r in g.iterrows():
+            ok = isinstance(r.get("stable_up_to"), float) and not math.isnan(r["stable_up_to"])
+            fail = (f"{r['stable_up_to'] * new:.4g}-{r['fails_from'] * new:.4g}" if ok else "")
+            over_new = f"{r['stable_up_to']:.3f}-{r['fails_from']:.3f}" if ok else str(r["failure_over_new"])
+            over_old = f"{r['stable_up_to'] * new / old:.3f}-{r['fails_from'] * new / old:.3f}" if ok else ""
+            own = ""
+            if r["engine"] == "esys":
+                lim = esys_limit(case, base, steps, old)
+                own = (f"{r['stable_up_to'] * new / lim:.3f}-{r['fails_from'] * new / lim:.3f} (limit {lim:.4g} s)" if ok
+                       else f"{LOW * new / lim:.3f} fails (limit {lim:.4g} s)" if str(r["failure_over_new"]).startswith("<")
+                       else f"(limit {lim:.4g} s)")
+            lines.append(f"| {case} | {old:.4g} | {new:.4g} | {new / old:.3f} | {r['engine']} | {fail} | {over_new} | "
+                         f"{over_old} | {own} |")
+    (out / "stability_table.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
 def limits_of(case: str, scenario: Path, steps: int) -> tuple[float, float, float]:
     """(old limit, new limit, spheres in platen reach) of a case; the new one as the runner computes it
     for a run at the old limit (the platen travel per run is fixed, so the reach is the same at any dt)."""
@@ -127,8 +169,12 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--engines", default=",".join(ENGINES))
     ap.add_argument("--cases", default=",".join(CASES))
+    ap.add_argument("--tabulate", action="store_true", help="only write the docs table from stability.csv")
     args = ap.parse_args(argv)
     out = args.out.resolve()
+    if args.tabulate:
+        tabulate(out)
+        return 0
     files = out / "specimens"
     runs = out / "runs"
     host = {"start": host_record()}

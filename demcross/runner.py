@@ -27,8 +27,8 @@ from .blowup import detect_blowup
 from .law import initial_platen_z
 from .scenario import Scenario
 from .specimen import Specimen, build_specimen
-from .stability import (TimeStep, dt_for_accuracy, dt_limit_upper_bound, largest_dt_over_limit_for_accuracy,
-                        platen_reach, predicted_error, specimen_stability_limit)
+from .stability import (TimeStep, dt_for_accuracy, dt_limit_upper_bound, engine_stiffness,
+                        largest_dt_over_limit_for_accuracy, platen_reach, predicted_error, specimen_stability_limit)
 
 STATUS_OK = "ok"
 STATUS_ENGINE_FAILURE = "engine-failure"
@@ -50,20 +50,23 @@ class RunRequest:
     quiet: bool = False
 
 
-def resolve_dt(scenario: Scenario, specimen: Specimen, allow_unstable: bool) -> tuple[Scenario, TimeStep]:
+def resolve_dt(scenario: Scenario, specimen: Specimen, allow_unstable: bool,
+               emulated=None) -> tuple[Scenario, TimeStep]:
     """Replace dt = "auto" by the largest dt whose predicted error meets time.accuracy (or, when
     time.safety is given, by safety x limit); refuse an explicit dt above the limit. The limit counts a
     platen spring on the spheres a platen can reach within the run, so it needs the run's length: for
-    "auto" that is bounded with an upper bound of any limit of this specimen."""
+    "auto" that is bounded with an upper bound of any limit of this specimen. `emulated`: the engine's
+    own law where it differs (Adapter.emulated_law), whose stiffnesses then set the limit."""
     spec, law = scenario.time, scenario.law
+    stiffness = engine_stiffness(specimen, emulated)
     resolved = scenario.model_copy(deep=True)
     if spec.dt == "auto":
         rule = "safety" if spec.safety is not None else "accuracy"
         fraction = spec.safety if spec.safety is not None else largest_dt_over_limit_for_accuracy(spec.accuracy)
-        duration = spec.steps * fraction * dt_limit_upper_bound(specimen, law)
+        duration = spec.steps * fraction * dt_limit_upper_bound(specimen, law, stiffness)
     else:
         rule, duration = "explicit", spec.steps * float(spec.dt)
-    limit = specimen_stability_limit(specimen, law, platen_reach(specimen, scenario.loading, duration))
+    limit = specimen_stability_limit(specimen, law, platen_reach(specimen, scenario.loading, duration), stiffness)
     if rule == "safety":
         resolved.time.dt = spec.safety * limit.dt_limit
     elif rule == "accuracy":
@@ -217,7 +220,8 @@ def execute(req: RunRequest) -> Path:
         raise InputError(f"--out {str(target)!r}: the folder {str(target.parent)!r} is not writable")
 
     specimen = build_specimen(req.scenario)
-    scenario, limit = resolve_dt(req.scenario, specimen, req.allow_unstable)
+    emulated = adapter.emulated_law(req.scenario, specimen, options) if hasattr(adapter, "emulated_law") else None
+    scenario, limit = resolve_dt(req.scenario, specimen, req.allow_unstable, emulated)
     info = adapter.probe(profile)
     if not info.found:
         raise EngineFailure(f"engine {req.engine!r} is not available: {info.detail}")

@@ -88,23 +88,46 @@ def platen_reach(specimen, loading, duration: float) -> np.ndarray:
     return ((z - r) - bottom <= reach) | (top - (z + r) <= reach)
 
 
-def specimen_stability_limit(specimen, law, in_platen_reach: np.ndarray | None = None) -> StabilityLimit:
-    """stability_limit() of a specimen, kept on disk by specimen hash, law and the spheres in platen
-    reach: a dt sweep or an ensemble rerun pays for the eigensolver once (at 1e5 spheres it is most of
-    the wrapper's set-up)."""
+def engine_stiffness(specimen, emulated) -> dict | None:
+    """stability_limit's `stiffness` from an adapter's emulated law (adapters/base.py EmulatedLaw: per bond
+    bond_stiffness and break_tension, per sphere repulsion_stiffness and wall_stiffness, N/m and m), so
+    that an engine whose stiffnesses differ from the law's (ESyS's radius classes) gets its own limit."""
+    if emulated is None:
+        return None
+    i, j = specimen.bonds[:, 0], specimen.bonds[:, 1]
+    out = {}
+    if getattr(emulated, "bond_stiffness", None) is not None:
+        out["kA"] = np.asarray(emulated.bond_stiffness, dtype=float)
+    if getattr(emulated, "break_tension", None) is not None:
+        out["break_tension"] = np.asarray(emulated.break_tension, dtype=float)
+    if getattr(emulated, "repulsion_stiffness", None) is not None:
+        rep = np.asarray(emulated.repulsion_stiffness, dtype=float)
+        out["repulsion_kA"] = np.minimum(rep[i], rep[j])  # a pair takes the smaller of its two values
+    if getattr(emulated, "wall_stiffness", None) is not None:
+        out["wall_k"] = np.asarray(emulated.wall_stiffness, dtype=float)
+    return out or None
+
+
+def specimen_stability_limit(specimen, law, in_platen_reach: np.ndarray | None = None,
+                             stiffness: dict | None = None) -> StabilityLimit:
+    """stability_limit() of a specimen, kept on disk by specimen hash, law, the spheres in platen reach
+    and an engine's own stiffnesses: a dt sweep or an ensemble rerun pays for the eigensolver once (at
+    1e5 spheres it is most of the wrapper's set-up)."""
     from .specimen import cache_dir
 
     reach = np.ones(specimen.n, dtype=bool) if in_platen_reach is None else np.asarray(in_platen_reach, dtype=bool)
+    digest = hashlib.sha256(np.packbits(reach).tobytes())
+    for name in sorted(stiffness or {}):
+        digest.update(name.encode() + np.ascontiguousarray(stiffness[name], dtype="<f8").tobytes())
     key = json.dumps([CACHE_VERSION, specimen.hash, law.bond_stiffness, law.repulsion_stiffness,
-                      law.wall_stiffness, law.density, str(law.break_tension),
-                      hashlib.sha256(np.packbits(reach).tobytes()).hexdigest(), int(reach.size)])
+                      law.wall_stiffness, law.density, str(law.break_tension), digest.hexdigest(), int(reach.size)])
     path = cache_dir() / "stability" / f"{hashlib.sha256(key.encode()).hexdigest()[:24]}.json"
     try:
         return StabilityLimit(**json.loads(path.read_text()))
     except (OSError, ValueError, TypeError):
         pass
     limit = stability_limit(specimen.positions, specimen.radii, specimen.bonds, law,
-                            rest_lengths=specimen.rest_lengths, in_platen_reach=reach)
+                            rest_lengths=specimen.rest_lengths, in_platen_reach=reach, stiffness=stiffness)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
@@ -121,6 +144,21 @@ def bond_tension_bound(length, rest_length, law, area) -> np.ndarray:
     if math.isfinite(stretch):
         return law.bond_stiffness * area * stretch
     return law.bond_stiffness * area * np.maximum(length - rest_length, 0.0)
+
+
+def pair_stiffness(length, rest_length, law, area, stiffness: dict | None = None):
+    """Per bond: centre-line stiffness (the stiffer of bond and repulsion) and sideways stiffness (the
+    largest tension it carries / l0), N/m; `stiffness` as in stability_limit."""
+    stiffness = stiffness or {}
+    k_bond = np.asarray(stiffness.get("kA", law.bond_stiffness * area), dtype=float)
+    k_axial = np.maximum(k_bond, stiffness.get("repulsion_kA", law.repulsion_stiffness * area))
+    if "break_tension" in stiffness:
+        stretch = np.asarray(stiffness["break_tension"], dtype=float)
+        stretch = np.where(np.isfinite(stretch), stretch, np.maximum(length - rest_length, 0.0))
+        k_sideways = k_bond * stretch / rest_length
+    else:
+        k_sideways = bond_tension_bound(length, rest_length, law, area) * (k_bond / (law.bond_stiffness * area)) / rest_length
+    return k_axial, k_sideways
 
 
 def stiffness_matrix(positions, radii, bonds, k_axial, k_sideways, k_wall) -> sp.csr_matrix:
@@ -147,10 +185,13 @@ def stiffness_matrix(positions, radii, bonds, k_axial, k_sideways, k_wall) -> sp
     )
 
 
-def stability_limit(positions, radii, bonds, law, rest_lengths=None, in_platen_reach=None) -> StabilityLimit:
+def stability_limit(positions, radii, bonds, law, rest_lengths=None, in_platen_reach=None,
+                    stiffness: dict | None = None) -> StabilityLimit:
     """2/omega_max of the linearised system (module docstring). rest_lengths default to the current
     centre distances (a specimen at rest); in_platen_reach (bool per sphere) defaults to every sphere,
-    the safe choice when the loading is not known."""
+    the safe choice when the loading is not known. `stiffness` replaces the law's stiffnesses by those an
+    engine really applies (an emulated law, e.g. ESyS's binned ones): per bond "kA" (N/m),
+    "break_tension" (m) and "repulsion_kA" (N/m), per sphere "wall_k" (N/m); any subset."""
     positions = np.asarray(positions, dtype=float)
     radii = np.asarray(radii, dtype=float)
     bonds = np.asarray(bonds, dtype=int).reshape(-1, 2)
@@ -159,10 +200,8 @@ def stability_limit(positions, radii, bonds, law, rest_lengths=None, in_platen_r
     i, j = bonds[:, 0], bonds[:, 1]
     length = np.linalg.norm(positions[j] - positions[i], axis=1)
     l0 = length if rest_lengths is None else np.asarray(rest_lengths, dtype=float)
-    area = contact_area(radii[i], radii[j])
-    k_axial = max(law.bond_stiffness, law.repulsion_stiffness) * area
-    k_sideways = bond_tension_bound(length, l0, law, area) / l0
-    k_wall = np.where(reach, law.wall_stiffness * wall_area(radii), 0.0)
+    k_axial, k_sideways = pair_stiffness(length, l0, law, contact_area(radii[i], radii[j]), stiffness)
+    k_wall = np.where(reach, (stiffness or {}).get("wall_k", law.wall_stiffness * wall_area(radii)), 0.0)
     m = np.repeat(sphere_mass(radii, law.density), 3)
     K = stiffness_matrix(positions, radii, bonds, k_axial, k_sideways, k_wall)
     inv_sqrt_m = sp.diags(1.0 / np.sqrt(m))
@@ -180,7 +219,7 @@ def stability_limit(positions, radii, bonds, law, rest_lengths=None, in_platen_r
     with np.errstate(divide="ignore"):
         single = float(np.min(2.0 * np.sqrt(sphere_mass(radii, law.density) / ksum)))
     if lam <= 0.0:  # nothing stiff in reach (no bonds, platens far): a platen is the stiffest partner left
-        return stability_limit(positions, radii, bonds, law, rest_lengths, None)
+        return stability_limit(positions, radii, bonds, law, rest_lengths, None, stiffness)
     omega = math.sqrt(lam)
     return StabilityLimit(
         dt_limit=2.0 / omega, omega_max=omega, dt_gershgorin=2.0 / math.sqrt(gersh), dt_single_spring=single,
@@ -189,7 +228,7 @@ def stability_limit(positions, radii, bonds, law, rest_lengths=None, in_platen_r
     )
 
 
-def dt_limit_upper_bound(specimen, law) -> float:
+def dt_limit_upper_bound(specimen, law, stiffness: dict | None = None) -> float:
     """A dt the limit with no platen spring never exceeds, in O(N): lambda_max >= every diagonal entry of
     M^-1 K (Rayleigh quotient of a unit vector). It bounds the length of a dt = "auto" run before its
     platen reach, and so its limit, is known."""
@@ -199,9 +238,8 @@ def dt_limit_upper_bound(specimen, law) -> float:
     i, j = bonds[:, 0], bonds[:, 1]
     d = x[j] - x[i]
     length = np.linalg.norm(d, axis=1)
-    area = contact_area(r[i], r[j])
-    k_axial = max(law.bond_stiffness, law.repulsion_stiffness) * area
-    k_sideways = bond_tension_bound(length, specimen.rest_lengths, law, area) / specimen.rest_lengths
+    # the diagonal of K without platen springs is that of stability_limit's K: built the same way
+    k_axial, k_sideways = pair_stiffness(length, specimen.rest_lengths, law, contact_area(r[i], r[j]), stiffness)
     n2 = (d / length[:, None]) ** 2
     per_bond = k_sideways[:, None] + (k_axial - k_sideways)[:, None] * n2  # (M, 3) diagonal of the block
     diag = np.zeros((len(r), 3))
