@@ -151,6 +151,26 @@ def test_platen_spring_only_on_spheres_in_reach(tmp_path):
     assert free.dt_limit == pytest.approx(2 / math.sqrt(2 * K_BOND * area / mass(r)), rel=1e-9)
 
 
+def test_an_engines_own_stiffnesses_set_its_limit(tmp_path):
+    """An engine that applies 1.1 k A to a dimer's bond (ESyS's radius classes do such things) gets the
+    limit of that stiffness, 2/sqrt(1.1 x 2kA/m), and a cache entry of its own."""
+    from types import SimpleNamespace
+
+    from demcross.runner import resolve_dt
+
+    r = 0.001
+    sc = load_scenario(write_scenario(tmp_path, [sphere_row(0.0, r), sphere_row(2 * r, r)], bonds=[{"i": 0, "j": 1}],
+                                      loading=far_platens(), time={"dt": 0.001, "steps": 100}))
+    sp = build_specimen(sc)
+    area = math.pi * r**2
+    engine = SimpleNamespace(bond_stiffness=np.array([1.1 * K_BOND * area]), break_tension=np.array([1e-3]),
+                             repulsion_stiffness=np.full(2, K_BOND * area), wall_stiffness=np.full(2, K_BOND * area))
+    _, own = resolve_dt(sc, sp, True, engine)
+    _, paper = resolve_dt(sc, sp, True)
+    assert own.dt_limit == pytest.approx(2 / math.sqrt(1.1 * 2 * K_BOND * area / mass(r)), rel=1e-9)
+    assert paper.dt_limit == pytest.approx(2 / math.sqrt(2 * K_BOND * area / mass(r)), rel=1e-9)
+
+
 def test_platen_reach_follows_the_motion_and_the_margin():
     """Spheres count when their face is within the travel over the run plus one largest diameter."""
     from demcross.scenario import LoadingSpec
