@@ -12,7 +12,9 @@ tangent stiffness of the law (demcross/law.py) at the specimen's geometry:
   unbreakable bond gets its initial tension only; compression softens sideways and is left out, which
   only lowers the limit);
 * a platen spring k_w * pi * r^2 on each sphere that a platen can reach during the run
-  (`platen_reach`), none on the others.
+  (`platen_reach`), none on the others;
+* for an engine whose stiffnesses differ from the law's (ESyS's radius classes), its own stiffnesses
+  (`engine_stiffness`, from the adapter's emulated law).
 
 New contacts between unbonded spheres are not in K: the limit holds through a crush as long as they are
 no stiffer than the bonds they replace (benchmarks/stability.py measures where each engine fails).
@@ -58,7 +60,6 @@ ERROR_EXPONENT = 2.0
 # dt = "auto" never goes above this fraction of the limit, whatever the target: near the limit the error
 # grows faster than the law, and the limit ignores new contacts.
 AUTO_DT_CAP = 0.5
-DEFAULT_ACCURACY = 1e-4
 
 
 @dataclass(frozen=True)
