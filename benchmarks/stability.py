@@ -153,6 +153,36 @@ def tabulate(out: Path) -> None:
     print("\n".join(lines))
 
 
+def pressed_dimer(out: Path, ratios=(0.98, 1.02, 1.05, 1.1, 1.15)) -> list[dict]:
+    """Why the platen springs stay in K: a bonded dimer of 1 mm spheres standing on z between two
+    platens that press it slowly (20 um each over 400 steps, a contact that lasts), reference engine,
+    at dt = ratio x its limit with both platen springs, 2/sqrt((2 k A + k_w pi r^2) / m)."""
+    r = 0.001
+    folder = out / "pressed_dimer"
+    folder.mkdir(parents=True, exist_ok=True)
+    pd.DataFrame({"id": [0, 1], "x": [0.0, 0.0], "y": [0.0, 0.0], "z": [0.0, 2 * r], "r": [r, r]}).to_csv(
+        folder / "particles.csv", index=False)
+    pd.DataFrame({"i": [0], "j": [1]}).to_csv(folder / "bonds.csv", index=False)
+    path = folder / "scenario.toml"
+    path.write_text("\n".join([
+        'name = "pressed-dimer"', "[specimen]", 'file = "particles.csv"', 'bonds_file = "bonds.csv"',
+        "[law]", 'break_tension = "none"', 'break_compression = "none"',
+        "[loading]", "platen_gap = 0.0", 'motion = "velocity"', "velocity = 1e-6"]) + "\n")
+    sc = load_scenario(path)
+    sp = build_specimen(sc)
+    _, step = resolve_dt(load_scenario(path, ["time.dt=0.01", "time.steps=400"]), sp, allow_unstable=True)
+    limit, steps, rows = step.dt_limit, 400, []
+    for ratio in ratios:
+        dt = ratio * limit
+        ov = [f"time.dt={dt!r}", f"time.steps={steps}", f"loading.velocity={2e-5 / (steps * dt)!r}", "output.every=10"]
+        res = run_case("reference", folder / "runs" / f"{ratio}", ov, base=str(path), allow_unstable=True, timeout_s=60)
+        rows.append({"ratio": ratio, "dt_s": dt, "limit_s": limit, "spheres_in_platen_reach": step.limit.spheres_in_platen_reach,
+                     "status": res.status, "message": res.error[:200]})
+        print(f"pressed dimer dt/limit {ratio:5.3f} {res.status} {res.error[:120]}", flush=True)
+    pd.DataFrame(rows).to_csv(out / "pressed_dimer.csv", index=False)
+    return rows
+
+
 def limits_of(case: str, scenario: Path, steps: int) -> tuple[float, float, float]:
     """(old limit, new limit, spheres in platen reach) of a case; the new one as the runner computes it
     for a run at the old limit (the platen travel per run is fixed, so the reach is the same at any dt)."""
@@ -170,10 +200,15 @@ def main(argv=None) -> int:
     ap.add_argument("--engines", default=",".join(ENGINES))
     ap.add_argument("--cases", default=",".join(CASES))
     ap.add_argument("--tabulate", action="store_true", help="only write the docs table from stability.csv")
+    ap.add_argument("--pressed-dimer", action="store_true", help="only the pressed-dimer runs (platen springs)")
     args = ap.parse_args(argv)
     out = args.out.resolve()
     if args.tabulate:
         tabulate(out)
+        return 0
+    if args.pressed_dimer:
+        print(f"load: {host_record()['uptime']}")
+        pressed_dimer(out)
         return 0
     files = out / "specimens"
     runs = out / "runs"
