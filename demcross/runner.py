@@ -27,7 +27,8 @@ from .blowup import detect_blowup
 from .law import initial_platen_z
 from .scenario import Scenario
 from .specimen import Specimen, build_specimen
-from .stability import StabilityLimit, specimen_stability_limit
+from .stability import (TimeStep, dt_for_accuracy, dt_limit_upper_bound, engine_stiffness,
+                        largest_dt_over_limit_for_accuracy, platen_reach, predicted_error, specimen_stability_limit)
 
 STATUS_OK = "ok"
 STATUS_ENGINE_FAILURE = "engine-failure"
@@ -49,19 +50,38 @@ class RunRequest:
     quiet: bool = False
 
 
-def resolve_dt(scenario: Scenario, specimen: Specimen, allow_unstable: bool) -> tuple[Scenario, StabilityLimit]:
-    """Replace dt = "auto" by safety x limit; refuse an explicit dt above the limit."""
-    limit = specimen_stability_limit(specimen, scenario.law)
+def resolve_dt(scenario: Scenario, specimen: Specimen, allow_unstable: bool,
+               emulated=None) -> tuple[Scenario, TimeStep]:
+    """Replace dt = "auto" by the largest dt whose predicted error meets time.accuracy (or, when
+    time.safety is given, by safety x limit); refuse an explicit dt above the limit. The limit counts a
+    platen spring on the spheres a platen can reach within the run, so it needs the run's length: for
+    "auto" that is bounded with an upper bound of any limit of this specimen. `emulated`: the engine's
+    own law where it differs (Adapter.emulated_law), whose stiffnesses then set the limit."""
+    spec, law = scenario.time, scenario.law
+    stiffness = engine_stiffness(specimen, emulated)
     resolved = scenario.model_copy(deep=True)
-    if scenario.time.dt == "auto":
-        resolved.time.dt = scenario.time.safety * limit.dt_limit
-    elif scenario.time.dt > limit.dt_limit and not allow_unstable:
+    if spec.dt == "auto":
+        rule = "safety" if spec.safety is not None else "accuracy"
+        fraction = spec.safety if spec.safety is not None else largest_dt_over_limit_for_accuracy(spec.accuracy)
+        duration = spec.steps * fraction * dt_limit_upper_bound(specimen, law, stiffness)
+    else:
+        rule, duration = "explicit", spec.steps * float(spec.dt)
+    limit = specimen_stability_limit(specimen, law, platen_reach(specimen, scenario.loading, duration), stiffness)
+    if rule == "safety":
+        resolved.time.dt = spec.safety * limit.dt_limit
+    elif rule == "accuracy":
+        resolved.time.dt = dt_for_accuracy(spec.accuracy, limit)
+    elif spec.dt > limit.dt_limit and not allow_unstable:
         raise InputError(
-            f"time.dt = {scenario.time.dt:g} s is above this specimen's stability limit "
-            f"{limit.dt_limit:.4g} s (2/omega_max of the bonded system); use dt = \"auto\" "
-            f"(= {scenario.time.safety} x limit) or pass --allow-unstable to run it anyway"
+            f"time.dt = {spec.dt:g} s is above this specimen's stability limit "
+            f"{limit.dt_limit:.4g} s (2/omega_max of the linearised bonded system, platen springs on the "
+            f"{limit.spheres_in_platen_reach:.0f} spheres a platen can reach); use dt = \"auto\" "
+            f"(time.accuracy = {spec.accuracy:g}: {dt_for_accuracy(spec.accuracy, limit):.4g} s) "
+            "or pass --allow-unstable to run it anyway"
         )
-    return resolved, limit
+    dt = float(resolved.time.dt)
+    return resolved, TimeStep(limit=limit, dt=dt, rule=rule, accuracy_target=spec.accuracy if rule == "accuracy" else None,
+                              predicted_error=predicted_error(dt, limit))
 
 
 def host_info() -> dict:
@@ -201,7 +221,9 @@ def execute(req: RunRequest) -> Path:
 
     specimen = build_specimen(req.scenario)
     loadcases.check(adapter, req.scenario, specimen)  # the engine runs this case; the case's own refusals
-    scenario, limit = resolve_dt(req.scenario, specimen, req.allow_unstable)
+    # an engine whose law deviates (ESyS's binned stiffnesses) is held to the limit of its own stiffnesses
+    emulated = adapter.emulated_law(req.scenario, specimen, options)
+    scenario, limit = resolve_dt(req.scenario, specimen, req.allow_unstable, emulated)
     info = adapter.probe(profile)
     if not info.found:
         raise EngineFailure(f"engine {req.engine!r} is not available: {info.detail}")
