@@ -54,7 +54,7 @@ def resolve_dt(scenario: Scenario, specimen: Specimen, allow_unstable: bool) -> 
     limit = specimen_stability_limit(specimen, scenario.law)
     resolved = scenario.model_copy(deep=True)
     if scenario.time.dt == "auto":
-        resolved.time.dt = scenario.time.safety * limit.dt_limit
+        resolved = resolved.model_copy(update={"time": resolved.time.model_copy(update={"dt": scenario.time.safety * limit.dt_limit})})
     elif scenario.time.dt > limit.dt_limit and not allow_unstable:
         raise InputError(
             f"time.dt = {scenario.time.dt:g} s is above this specimen's stability limit "

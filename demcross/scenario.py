@@ -7,15 +7,19 @@ from __future__ import annotations
 
 import copy
 import math
+import os
+import re
+import stat
 import tomllib
 from importlib import resources
 from pathlib import Path
-from typing import Any, Literal, Union
+from typing import Annotated, Any, Literal, Union
 
 from pydantic import (
     BaseModel,
     ConfigDict,
     Field,
+    Strict,
     ValidationError,
     field_validator,
     model_validator,
@@ -25,9 +29,19 @@ from .errors import InputError
 
 PRESETS_PACKAGE = "demcross.presets"
 
+#: A scenario is a few kilobytes of TOML; anything far larger is not one (and is not read whole).
+MAX_SCENARIO_BYTES = 1 << 20
+#: Counts are stored as int64 (numpy, parquet, the engines' own integers).
+INT64_MAX = 2**63 - 1
+
+# Strict scalars: true is not 1.0 and "20" is not 20; an integer where a float is expected stays fine.
+Float = Annotated[float, Strict()]
+Int = Annotated[int, Strict()]
+Str = Annotated[str, Strict()]
+
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=False, allow_inf_nan=False)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 def _finite_positive(name: str, value: float) -> float:
@@ -48,13 +62,13 @@ class SpecimenSpec(_Strict):
         description="CSV with columns i,j: row indices of the particle file (optional l0 in m: a bond "
         "made pre-stretched or pre-compressed); default: found by gap",
     )
-    box: tuple[float, float, float] = Field((0.05, 0.05, 0.05), description="m")
-    radius: tuple[float, float] = Field((0.001, 0.005), description="m, min and max")
-    bond_tolerance: float = Field(5e-5, description="d0 in m: pairs with -d0 <= gap <= d0 are bonded")
-    perturbation: float = Field(
+    box: tuple[Float, Float, Float] = Field((0.05, 0.05, 0.05), description="m")
+    radius: tuple[Float, Float] = Field((0.001, 0.005), description="m, min and max")
+    bond_tolerance: Float = Field(5e-5, description="d0 in m: pairs with -d0 <= gap <= d0 are bonded")
+    perturbation: Float = Field(
         0.0, ge=0.0, description="m, random displacement of every centre (ensembles); 0 = none"
     )
-    seed: int = Field(0, ge=0, description="seed of the perturbation")
+    seed: Int = Field(0, ge=0, le=2**32 - 1, description="seed of the perturbation")
 
     @field_validator("box")
     @classmethod
@@ -88,14 +102,14 @@ class SpecimenSpec(_Strict):
         return self
 
 
-BreakDistance = Union[float, Literal["none"]]
+BreakDistance = Union[Float, Literal["none"]]
 
 
 class LawSpec(_Strict):
-    density: float = Field(1000.0, description="kg/m^3")
-    bond_stiffness: float = Field(1000.0, description="k, N/m^3: F = k*pi*min(ri,rj)^2*(l-l0)")
-    repulsion_stiffness: float = Field(1000.0, description="k_r, N/m^3: F = k_r*pi*min(ri,rj)^2*overlap")
-    wall_stiffness: float = Field(1000.0, description="k_w, N/m^3: F = k_w*pi*r^2*penetration")
+    density: Float = Field(1000.0, description="kg/m^3")
+    bond_stiffness: Float = Field(1000.0, description="k, N/m^3: F = k*pi*min(ri,rj)^2*(l-l0)")
+    repulsion_stiffness: Float = Field(1000.0, description="k_r, N/m^3: F = k_r*pi*min(ri,rj)^2*overlap")
+    wall_stiffness: Float = Field(1000.0, description="k_w, N/m^3: F = k_w*pi*r^2*penetration")
     break_tension: BreakDistance = Field(1e-3, description='m, or "none"')
     break_compression: BreakDistance = Field(1e-3, description='m, or "none"')
 
@@ -118,12 +132,14 @@ class LawSpec(_Strict):
 
 
 class LoadingSpec(_Strict):
-    platen_gap: float = Field(0.0, description="m, initial gap between each platen and the specimen")
+    platen_gap: Float = Field(0.0, description="m, initial gap between each platen and the specimen")
     motion: Literal["accelerate", "velocity"] = Field(
         "accelerate", description="from rest with uniform acceleration, or at constant velocity"
     )
-    acceleration: float = Field(0.001, description="m/s^2, each platen, for motion = accelerate")
-    velocity: float = Field(0.0, description="m/s, each platen, for motion = velocity")
+    acceleration: Float = Field(0.001, description="m/s^2, each platen, for motion = accelerate")
+    velocity: Float = Field(
+        0.0, description="m/s, each platen, for motion = velocity; 0 written out = platens held still"
+    )
 
     @field_validator("platen_gap", "acceleration", "velocity")
     @classmethod
@@ -134,17 +150,21 @@ class LoadingSpec(_Strict):
 
     @model_validator(mode="after")
     def _motion_has_rate(self):
-        if self.motion == "velocity" and self.velocity <= 0:
-            raise ValueError("motion = 'velocity' needs velocity > 0")
+        # A platen held still is a real boundary condition, but only when asked for: velocity = 0 must be
+        # written out, so that forgetting the velocity is not silently a run without loading.
+        if self.motion == "velocity" and self.velocity <= 0 and "velocity" not in self.model_fields_set:
+            raise ValueError(
+                "motion = 'velocity' needs velocity > 0 (or velocity = 0 written out: platens held still)"
+            )
         if self.motion == "accelerate" and self.acceleration <= 0:
             raise ValueError("motion = 'accelerate' needs acceleration > 0")
         return self
 
 
 class TimeSpec(_Strict):
-    dt: float | Literal["auto"] = Field(0.001, description='s, or "auto" (stability limit x safety)')
-    steps: int = Field(100, gt=0)
-    safety: float = Field(
+    dt: Float | Literal["auto"] = Field(0.001, description='s, or "auto" (stability limit x safety)')
+    steps: Int = Field(100, gt=0, le=INT64_MAX)
+    safety: Float = Field(
         0.05, gt=0, le=1,
         description='dt = safety x stability limit when dt = "auto"; 0.05 keeps velocity Verlet within 1e-3 '
         "of energy conservation (tests/test_reference_law.py)",
@@ -159,13 +179,13 @@ class TimeSpec(_Strict):
 
 
 class OutputSpec(_Strict):
-    every: int = Field(1, gt=0, description="dataset row every N steps")
-    snapshots: list[int] = Field(default_factory=list, description="steps saved as particle snapshots (VTU)")
+    every: Int = Field(1, gt=0, le=INT64_MAX, description="dataset row every N steps")
+    snapshots: list[Int] = Field(default_factory=list, description="steps saved as particle snapshots (VTU)")
 
 
 class Scenario(_Strict):
-    name: str = Field(..., min_length=1)
-    description: str = ""
+    name: Str = Field(..., min_length=1)
+    description: Str = ""
     specimen: SpecimenSpec
     law: LawSpec = LawSpec()
     loading: LoadingSpec = LoadingSpec()
@@ -174,6 +194,18 @@ class Scenario(_Strict):
     engines: dict[str, dict[str, Any]] = Field(
         default_factory=dict, description="per-engine adapter options, e.g. [engines.esys] bins = 8"
     )
+
+    @field_validator("engines")
+    @classmethod
+    def _known_engines(cls, v):
+        from demcross.adapters import REGISTRY
+
+        unknown = [name for name in v if name not in REGISTRY]
+        if unknown:
+            raise ValueError(
+                f"unknown engine(s) {', '.join(map(repr, unknown))}; known: {', '.join(REGISTRY)}"
+            )
+        return v
 
     @model_validator(mode="after")
     def _snapshots_in_range(self):
@@ -206,37 +238,113 @@ def preset_names() -> list[str]:
     )
 
 
+def describe_path(path: Path) -> str | None:
+    """Why `path` is not a readable regular file, in words (None when it is one)."""
+    if str(path) == "-":
+        return "is standard input ('-'), which demcross does not read: save the text to a file"
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        if os.path.islink(path):
+            return f"is a symbolic link to {os.readlink(path)!r}, which does not exist"
+        return "does not exist"
+    except OSError as exc:  # ELOOP, ENAMETOOLONG, EACCES on a parent, ENOTDIR
+        if exc.errno == 40:
+            return "is a symbolic link loop (too many levels of symbolic links)"
+        return f"cannot be examined: {exc.strerror}"
+    if stat.S_ISDIR(st.st_mode):
+        return "is a directory, not a file"
+    if stat.S_ISCHR(st.st_mode) or stat.S_ISBLK(st.st_mode):
+        return "is a device, not a file (reading it might never end)"
+    if stat.S_ISFIFO(st.st_mode):
+        return "is a pipe (such as standard input), not a file: save the text to a file"
+    if stat.S_ISSOCK(st.st_mode):
+        return "is a socket, not a file"
+    if not stat.S_ISREG(st.st_mode):
+        return "is not a regular file"
+    if not os.access(path, os.R_OK):
+        return "cannot be read (permission denied)"
+    return None
+
+
+def read_text_file(path: Path, label: str, max_bytes: int | None = None) -> str:
+    """A user's text file as str, or an InputError saying what the file really is (never its content)."""
+    problem = describe_path(path)
+    if problem is not None:
+        raise InputError(f"{label}: {str(path)!r} {problem}")
+    if max_bytes is not None and os.path.getsize(path) > max_bytes:
+        raise InputError(
+            f"{label}: {str(path)!r} is {os.path.getsize(path)} bytes, more than the {max_bytes} a "
+            "scenario may have: is it the right file?"
+        )
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise InputError(f"{label}: {str(path)!r} cannot be read: {exc.strerror or exc}") from None
+    return decode_text(raw, f"{label}: {str(path)!r}")
+
+
+def decode_text(raw: bytes, label: str) -> str:
+    if b"\0" in raw:
+        raise InputError(f"{label} is a binary file (it contains NUL bytes), not text")
+    try:
+        return raw.decode("utf-8-sig")  # a UTF-8 byte-order mark, as some Windows editors write, is fine
+    except UnicodeDecodeError as exc:
+        encoding = "UTF-16" if raw[:2] in (b"\xff\xfe", b"\xfe\xff") else "not UTF-8"
+        raise InputError(
+            f"{label} is not UTF-8 text ({encoding}: byte 0x{raw[exc.start]:02x} at offset {exc.start}); "
+            "save it as UTF-8"
+        ) from None
+
+
 def _read_toml(source: str | Path) -> tuple[dict, Path, str]:
     """Read a scenario file or a preset name; returns (raw dict, base folder, label for messages)."""
     path = Path(source)
-    if path.is_file():
-        text, base, label = path.read_text(), path.resolve().parent, str(path)
-    elif str(source) in preset_names():
+    if str(source) in preset_names() and describe_path(path) is not None:
         res = resources.files(PRESETS_PACKAGE) / f"{source}.toml"
         text, base, label = res.read_text(), Path(str(res)).parent, f"preset {source}"
     else:
-        raise InputError(
-            f"scenario {str(source)!r}: no such file, and not a preset ({', '.join(preset_names())})"
-        )
+        problem = describe_path(path)
+        if problem == "does not exist":
+            raise InputError(
+                f"scenario {str(source)!r}: no such file, and not a preset ({', '.join(preset_names())})"
+            )
+        text = read_text_file(path, "scenario", MAX_SCENARIO_BYTES)
+        base, label = path.resolve().parent, str(path)
     try:
         return tomllib.loads(text), base, label
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"{label}: not valid TOML: {exc}") from None
 
 
+BARE_WORD = re.compile(r"[A-Za-z][A-Za-z0-9_-]*")
+
+
 def parse_override(assignment: str) -> tuple[list[str], Any]:
-    """`law.break_compression=none` -> (['law', 'break_compression'], 'none'); values are TOML."""
+    """`law.break_compression=none` -> (['law', 'break_compression'], 'none'); values are TOML.
+
+    A value that is not TOML is taken as a string only when it is one bare word (none, accelerate);
+    anything else that fails to parse (`name="abc`) is an error, never a string made of the typo.
+    """
     if "=" not in assignment:
         raise InputError(f"--set {assignment!r}: expected key.path=value")
     key, raw = assignment.split("=", 1)
-    path = [p for p in key.strip().split(".")]
+    path = [p.strip() for p in key.strip().split(".")]
     if not all(path):
         raise InputError(f"--set {assignment!r}: empty part in key {key!r}")
+    raw = raw.strip()
     try:
-        value = tomllib.loads(f"v = {raw.strip()}")["v"]
-    except tomllib.TOMLDecodeError:
-        value = raw.strip()  # a bare word such as none or accelerate
-    return path, value
+        parsed = tomllib.loads(f"v = {raw}")
+    except tomllib.TOMLDecodeError as exc:
+        if BARE_WORD.fullmatch(raw):
+            return path, raw
+        raise InputError(
+            f"--set {assignment!r}: the value is not valid TOML ({exc}); quote a string: "
+            f"{key.strip()}='\"...\"', or give one bare word"
+        ) from None
+    if set(parsed) != {"v"}:
+        raise InputError(f"--set {assignment!r}: the value must be one TOML value, not several lines")
+    return path, parsed["v"]
 
 
 def apply_overrides(data: dict, overrides: list[str]) -> dict:
@@ -253,6 +361,29 @@ def apply_overrides(data: dict, overrides: list[str]) -> dict:
     return data
 
 
+def plain(value: Any) -> Any:
+    """numpy scalars and containers of them as plain Python values, for messages (no np.float64(...))."""
+    if isinstance(value, dict):
+        return {plain(k): plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return type(value)(plain(v) for v in value)
+    item = getattr(value, "item", None)
+    if callable(item) and type(value).__module__ == "numpy":
+        try:
+            return item()
+        except (TypeError, ValueError):
+            return value
+    return value
+
+
+def shown_value(value: Any, limit: int = 60) -> str:
+    """A value as it may appear in a message: plain Python repr, cut to `limit` characters."""
+    if isinstance(value, dict):
+        return "{...}"
+    text = repr(plain(value))
+    return text if len(text) <= limit else text[:limit] + "..."
+
+
 def format_validation_error(label: str, exc: ValidationError) -> str:
     lines = []
     for err in exc.errors():
@@ -263,9 +394,7 @@ def format_validation_error(label: str, exc: ValidationError) -> str:
         if err["type"] == "missing":
             lines.append(f"{label}: {loc}: missing (required)")
             continue
-        value = err.get("input")
-        shown = repr(value) if not isinstance(value, dict) else "{...}"
-        lines.append(f"{label}: {loc or '(top level)'} = {shown}: {msg}")
+        lines.append(f"{label}: {loc or '(top level)'} = {shown_value(err.get('input'))}: {msg}")
     return "\n".join(dict.fromkeys(lines))
 
 
@@ -276,17 +405,28 @@ def validate(data: dict, label: str = "scenario") -> Scenario:
         raise InputError(format_validation_error(label, exc)) from None
 
 
+def resolve_paths(data: dict, base: Path) -> dict:
+    """The specimen's relative file paths made absolute against the scenario's folder, in the raw data.
+
+    Done before validation so that the Scenario is built once, complete, and never changed.
+    """
+    spec = data.get("specimen") if isinstance(data, dict) else None
+    if not isinstance(spec, dict):
+        return data
+    resolved = dict(spec)
+    for field in ("file", "bonds_file"):
+        p = spec.get(field)
+        if isinstance(p, str) and p and "\0" not in p:
+            path = Path(p)
+            resolved[field] = str(path if path.is_absolute() else (base / path).resolve())
+    return {**data, "specimen": resolved}
+
+
 def load_scenario(source: str | Path, overrides: list[str] | None = None) -> Scenario:
-    """Load a scenario file or preset, apply `--set` overrides, validate, resolve relative paths."""
+    """Load a scenario file or preset, apply `--set` overrides, resolve relative paths, validate."""
     data, base, label = _read_toml(source)
     data = apply_overrides(data, overrides or [])
-    scenario = validate(data, label)
-    spec = scenario.specimen
-    for field in ("file", "bonds_file"):
-        p = getattr(spec, field)
-        if p is not None and not p.is_absolute():
-            setattr(spec, field, (base / p).resolve())
-    return scenario
+    return validate(resolve_paths(data, base), label)
 
 
 def json_schema() -> dict:
