@@ -31,6 +31,9 @@ PRESETS_PACKAGE = "demcross.presets"
 
 #: A scenario is a few kilobytes of TOML; anything far larger is not one (and is not read whole).
 MAX_SCENARIO_BYTES = 1 << 20
+#: Radii a specimen may have, m: outside, masses (r^3) and stiffnesses (r^2) leave double precision's
+#: comfortable range or the coordinates cannot resolve a gap (checked for files and generators alike).
+RADIUS_RANGE_M = (1e-9, 1e3)
 #: Counts are stored as int64 (numpy, parquet, the engines' own integers).
 INT64_MAX = 2**63 - 1
 
@@ -84,6 +87,8 @@ class SpecimenSpec(_Strict):
         _finite_positive("the minimum radius", lo)
         if hi < lo:
             raise ValueError(f"radius range is inverted: min {lo} > max {hi}")
+        if lo < RADIUS_RANGE_M[0] or hi > RADIUS_RANGE_M[1]:
+            raise ValueError(f"radii must lie in {RADIUS_RANGE_M[0]:g}..{RADIUS_RANGE_M[1]:g} m")
         return v
 
     @field_validator("bond_tolerance")

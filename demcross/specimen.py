@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
+import re
 import subprocess
 from dataclasses import dataclass, field
 from importlib import resources
@@ -19,7 +21,8 @@ import pandas as pd
 from scipy.spatial import cKDTree
 
 from .errors import EngineFailure, InputError
-from .scenario import Scenario, SpecimenSpec
+from .law import contact_area, sphere_mass
+from .scenario import INT64_MAX, RADIUS_RANGE_M, Scenario, SpecimenSpec, decode_text, describe_path, shown_value
 
 DEBIAN_PYTHON = "/usr/bin/python3"
 SHIPPED = "demcross.specimens"
@@ -135,10 +138,19 @@ def pairs_within(positions: np.ndarray, radii: np.ndarray, tolerance: float):
 def check_penetration(positions, radii, tolerance: float, label: str, ids=None):
     """The paper's validity rule: no pair may penetrate by more than d0."""
     pairs, gap = pairs_within(positions, radii, tolerance)
+    ids = np.arange(len(radii)) if ids is None else ids
+    distance = gap + radii[pairs[:, 0]] + radii[pairs[:, 1]]
+    coincident = distance <= COINCIDENT * (radii[pairs[:, 0]] + radii[pairs[:, 1]])
+    if coincident.any():
+        i, j = pairs[coincident][0].tolist()
+        raise InputError(
+            f"{label}: {int(coincident.sum())} pair(s) of spheres have (almost) the same centre, e.g. rows "
+            f"{i} and {j} (ids {int(ids[i])}, {int(ids[j])}) at {float(distance[coincident][0]):.3g} m: "
+            "such a pair has no bond direction; remove the duplicate"
+        )
     bad = gap < -tolerance * (1 + 1e-9) - 1e-15
     if bad.any():
         worst = np.argsort(gap[bad])[:5]
-        ids = np.arange(len(radii)) if ids is None else ids
         listed = "; ".join(
             f"rows {pairs[bad][k, 0]} and {pairs[bad][k, 1]} (ids {ids[pairs[bad][k, 0]]}, "
             f"{ids[pairs[bad][k, 1]]}) overlap {-gap[bad][k]:.3g} m"
@@ -151,6 +163,50 @@ def check_penetration(positions, radii, tolerance: float, label: str, ids=None):
     return pairs, gap
 
 
+#: centres closer than this fraction of the radii sum count as one point
+COINCIDENT = 1e-9
+
+
+def check_coordinates(xyz: np.ndarray, r: np.ndarray, label: str) -> None:
+    """Coordinates must resolve a gap between the smallest spheres in double precision."""
+    largest = float(np.abs(xyz).max()) if xyz.size else 0.0
+    resolution = float(np.spacing(largest)) if np.isfinite(largest) else math.inf
+    if resolution > RESOLUTION * float(r.min()):
+        row = int(np.argmax(np.abs(xyz).max(axis=1)))
+        raise InputError(
+            f"{label} row {row + 2}: a coordinate of {largest:.3g} m is too large for radii down to "
+            f"{float(r.min()):.3g} m (double precision resolves {resolution:.3g} m there, more than "
+            f"{RESOLUTION:g} of the smallest radius): move the specimen's origin near its centre"
+        )
+
+
+#: the finest length the coordinates must resolve, as a fraction of the smallest radius
+RESOLUTION = 1e-6
+
+
+def check_scales(r: np.ndarray, scenario: Scenario, label: str) -> None:
+    """Masses, stiffnesses and their ratio (omega^2) must be normal double-precision numbers."""
+    law = scenario.law
+    rmin, rmax = float(r.min()), float(r.max())
+    masses = sphere_mass(np.array([rmin, rmax]), law.density)
+    k = max(law.bond_stiffness, law.repulsion_stiffness, law.wall_stiffness)
+    stiffness = k * contact_area(np.array([rmax, rmin]), np.array([rmax, rmin]))
+    omega2 = stiffness / masses
+    checks = [(masses, "sphere masses (law.density x volume)"), (stiffness, "spring stiffnesses (k x area)"),
+              (omega2, "stiffness over mass (omega^2, the stability limit's eigenvalues)")]
+    for values, what in checks:
+        if not (np.isfinite(values).all() and (values > TINY).all() and (values < 1 / TINY).all()):
+            raise InputError(
+                f"{label}: the {what} come to {', '.join(f'{float(v):.3g}' for v in values)}, outside double "
+                f"precision's safe range {TINY:g}..{1 / TINY:g}: check law.density, the stiffnesses and the "
+                f"radii ({rmin:.3g}..{rmax:.3g} m)"
+            )
+
+
+#: a margin of 1e100 inside double precision's range (1e-308..1e308) for the products the solvers form
+TINY = 1e-200
+
+
 def rest_lengths(positions, bonds):
     if len(bonds) == 0:
         return np.zeros(0)
@@ -160,40 +216,110 @@ def rest_lengths(positions, bonds):
 # ----------------------------------------------------------------------------- readers
 
 
+COLUMN_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_.]{0,31}")
+#: the first bytes looked at to tell text from binary before pandas reads a file
+SNIFF_BYTES = 1 << 16
+
+
 def _read_csv(path: Path, label: str) -> pd.DataFrame:
-    if not path.is_file():
-        raise InputError(f"{label}: file {str(path)!r} does not exist")
+    problem = describe_path(path)
+    if problem is not None:
+        raise InputError(f"{label}: file {str(path)!r} {problem}")
     try:
-        return pd.read_csv(path, skipinitialspace=True)
-    except Exception as exc:  # pandas raises many types for broken CSV
+        with open(path, "rb") as f:
+            head = f.read(SNIFF_BYTES)
+    except OSError as exc:
+        raise InputError(f"{label}: file {str(path)!r} cannot be read: {exc.strerror or exc}") from None
+    decode_text(head[: head.rfind(b"\n") + 1] or head, f"{label}: file {str(path)!r}")
+    try:
+        df = pd.read_csv(path, skipinitialspace=True, encoding="utf-8-sig")
+    except pd.errors.EmptyDataError:
+        raise InputError(f"{label}: {path.name} is empty (needs a header row, e.g. x,y,z,r)") from None
+    except UnicodeDecodeError as exc:
+        raise InputError(f"{label}: {path.name} is not UTF-8 text (byte at offset {exc.start})") from None
+    except Exception as exc:  # pandas raises many types for broken CSV; its messages name lines, not content
         raise InputError(f"{label}: cannot read {path.name} as CSV: {exc}") from None
+    df.columns = [str(c).strip() for c in df.columns]
+    return df
+
+
+def _names_shown(names) -> str:
+    """Column names, when they look like names; a file that is not ours (a password file) is not echoed."""
+    names = [str(c) for c in names]
+    if all(COLUMN_NAME.fullmatch(c) for c in names) and len(names) <= 16:
+        return str(names)
+    return "(not shown: its first line is not a header of column names)"
 
 
 def _numeric_column(df: pd.DataFrame, col: str, path: Path, label: str) -> np.ndarray:
     values = pd.to_numeric(df[col], errors="coerce")
-    bad = values.isna() | ~np.isfinite(values.fillna(0.0))
+    bad = values.isna() | ~np.isfinite(values.fillna(0.0).astype(float))
     if bad.any():
         row = int(np.flatnonzero(bad.to_numpy())[0])
         raise InputError(
-            f"{label}: {path.name} row {row + 2} column {col} = {df[col].iloc[row]!r}: not a finite number"
+            f"{label}: {path.name} row {row + 2} column {col} = {shown_value(df[col].iloc[row], 24)}: "
+            "not a finite number"
         )
     return values.to_numpy(dtype=float)
 
 
+def _id_column(df: pd.DataFrame, path: Path, label: str) -> np.ndarray:
+    """Integer ids that fit int64, read exactly (a float column cannot hold ids beyond 2^53 exactly)."""
+    values = pd.to_numeric(df["id"], errors="coerce")
+    if values.dtype.kind in "iu":
+        too_big = values > INT64_MAX if values.dtype.kind == "u" else pd.Series(False, index=values.index)
+        if too_big.any():
+            row = int(np.flatnonzero(too_big.to_numpy())[0])
+            raise InputError(
+                f"{label}: {path.name} row {row + 2} id = {int(values.iloc[row])}: does not fit a 64-bit "
+                "integer (ids must lie in -2^63..2^63-1)"
+            )
+        return values.to_numpy(dtype=np.int64)
+    if values.dtype == object:  # pandas keeps integers beyond uint64 as Python ints
+        for row, v in enumerate(df["id"]):
+            try:
+                big = int(str(v).strip())
+            except ValueError:
+                continue
+            if not -(2**63) <= big <= INT64_MAX:
+                raise InputError(
+                    f"{label}: {path.name} row {row + 2} id = {shown_value(big, 30)}: does not fit a 64-bit "
+                    "integer (ids must lie in -2^63..2^63-1)"
+                )
+    raw = _numeric_column(df, "id", path, label)
+    if not np.all(raw == np.round(raw)):
+        row = int(np.flatnonzero(raw != np.round(raw))[0])
+        raise InputError(f"{label}: {path.name} row {row + 2} id = {float(raw[row]):g}: ids must be integers")
+    if (np.abs(raw) >= 2.0**63).any():
+        row = int(np.flatnonzero(np.abs(raw) >= 2.0**63)[0])
+        raise InputError(
+            f"{label}: {path.name} row {row + 2} id = {float(raw[row]):g}: does not fit a 64-bit integer "
+            "(ids must lie in -2^63..2^63-1)"
+        )
+    if (np.abs(raw) > 2.0**53).any():
+        row = int(np.flatnonzero(np.abs(raw) > 2.0**53)[0])
+        raise InputError(
+            f"{label}: {path.name} row {row + 2} id = {float(raw[row]):g}: too large to be read exactly "
+            "(ids beyond 2^53 must be written as integers and lie in -2^63..2^63-1)"
+        )
+    return raw.astype(np.int64)
+
+
 def read_particle_file(path: Path, label: str = "specimen.file"):
     df = _read_csv(path, label)
-    cols = [str(c).strip() for c in df.columns]
-    df.columns = cols
+    cols = list(df.columns)
     missing = [c for c in ("x", "y", "z", "r") if c not in cols]
     if missing:
         raise InputError(
             f"{label}: {path.name} lacks column(s) {', '.join(missing)} "
-            f"(needs a header row with x,y,z,r in metres; id optional); found {cols}"
+            f"(needs a header row with x,y,z,r in metres; id optional); found {_names_shown(df.columns)}"
         )
     allowed = ("id", "x", "y", "z", "r", "vx", "vy", "vz")
     unknown = [c for c in cols if c not in allowed]
     if unknown:
-        raise InputError(f"{label}: {path.name} has unknown column(s) {unknown}; allowed: {','.join(allowed)}")
+        raise InputError(
+            f"{label}: {path.name} has unknown column(s) {_names_shown(unknown)}; allowed: {','.join(allowed)}"
+        )
     given_v = [c for c in ("vx", "vy", "vz") if c in cols]
     if given_v and len(given_v) != 3:
         raise InputError(f"{label}: {path.name} has {given_v} but initial velocities need all of vx,vy,vz")
@@ -204,15 +330,20 @@ def read_particle_file(path: Path, label: str = "specimen.file"):
     if (r <= 0).any():
         row = int(np.flatnonzero(r <= 0)[0])
         raise InputError(f"{label}: {path.name} row {row + 2} r = {float(r[row]):g}: radius must be > 0")
+    lo, hi = RADIUS_RANGE_M
+    outside = (r < lo) | (r > hi)
+    if outside.any():
+        row = int(np.flatnonzero(outside)[0])
+        raise InputError(
+            f"{label}: {path.name} row {row + 2} r = {float(r[row]):g}: radius must lie in {lo:g}..{hi:g} m "
+            "(outside it the masses and stiffnesses leave double precision)"
+        )
+    check_coordinates(xyz, r, f"{label}: {path.name}")
     if "id" in cols:
-        raw = _numeric_column(df, "id", path, label)
-        if not np.all(raw == np.round(raw)):
-            row = int(np.flatnonzero(raw != np.round(raw))[0])
-            raise InputError(f"{label}: {path.name} row {row + 2} id = {float(raw[row]):g}: ids must be integers")
-        ids = raw.astype(np.int64)
+        ids = _id_column(df, path, label)
         uniq, counts = np.unique(ids, return_counts=True)
         if (counts > 1).any():
-            dup = uniq[counts > 1][0]
+            dup = int(uniq[counts > 1][0])
             rows = (np.flatnonzero(ids == dup) + 2).tolist()
             raise InputError(f"{label}: {path.name} duplicate id {dup} on rows {rows}")
     else:
@@ -224,9 +355,14 @@ def read_particle_file(path: Path, label: str = "specimen.file"):
 def read_bond_file(path: Path, n: int, label: str = "specimen.bonds_file"):
     """Bonds (i<j, sorted) and their l0 when the file has an l0 column (else None: measured)."""
     df = _read_csv(path, label)
-    df.columns = [str(c).strip() for c in df.columns]
     if not {"i", "j"} <= set(df.columns):
-        raise InputError(f"{label}: {path.name} needs columns i,j (row indices); found {list(df.columns)}")
+        raise InputError(f"{label}: {path.name} needs columns i,j (row indices); found {_names_shown(df.columns)}")
+    allowed = ("i", "j", "l0")
+    unknown = [c for c in df.columns if c not in allowed]
+    if unknown:
+        raise InputError(
+            f"{label}: {path.name} has unknown column(s) {_names_shown(unknown)}; allowed: {','.join(allowed)}"
+        )
     ij = np.column_stack([_numeric_column(df, c, path, label) for c in ("i", "j")])
     for k, (i, j) in enumerate(ij):
         if i != int(i) or j != int(j) or not (0 <= i < n and 0 <= j < n):
@@ -245,7 +381,7 @@ def read_bond_file(path: Path, n: int, label: str = "specimen.bonds_file"):
     uniq, inverse, counts = np.unique(bonds, axis=0, return_inverse=True, return_counts=True)
     if (counts > 1).any():
         k = int(np.flatnonzero(counts[inverse.ravel()] > 1)[1])
-        raise InputError(f"{label}: {path.name} row {k + 2}: bond {tuple(bonds[k])} is listed twice")
+        raise InputError(f"{label}: {path.name} row {k + 2}: bond {tuple(bonds[k].tolist())} is listed twice")
     order = np.lexsort((bonds[:, 1], bonds[:, 0]))
     return bonds[order], (None if l0 is None else l0[order])
 
@@ -273,11 +409,20 @@ def run_esys_packer(spec: SpecimenSpec, out: Path) -> Path:
     if not Path(DEBIAN_PYTHON).exists():
         raise EngineFailure(f"specimen.generator = 'esys-random-box' needs {DEBIAN_PYTHON} with ESyS-Particle")
     script = Path(str(resources.files("demcross.recipes") / "esys_random_box.py"))
-    out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_suffix(f".tmp{os.getpid()}")
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tmp.write_bytes(b"")  # the packer's own write error would be an "engine failure"
+    except OSError as exc:
+        raise InputError(
+            f"specimen.generator = 'esys-random-box': this packing is not cached yet and the cache "
+            f"{str(out.parent)!r} cannot be written ({exc.strerror or exc}): set DEMCROSS_CACHE to a "
+            "writable folder (or make HOME writable)"
+        ) from None
     args = [DEBIAN_PYTHON, str(script), *map(repr, spec.box), *map(repr, spec.radius), str(tmp)]
     proc = subprocess.run(args, capture_output=True, text=True)
     if proc.returncode != 0:
+        tmp.unlink(missing_ok=True)
         tail = (proc.stderr or proc.stdout).strip().splitlines()[-5:]
         raise EngineFailure(
             "specimen.generator = 'esys-random-box': the ESyS-Particle packer failed "
@@ -318,6 +463,13 @@ def build_specimen(scenario: Scenario) -> Specimen:
         ids, xyz, r, v = read_particle_file(path, label=f"generated specimen {path.name}")
         box, origin = tuple(spec.box), f"{spec.generator} {list(spec.box)} {list(spec.radius)}"
     label = f"specimen ({origin})"
+    check_scales(r, scenario, label)
+    if spec.perturbation > float(r.min()):
+        raise InputError(
+            f"specimen.perturbation = {spec.perturbation:g} m is larger than the smallest radius "
+            f"{float(r.min()):.3g} m: spheres would pass through each other (ensembles move centres by "
+            "tiny amounts, 1e-9 m in demcross reproduce)"
+        )
     pairs, _ = check_penetration(xyz, r, tol, label, ids)
     bonds, l0 = read_bond_file(Path(spec.bonds_file), len(r)) if spec.bonds_file else (pairs, None)
     # The bond topology is that of the stated packing; a perturbation (ensembles) moves the centres
@@ -337,15 +489,23 @@ def build_specimen(scenario: Scenario) -> Specimen:
 
 def read_specimen_folder(folder: Path) -> Specimen:
     """Read back the particles.csv / bonds.csv pair a run directory holds under inputs/."""
-    p = pd.read_csv(folder / "particles.csv")
-    b = pd.read_csv(folder / "bonds.csv")
-    moving = {"vx", "vy", "vz"} <= set(p.columns)
-    return Specimen(
-        velocities=p[["vx", "vy", "vz"]].to_numpy(float) if moving else None,
-        ids=p["id"].to_numpy(np.int64),
-        positions=p[["x", "y", "z"]].to_numpy(float),
-        radii=p["r"].to_numpy(float),
-        bonds=b[["i", "j"]].to_numpy(np.int64).reshape(-1, 2),
-        rest_lengths=b["l0"].to_numpy(float),
-        origin=str(folder),
-    )
+    particles, bonds_path = Path(folder) / "particles.csv", Path(folder) / "bonds.csv"
+    ids, xyz, r, v = read_particle_file(particles, label=str(particles))
+    bonds, l0 = read_bond_file(bonds_path, len(r), label=str(bonds_path))
+    if l0 is None:
+        raise InputError(f"{bonds_path}: lacks the l0 column a run directory's bonds.csv always has")
+    return Specimen(velocities=v, ids=ids, positions=xyz, radii=r, bonds=bonds, rest_lengths=l0,
+                    origin=str(folder))
+
+
+def inputs_digest(folder: Path) -> dict[str, str]:
+    """sha256 of every file under a run's inputs/, by relative path: what `rerun` checks for edits."""
+    folder = Path(folder)
+    out = {}
+    for path in sorted(p for p in folder.rglob("*") if p.is_file() and not p.is_symlink()):
+        h = hashlib.sha256()
+        with open(path, "rb") as f:
+            for chunk in iter(lambda: f.read(1 << 20), b""):
+                h.update(chunk)
+        out[path.relative_to(folder).as_posix()] = h.hexdigest()
+    return out
