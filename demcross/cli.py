@@ -2,18 +2,27 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
+import math
+import os
 import sys
 from pathlib import Path
 
 import click
 
-from .errors import EXIT_INTERRUPTED, DemcrossError
+from .errors import EXIT_INTERRUPTED, EXIT_INVALID_INPUT, DemcrossError, InputError
 
 
 def _fail(exc: DemcrossError):
     click.echo(f"error: {exc}", err=True)
     sys.exit(exc.exit_code)
+
+
+def os_error_text(exc: OSError) -> str:
+    """`No space left on device: 'runs/a/dataset.csv'`, never an empty `()` when the OS names no file."""
+    where = [str(f) for f in (exc.filename, getattr(exc, "filename2", None)) if f]
+    return (exc.strerror or str(exc) or type(exc).__name__) + (f": {', '.join(map(repr, where))}" if where else "")
 
 
 class _Group(click.Group):
@@ -25,6 +34,146 @@ class _Group(click.Group):
         except KeyboardInterrupt:
             click.echo("interrupted", err=True)
             sys.exit(EXIT_INTERRUPTED)
+        except BrokenPipeError:  # `demcross show run | head`: the reader left; nothing to say
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+            sys.exit(141)
+        except OSError as exc:  # the OS refused a path the user gave (disk full, read-only, permissions)
+            click.echo(f"error: {os_error_text(exc)}", err=True)
+            sys.exit(EXIT_INVALID_INPUT)
+        except MemoryError:
+            click.echo("error: out of memory: the specimen or the run is too large for this machine "
+                       "(demcross run estimates this beforehand unless --no-limits)", err=True)
+            sys.exit(EXIT_INVALID_INPUT)
+
+
+def positive_hours(ctx, param, value):
+    if value is not None and not (math.isfinite(value) and value > 0):
+        raise click.BadParameter(f"{value!r}: must be a finite number of hours > 0")
+    return value
+
+
+def writable_folder(path: Path, option: str) -> Path:
+    """A folder to write into: created if absent; a file, or a folder we cannot write, is refused."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise InputError(f"{option} {str(path)!r} is a file, not a folder: give a folder to write into")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"{option} {str(path)!r}: cannot create the folder: {os_error_text(exc)}") from None
+    if not os.access(path, os.W_OK | os.X_OK):
+        raise InputError(f"{option} {str(path)!r}: the folder is not writable")
+    return path
+
+
+# ----------------------------------------------------------------------------- run directories as input
+
+#: what show, rerun and compare read from a run.json (dotted path -> type), besides the dataset
+RUN_META_KEYS = {"status": str, "scenario": dict, "scenario.name": str, "engine": dict, "engine.name": str,
+                 "specimen": dict, "specimen.hash": str}
+#: run.json is a few hundred kilobytes at most (its fidelity table is the largest part)
+MAX_RUN_META_BYTES = 64 << 20
+
+
+def _lookup(meta, dotted: str):
+    node = meta
+    for part in dotted.split("."):
+        if not isinstance(node, dict) or part not in node:
+            return None
+        node = node[part]
+    return node
+
+
+def read_run_meta(run_dir: Path) -> dict:
+    """A run directory's run.json, or an InputError saying what is wrong with the folder or the file."""
+    from .scenario import decode_text, describe_path
+
+    run_dir = Path(run_dir)
+    problem = describe_path(run_dir)
+    if problem is not None and problem != "is a directory, not a file":
+        raise InputError(f"{run_dir}: not a run directory: {str(run_dir)!r} {problem}")
+    if problem is None:
+        raise InputError(f"{run_dir}: not a run directory: it is a file")
+    meta_path = run_dir / "run.json"
+    if describe_path(meta_path) == "does not exist":
+        raise InputError(f"{run_dir}: not a run directory (no run.json)")
+    problem = describe_path(meta_path)
+    if problem is not None:
+        raise InputError(f"{meta_path}: {problem}")
+    if meta_path.stat().st_size > MAX_RUN_META_BYTES:
+        raise InputError(f"{meta_path}: {meta_path.stat().st_size} bytes: too large to be a demcross run.json")
+    try:
+        text = decode_text(meta_path.read_bytes(), str(meta_path))
+    except OSError as exc:
+        raise InputError(f"{meta_path}: cannot be read: {os_error_text(exc)}") from None
+    if not text.strip():
+        raise InputError(f"{meta_path}: is empty (the run was not completed, or the file was truncated)")
+    try:
+        meta = json.loads(text)
+    except (json.JSONDecodeError, RecursionError) as exc:
+        where = f" (line {exc.lineno}, column {exc.colno})" if isinstance(exc, json.JSONDecodeError) else ""
+        raise InputError(f"{meta_path}: is corrupt: not valid JSON{where}") from None
+    if not isinstance(meta, dict):
+        raise InputError(f"{meta_path}: is not a demcross run.json (a JSON {type(meta).__name__}, not an object)")
+    for key, kind in RUN_META_KEYS.items():
+        value = _lookup(meta, key)
+        if value is None:
+            raise InputError(f"{meta_path}: lacks {key!r}: not a complete demcross run.json")
+        if not isinstance(value, kind):
+            raise InputError(f"{meta_path}: {key} is a {type(value).__name__}, not a {kind.__name__}")
+    return meta
+
+
+def read_run_dataset(run_dir: Path):
+    """The run's dataset, or an InputError naming the damaged file."""
+    from . import dataset
+
+    path = Path(run_dir) / "dataset.parquet"
+    try:
+        df = dataset.read(run_dir)
+    except OSError as exc:
+        raise InputError(f"{path}: cannot be read: {os_error_text(exc)}") from None
+    except Exception as exc:  # pyarrow's errors for a truncated or foreign file have no common base
+        raise InputError(f"{path}: is damaged or not a dataset ({type(exc).__name__}); rerun the run") from None
+    missing = [c for c in dataset.COLUMNS if c not in df.columns]
+    if missing:
+        raise InputError(f"{path}: lacks the column(s) {', '.join(missing)}: not a demcross dataset")
+    if not df["step"].is_monotonic_increasing or df["step"].duplicated().any():
+        raise InputError(f"{path}: its steps are not strictly increasing: the file was edited or damaged")
+    return df
+
+
+def read_run(run_dir: Path, need_dataset: bool):
+    meta = read_run_meta(run_dir)
+    df = None
+    if need_dataset and meta["status"] == "ok":
+        if not (Path(run_dir) / "dataset.parquet").is_file():
+            raise InputError(f"{run_dir}: status ok, but dataset.parquet is missing")
+        df = read_run_dataset(run_dir)
+    return meta, df
+
+
+def _sha256(path: Path) -> str | None:
+    try:
+        with open(path, "rb") as f:
+            return hashlib.file_digest(f, "sha256").hexdigest()
+    except OSError:
+        return None
+
+
+def edited_inputs(run_dir: Path, meta: dict) -> list[str]:
+    """The specimen files under inputs/ that differ from what the run recorded (a rerun reads these)."""
+    from .specimen import read_specimen_folder
+
+    inputs = Path(run_dir) / "inputs"
+    recorded = meta.get("inputs_sha256")
+    if isinstance(recorded, dict) and {"particles.csv", "bonds.csv"} <= set(recorded):
+        return [f"inputs/{name}" for name in ("particles.csv", "bonds.csv")
+                if _sha256(inputs / name) != recorded[name]]
+    # run.json from before file hashes were recorded: the specimen hash covers both files' numbers
+    if read_specimen_folder(inputs).hash != meta["specimen"]["hash"]:
+        return ["inputs/particles.csv or inputs/bonds.csv (the specimen hash differs from run.json's)"]
+    return []
 
 
 @click.group(cls=_Group)
@@ -48,8 +197,12 @@ set_opt = click.option("--set", "overrides", multiple=True, metavar="KEY.PATH=VA
 @click.option("--timeout", type=float, default=None, help="kill the engine after this many seconds")
 @click.option("--force", is_flag=True, help="replace an existing run directory")
 @click.option("--allow-unstable", is_flag=True, help="run a dt above the stability limit (stability studies)")
+@click.option("--max-hours", type=float, default=None, callback=positive_hours,
+              help="refuse a run estimated to take longer (default 24)")
+@click.option("--no-limits", is_flag=True, help="run even what the size/memory/time estimate refuses")
 @click.option("--quiet", is_flag=True)
-def run(scenario, engine, out, overrides, ranks, threads, timeout, force, allow_unstable, quiet):
+def run(scenario, engine, out, overrides, ranks, threads, timeout, force, allow_unstable, max_hours, no_limits,
+        quiet):
     """Run SCENARIO (a TOML file or a preset name) on one engine into a new run directory."""
     from .runner import RunRequest, execute
     from .scenario import load_scenario
@@ -58,22 +211,42 @@ def run(scenario, engine, out, overrides, ranks, threads, timeout, force, allow_
     path = execute(RunRequest(
         scenario=sc, engine=engine, out=out, force=force, ranks=ranks, threads=threads, timeout_s=timeout,
         allow_unstable=allow_unstable, scenario_source=scenario, overrides=list(overrides), quiet=quiet,
+        limits=_limits(max_hours, no_limits),
     ))
     if not quiet:
         click.echo(_summary_text(path))
+
+
+def _limits(max_hours, no_limits):
+    from .budget import DEFAULT_MAX_HOURS, Limits
+
+    return Limits(max_hours=DEFAULT_MAX_HOURS if max_hours is None else max_hours, enforce=not no_limits)
 
 
 @main.command()
 @click.argument("run_dir", type=click.Path(path_type=Path))
 @click.option("--out", type=click.Path(path_type=Path), required=True, help="new run directory")
 @click.option("--force", is_flag=True)
+@click.option("--accept-edits", is_flag=True,
+              help="run inputs/ edited since the run, as a new run (recorded as such in run.json)")
+@click.option("--no-limits", is_flag=True, help="run even what the size/memory/time estimate refuses")
 @click.option("--quiet", is_flag=True)
-def rerun(run_dir, out, force, quiet):
+def rerun(run_dir, out, force, accept_edits, no_limits, quiet):
     """Repeat a run exactly from its run.json and its own specimen files."""
     from .runner import execute, rerun_request
 
+    meta, _ = read_run(run_dir, need_dataset=False)
+    edited = edited_inputs(run_dir, meta)
+    if edited and not accept_edits:
+        raise InputError(
+            f"{run_dir}: {', '.join(edited)} changed since the run (its sha256 differs from the one in "
+            "run.json): a rerun repeats a run exactly; pass --accept-edits to run the edited inputs as a new run"
+        )
     req = rerun_request(run_dir, out, force)
     req.quiet = quiet
+    req.limits = _limits(None, no_limits)
+    if edited:
+        req.scenario_source = f"{req.scenario_source}, with edited inputs accepted (--accept-edits): {', '.join(edited)}"
     path = execute(req)
     if not quiet:
         click.echo(_summary_text(path))
@@ -83,13 +256,16 @@ def rerun(run_dir, out, force, quiet):
 @scenario_arg
 @set_opt
 @click.option("--json", "as_json", is_flag=True)
-def stability(scenario, overrides, as_json):
+@click.option("--no-limits", is_flag=True, help="build even a specimen too large for this machine's memory")
+def stability(scenario, overrides, as_json, no_limits):
     """The stable time step of SCENARIO's specimen: eigenvalue limit and simple estimates."""
+    from . import budget
     from .scenario import load_scenario
     from .specimen import build_specimen
     from .stability import specimen_stability_limit
 
     sc = load_scenario(scenario, list(overrides))
+    budget.check(sc, None, _limits(None, no_limits))
     sp = build_specimen(sc)
     limit = specimen_stability_limit(sp, sc.law).as_dict()
     limit["dt_auto"] = sc.time.safety * limit["dt_limit"]
@@ -126,16 +302,25 @@ def presets():
 @set_opt
 @click.option("--out", type=click.Path(path_type=Path), default=None, help="folder for CSV + VTU export")
 @click.option("--json", "as_json", is_flag=True)
-def specimen(scenario, overrides, out, as_json):
+@click.option("--no-limits", is_flag=True, help="build even a specimen too large for this machine's memory")
+def specimen(scenario, overrides, out, as_json, no_limits):
     """Build SCENARIO's specimen, print its statistics, optionally export it (CSV, VTU)."""
+    from . import budget
     from .scenario import load_scenario
     from .specimen import build_specimen
 
-    sp = build_specimen(load_scenario(scenario, list(overrides)))
+    sc = load_scenario(scenario, list(overrides))
+    if out is not None:
+        writable_folder(out, "--out")
+    budget.check(sc, None, _limits(None, no_limits))
+    sp = build_specimen(sc)
     stats = sp.statistics()
     if out is not None:
-        sp.write_csv(out)
-        sp.write_vtu(out / "specimen.vtu")
+        try:
+            sp.write_csv(out)
+            sp.write_vtu(out / "specimen.vtu")
+        except OSError as exc:
+            raise InputError(f"--out {str(out)!r}: could not write the specimen: {os_error_text(exc)}") from None
         stats["written"] = [str(out / n) for n in ("particles.csv", "bonds.csv", "specimen.vtu")]
     if as_json:
         click.echo(json.dumps(stats, indent=2))
@@ -155,29 +340,43 @@ def specimen(scenario, overrides, out, as_json):
         click.echo(f"wrote {w}")
 
 
-def _summary_text(run_dir: Path) -> str:
-    meta = json.loads((Path(run_dir) / "run.json").read_text())
-    s = meta.get("summary", {})
-    t = meta.get("timings_s", {})
+def _fmt(value, spec: str = "") -> str:
+    """A run.json value for the summary: numbers formatted, anything missing or odd shown as '?'."""
+    if isinstance(value, bool) or value is None:
+        return "?" if value is None else str(value)
+    if isinstance(value, (int, float)):
+        try:
+            return format(value, spec)
+        except (ValueError, TypeError):
+            return str(value)
+    return str(value)[:200] if not isinstance(value, (dict, list)) else "?"
+
+
+def _summary_text(run_dir: Path, meta: dict | None = None) -> str:
+    meta = read_run_meta(run_dir) if meta is None else meta
+    get = lambda key: _lookup(meta, key)  # noqa: E731
+    s = get("summary") if isinstance(get("summary"), dict) else {}
+    t = get("timings_s") if isinstance(get("timings_s"), dict) else {}
     lines = [
         f"run        {run_dir}",
-        f"status     {meta['status']}",
-        f"scenario   {meta['scenario']['name']}  ({meta['scenario_source']})",
-        f"engine     {meta['engine']['name']} {meta['engine'].get('version') or ''}",
-        f"specimen   {meta['specimen']['particles']} particles, {meta['specimen']['bonds']} bonds, "
-        f"hash {meta['specimen']['hash'][:12]}",
-        f"dt         {meta['stability']['dt_used']:.4g} s ({meta['stability']['dt_over_limit']:.3f} of the "
-        f"stability limit {meta['stability']['dt_limit']:.4g} s)",
+        f"status     {_fmt(get('status'))}",
+        f"scenario   {_fmt(get('scenario.name'))}  ({_fmt(get('scenario_source'))})",
+        f"engine     {_fmt(get('engine.name'))} {_fmt(get('engine.version')) if get('engine.version') else ''}",
+        f"specimen   {_fmt(get('specimen.particles'))} particles, {_fmt(get('specimen.bonds'))} bonds, "
+        f"hash {_fmt(get('specimen.hash'))[:12]}",
+        f"dt         {_fmt(get('stability.dt_used'), '.4g')} s ({_fmt(get('stability.dt_over_limit'), '.3f')} of the "
+        f"stability limit {_fmt(get('stability.dt_limit'), '.4g')} s)",
     ]
     if s:
         lines += [
-            f"bonds      {s['bonds_intact_first']} -> {s['bonds_intact_last']} intact",
-            f"forces     max top {s['max_top_force_N']:.4g} N, max bottom {s['max_bottom_force_N']:.4g} N",
+            f"bonds      {_fmt(s.get('bonds_intact_first'))} -> {_fmt(s.get('bonds_intact_last'))} intact",
+            f"forces     max top {_fmt(s.get('max_top_force_N'), '.4g')} N, "
+            f"max bottom {_fmt(s.get('max_bottom_force_N'), '.4g')} N",
         ]
     if t:
-        lines.append("time       " + ", ".join(f"{k} {v:.2f} s" for k, v in t.items()))
+        lines.append("time       " + ", ".join(f"{k} {_fmt(v, '.2f')} s" for k, v in t.items()))
     if meta.get("error"):
-        lines.append(f"error      {meta['error']}")
+        lines.append(f"error      {_fmt(meta['error'])}")
     return "\n".join(lines)
 
 
@@ -185,15 +384,10 @@ def _summary_text(run_dir: Path) -> str:
 @click.argument("run_dir", type=click.Path(path_type=Path))
 def show(run_dir):
     """Print a summary of a run directory."""
-    from .errors import InputError
-
-    if not (run_dir / "run.json").is_file():
-        raise InputError(f"{run_dir}: not a run directory (no run.json)")
-    click.echo(_summary_text(run_dir))
+    meta = read_run_meta(run_dir)
+    click.echo(_summary_text(run_dir, meta))
     if (run_dir / "dataset.parquet").is_file():
-        from . import dataset
-
-        df = dataset.read(run_dir)
+        df = read_run_dataset(run_dir)
         click.echo(df.iloc[:: max(1, len(df) // 10)].to_string(index=False))
 
 
@@ -274,6 +468,9 @@ def compare(run_dirs, out, title, specimen_scenario, missing, check):
     from .validation.compare import compare as compare_runs, load_runs
     from .validation.report import write_report
 
+    for run_dir in run_dirs:
+        read_run(run_dir, need_dataset=True)
+    writable_folder(out, "--out")
     runs, failed = load_runs(run_dirs)
     stats = None
     if specimen_scenario:

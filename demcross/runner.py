@@ -21,12 +21,12 @@ from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
 
-from . import __version__, dataset
+from . import __version__, budget, dataset
 from .errors import EngineFailure, InputError, Interrupted
 from .blowup import detect_blowup
 from .law import initial_platen_z
 from .scenario import Scenario
-from .specimen import Specimen, build_specimen
+from .specimen import Specimen, build_specimen, inputs_digest
 from .stability import StabilityLimit, specimen_stability_limit
 
 STATUS_OK = "ok"
@@ -47,6 +47,7 @@ class RunRequest:
     scenario_source: str = ""
     overrides: list[str] = field(default_factory=list)
     quiet: bool = False
+    limits: budget.Limits = budget.Limits()  # size/memory/time bounds (--max-hours, --no-limits)
 
 
 def resolve_dt(scenario: Scenario, specimen: Specimen, allow_unstable: bool) -> tuple[Scenario, StabilityLimit]:
@@ -199,6 +200,7 @@ def execute(req: RunRequest) -> Path:
     if not os.access(target.parent, os.W_OK):
         raise InputError(f"--out {str(target)!r}: the folder {str(target.parent)!r} is not writable")
 
+    budget.check(req.scenario, req.engine, req.limits)
     specimen = build_specimen(req.scenario)
     scenario, limit = resolve_dt(req.scenario, specimen, req.allow_unstable)
     info = adapter.probe(profile)
@@ -211,8 +213,8 @@ def execute(req: RunRequest) -> Path:
     except OSError as exc:
         # disk full or a folder made read-only mid-run: the partial folder is gone, earlier runs untouched
         raise EngineFailure(
-            f"could not write the run directory {str(target)!r}: {exc.strerror or exc} "
-            f"({getattr(exc, 'filename', '') or ''}); nothing was published"
+            f"could not write the run directory {str(target)!r}: {exc.strerror or exc}"
+            f"{f' ({exc.filename})' if getattr(exc, 'filename', None) else ''}; nothing was published"
         ) from None
 
 
@@ -258,6 +260,7 @@ def _execute_locked(req, adapter, options, profile, target, specimen, scenario, 
                 f'cd "$(dirname "$0")/.."\n{env_words + " " if env_words else ""}{shlex.join(argv)}\n'
             )
             rerun.chmod(0o755)
+            meta["inputs_sha256"] = inputs_digest(job.inputs)  # what `demcross rerun` checks for edits
             meta["warnings"] = warnings
             for w in warnings:
                 log_lines.append(f"warning: {w}")

@@ -246,7 +246,7 @@ def preset_names() -> list[str]:
 def describe_path(path: Path) -> str | None:
     """Why `path` is not a readable regular file, in words (None when it is one)."""
     if str(path) == "-":
-        return "is standard input ('-'), which demcross does not read: save the text to a file"
+        return "means standard input, which demcross does not read as a file: save the text to a file"
     try:
         st = os.stat(path)
     except FileNotFoundError:
@@ -290,15 +290,15 @@ def read_text_file(path: Path, label: str, max_bytes: int | None = None) -> str:
 
 
 def decode_text(raw: bytes, label: str) -> str:
+    if raw[:2] in (b"\xff\xfe", b"\xfe\xff"):
+        raise InputError(f"{label} is UTF-16 text, not UTF-8: save it as UTF-8")
     if b"\0" in raw:
         raise InputError(f"{label} is a binary file (it contains NUL bytes), not text")
     try:
         return raw.decode("utf-8-sig")  # a UTF-8 byte-order mark, as some Windows editors write, is fine
     except UnicodeDecodeError as exc:
-        encoding = "UTF-16" if raw[:2] in (b"\xff\xfe", b"\xfe\xff") else "not UTF-8"
         raise InputError(
-            f"{label} is not UTF-8 text ({encoding}: byte 0x{raw[exc.start]:02x} at offset {exc.start}); "
-            "save it as UTF-8"
+            f"{label} is not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset {exc.start}); save it as UTF-8"
         ) from None
 
 
