@@ -230,7 +230,9 @@ def _read_csv(path: Path, label: str) -> pd.DataFrame:
             head = f.read(SNIFF_BYTES)
     except OSError as exc:
         raise InputError(f"{label}: file {str(path)!r} cannot be read: {exc.strerror or exc}") from None
-    decode_text(head[: head.rfind(b"\n") + 1] or head, f"{label}: file {str(path)!r}")
+    # a multi-byte character may straddle the end of a full sniff: decode up to its last line end there
+    whole = len(head) < SNIFF_BYTES or b"\0" in head
+    decode_text(head if whole else head[: head.rfind(b"\n") + 1], f"{label}: file {str(path)!r}")
     try:
         df = pd.read_csv(path, skipinitialspace=True, encoding="utf-8-sig")
     except pd.errors.EmptyDataError:
