@@ -143,8 +143,27 @@ def read_run_dataset(run_dir: Path):
     return df
 
 
+#: what rerun and compare read besides RUN_META_KEYS: the scenario is validated as a whole
+RUN_SCENARIO_KEYS = {"scenario.specimen": dict, "scenario.specimen.bond_tolerance": (int, float)}
+
+
 def read_run(run_dir: Path, need_dataset: bool):
+    """run.json (its scenario validated: rerun and compare use it) and, for a finished run, the dataset."""
+    from .scenario import validate
+
     meta = read_run_meta(run_dir)
+    meta_path = Path(run_dir) / "run.json"
+    for key, kind in RUN_SCENARIO_KEYS.items():
+        value = _lookup(meta, key)
+        if not isinstance(value, kind) or isinstance(value, bool):
+            raise InputError(f"{meta_path}: {key} is missing or not a {getattr(kind, '__name__', 'number')}")
+    if "profile" in meta and not isinstance(meta["profile"], dict):
+        raise InputError(f"{meta_path}: profile is a {type(meta['profile']).__name__}, not an object")
+    for knob, kind in (("ranks", int), ("threads", int), ("timeout_s", (int, float))):
+        value = meta.get("profile", {}).get(knob)
+        if value is not None and (isinstance(value, bool) or not isinstance(value, kind)):
+            raise InputError(f"{meta_path}: profile.{knob} = {value!r:.40}: not a number")
+    validate(meta["scenario"], f"{meta_path}: scenario")
     df = None
     if need_dataset and meta["status"] == "ok":
         if not (Path(run_dir) / "dataset.parquet").is_file():
