@@ -201,3 +201,11 @@ def test_disk_full_message_names_no_empty_file(tmp_path):
         assert "()" not in proc.stderr
     finally:
         subprocess.run(["umount", str(disk)])
+
+
+def test_platens_held_still_run(tmp_path):
+    sc = write_scenario(tmp_path / "case", TWO, time={"steps": 3}, loading={"motion": "velocity", "velocity": 0.0})
+    proc = demcross("run", sc, "--out", tmp_path / "r", "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    meta = json.loads((tmp_path / "r" / "run.json").read_text())
+    assert meta["summary"]["max_top_force_N"] == 0.0 and meta["summary"]["max_bottom_force_N"] == 0.0
