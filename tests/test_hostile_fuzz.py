@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 from demcross import budget
@@ -48,6 +48,9 @@ hostile_strings = st.one_of(
 )
 scalars = st.one_of(st.booleans(), extreme_ints, st.integers(-1000, 1000), extreme_floats,
                     st.floats(allow_nan=True, allow_infinity=True), hostile_strings)
+#: values a field could well have: they let a fuzzed scenario pass validation and reach the specimen and dt
+plausible = st.one_of(st.floats(1e-6, 1e4), st.integers(1, 2000), st.sampled_from(["none", "auto", "velocity"]),
+                      st.lists(st.floats(1e-4, 0.02), min_size=2, max_size=3))
 values = st.recursive(scalars, lambda inner: st.one_of(st.lists(inner, max_size=4),
                                                        st.dictionaries(hostile_strings, inner, max_size=3)),
                       max_leaves=6)
@@ -85,7 +88,7 @@ def scenarios(draw):
         if section in FIELDS:
             data.setdefault(section, {})
             if isinstance(data[section], dict):
-                data[section][draw(st.sampled_from(FIELDS[section]))] = draw(values)
+                data[section][draw(st.sampled_from(FIELDS[section]))] = draw(st.one_of(values, plausible))
         else:
             data[section] = draw(values)
     lines = [f"{json.dumps(k)} = {toml_value(v)}" for k, v in data.items() if not isinstance(v, dict)]
@@ -100,11 +103,14 @@ PARTICLES = "x,y,z,r\n0,0,0,0.001\n0.00205,0,0,0.001\n0,0.00205,0,0.001\n"
 
 def _accepted_or_input_error(fn):
     try:
-        return fn()
+        got = fn()
     except InputError as exc:
         assert str(exc).strip(), "an InputError always says something"
         assert "np.float64" not in str(exc) and "np.int64" not in str(exc), str(exc)
+        event("refused (InputError)")
         return None
+    event("accepted")
+    return got
 
 
 # ----------------------------------------------------------------------------- the scenario loader
@@ -152,10 +158,17 @@ cells = st.one_of(extreme_floats.map(repr), extreme_ints.map(str), st.integers(-
                   st.text(alphabet="0123456789.-+eExna \"',\t", max_size=8), hostile_strings)
 
 
-def csv_bytes(columns):
-    header = st.lists(st.one_of(st.sampled_from(columns + ["", "q", "x x", "\ufeffx"]), st.text(max_size=5)),
-                      max_size=9).map(",".join)
-    row = st.lists(cells, max_size=9).map(",".join)
+def csv_bytes(columns, required):
+    valid_header = st.permutations(columns).flatmap(
+        lambda cols: st.integers(len(required), len(cols)).map(lambda k: [c for c in cols if c in required]
+                                                                + [c for c in cols if c not in required][: k - len(required)]))
+    header = st.one_of(
+        valid_header,
+        st.lists(st.one_of(st.sampled_from(columns + ["", "q", "x x", "\ufeffx"]), st.text(max_size=5)), max_size=9),
+    ).map(",".join)
+    plain_cells = st.one_of(st.floats(-0.05, 0.05).map(repr), st.floats(1e-4, 3e-3).map(repr), st.integers(0, 5).map(str))
+    row = st.one_of(st.lists(plain_cells, min_size=len(columns), max_size=len(columns)),
+                    st.lists(st.one_of(cells, plain_cells), max_size=9)).map(",".join)
     text = st.tuples(header, st.lists(row, max_size=8)).map(lambda hr: "\n".join([hr[0], *hr[1]]) + "\n")
     mangle = st.sampled_from([lambda b: b, lambda b: b"\xef\xbb\xbf" + b, lambda b: b.replace(b"\n", b"\r\n"),
                               lambda b: b[: len(b) // 2], lambda b: b + b"\x00\xff", lambda b: b.replace(b",", b";")])
@@ -166,7 +179,7 @@ def csv_bytes(columns):
 
 
 @FUZZ
-@given(raw=csv_bytes(["id", "x", "y", "z", "r", "vx", "vy", "vz"]))
+@given(raw=csv_bytes(["id", "x", "y", "z", "r", "vx", "vy", "vz"], ["x", "y", "z", "r"]))
 def test_particle_file_reader(tmp_path, raw):
     path = tmp_path / "p.csv"
     path.write_bytes(raw)
@@ -178,7 +191,7 @@ def test_particle_file_reader(tmp_path, raw):
 
 
 @FUZZ
-@given(raw=csv_bytes(["i", "j", "l0"]), n=st.integers(0, 6))
+@given(raw=csv_bytes(["i", "j", "l0"], ["i", "j"]), n=st.integers(0, 6))
 def test_bond_file_reader(tmp_path, raw, n):
     path = tmp_path / "b.csv"
     path.write_bytes(raw)
@@ -266,6 +279,8 @@ def _cli(args):
         raise result.exception
     assert result.exit_code in (0, 2), (args, result.exit_code, result.output)
     assert "Traceback" not in result.output
+    stopped_at_out = "already exists" in result.output or "is a file, not a folder" in result.output
+    event(f"{args[0]}: " + ("passed its checks, stopped at --out" if stopped_at_out else f"exit {result.exit_code}"))
     _cli.last = result.output
     return result
 
