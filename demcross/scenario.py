@@ -71,7 +71,7 @@ class SpecimenSpec(_Strict):
     perturbation: Float = Field(
         0.0, ge=0.0, description="m, random displacement of every centre (ensembles); 0 = none"
     )
-    seed: Int = Field(0, ge=0, le=2**32 - 1, description="seed of the perturbation")
+    seed: Int = Field(0, ge=0, le=INT64_MAX, description="seed of the perturbation")
 
     @field_validator("box")
     @classmethod
