@@ -208,7 +208,8 @@ class Scenario(_Strict):
         unknown = [name for name in v if name not in REGISTRY]
         if unknown:
             raise ValueError(
-                f"unknown engine(s) {', '.join(map(repr, unknown))}; known: {', '.join(REGISTRY)}"
+                f"unknown engine(s) {', '.join(map(repr, unknown))} in "
+                f"{', '.join(f'[engines.{name}]' for name in unknown)}; known: {', '.join(REGISTRY)}"
             )
         return v
 
