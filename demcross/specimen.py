@@ -170,7 +170,8 @@ COINCIDENT = 1e-9
 def check_coordinates(xyz: np.ndarray, r: np.ndarray, label: str) -> None:
     """Coordinates must resolve a gap between the smallest spheres in double precision."""
     largest = float(np.abs(xyz).max()) if xyz.size else 0.0
-    resolution = float(np.spacing(largest)) if np.isfinite(largest) else math.inf
+    with np.errstate(over="ignore"):  # the spacing at 1.8e308 is inf: refused below, no warning
+        resolution = float(np.spacing(largest)) if np.isfinite(largest) else math.inf
     if resolution > RESOLUTION * float(r.min()):
         row = int(np.argmax(np.abs(xyz).max(axis=1)))
         raise InputError(
