@@ -21,12 +21,12 @@ from dataclasses import dataclass, field, replace
 from datetime import datetime, timezone
 from pathlib import Path
 
-from . import __version__, dataset, loadcases, response, snapshots
+from . import __version__, budget, dataset, loadcases, response, snapshots
 from .errors import EngineFailure, InputError, Interrupted
 from .blowup import detect_blowup
 from .law import initial_platen_z
 from .scenario import Scenario
-from .specimen import Specimen, build_specimen
+from .specimen import Specimen, build_specimen, inputs_digest
 from .stability import (TimeStep, dt_for_accuracy, dt_limit_upper_bound, engine_stiffness,
                         largest_dt_over_limit_for_accuracy, platen_reach, predicted_error, specimen_stability_limit)
 
@@ -48,6 +48,7 @@ class RunRequest:
     scenario_source: str = ""
     overrides: list[str] = field(default_factory=list)
     quiet: bool = False
+    limits: budget.Limits = budget.Limits()  # size/memory/time bounds (--max-hours, --no-limits)
 
 
 def resolve_dt(scenario: Scenario, specimen: Specimen, allow_unstable: bool,
@@ -59,7 +60,7 @@ def resolve_dt(scenario: Scenario, specimen: Specimen, allow_unstable: bool,
     own law where it differs (Adapter.emulated_law), whose stiffnesses then set the limit."""
     spec, law = scenario.time, scenario.law
     stiffness = engine_stiffness(specimen, emulated)
-    resolved = scenario.model_copy(deep=True)
+    resolved = scenario
     if spec.dt == "auto":
         rule = "safety" if spec.safety is not None else "accuracy"
         fraction = spec.safety if spec.safety is not None else largest_dt_over_limit_for_accuracy(spec.accuracy)
@@ -67,10 +68,9 @@ def resolve_dt(scenario: Scenario, specimen: Specimen, allow_unstable: bool,
     else:
         rule, duration = "explicit", spec.steps * float(spec.dt)
     limit = specimen_stability_limit(specimen, law, platen_reach(specimen, scenario.loading, duration), stiffness)
-    if rule == "safety":
-        resolved.time.dt = spec.safety * limit.dt_limit
-    elif rule == "accuracy":
-        resolved.time.dt = dt_for_accuracy(spec.accuracy, limit)
+    if rule in ("safety", "accuracy"):
+        chosen = spec.safety * limit.dt_limit if rule == "safety" else dt_for_accuracy(spec.accuracy, limit)
+        resolved = scenario.model_copy(update={"time": spec.model_copy(update={"dt": chosen})})
     elif spec.dt > limit.dt_limit and not allow_unstable:
         raise InputError(
             f"time.dt = {spec.dt:g} s is above this specimen's stability limit "
@@ -219,6 +219,7 @@ def execute(req: RunRequest) -> Path:
     if not os.access(target.parent, os.W_OK):
         raise InputError(f"--out {str(target)!r}: the folder {str(target.parent)!r} is not writable")
 
+    budget.check(req.scenario, req.engine, req.limits)
     specimen = build_specimen(req.scenario)
     loadcases.check(adapter, req.scenario, specimen)  # the engine runs this case; the case's own refusals
     # an engine whose law deviates (ESyS's binned stiffnesses) is held to the limit of its own stiffnesses
@@ -234,8 +235,8 @@ def execute(req: RunRequest) -> Path:
     except OSError as exc:
         # disk full or a folder made read-only mid-run: the partial folder is gone, earlier runs untouched
         raise EngineFailure(
-            f"could not write the run directory {str(target)!r}: {exc.strerror or exc} "
-            f"({getattr(exc, 'filename', '') or ''}); nothing was published"
+            f"could not write the run directory {str(target)!r}: {exc.strerror or exc}"
+            f"{f' ({exc.filename})' if getattr(exc, 'filename', None) else ''}; nothing was published"
         ) from None
 
 
@@ -281,6 +282,7 @@ def _execute_locked(req, adapter, options, profile, target, specimen, scenario, 
                 f'cd "$(dirname "$0")/.."\n{env_words + " " if env_words else ""}{shlex.join(argv)}\n'
             )
             rerun.chmod(0o755)
+            meta["inputs_sha256"] = inputs_digest(job.inputs)  # what `demcross rerun` checks for edits
             meta["warnings"] = warnings
             for w in warnings:
                 log_lines.append(f"warning: {w}")
