@@ -117,7 +117,7 @@ def test_relative_paths_are_resolved_when_the_scenario_is_built(tmp_path):
 def test_resolve_dt_returns_a_new_scenario_and_keeps_the_input():
     from demcross.runner import resolve_dt
 
-    sc = load_scenario("smoke", ['time.dt="auto"'])
+    sc = load_scenario("smoke", ['time.dt="auto"', 'time.safety=0.05'])
     resolved, limit = resolve_dt(sc, build_specimen(sc), False)
     assert sc.time.dt == "auto"
     assert resolved.time.dt == pytest.approx(sc.time.safety * limit.dt_limit)
