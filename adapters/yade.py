@@ -62,7 +62,8 @@ from demcross.errors import EngineFailure, InputError
 from demcross.scenario import Scenario
 from demcross.snapshots import write_snapshot
 
-from .base import Adapter, EngineInfo, FidelityItem, Job, Level, Profile, read_raw_table, render_template, which
+from .base import Adapter, EngineInfo, FidelityItem, Job, Level, Profile, read_raw_table, which
+from .drivers import copy_driver, finite_or_null, write_params
 
 SCRIPT = "crush.py"
 SERIES_COLUMNS = ["step", "time_s", "top_force_N", "bottom_force_N", "platen_gap_m", "bonds_intact",
@@ -170,6 +171,8 @@ class YadeAdapter(Adapter):
 
     # ------------------------------------------------------------------ inputs
     def write_inputs(self, job: Job) -> None:
+        """inputs/crush.py (the static driver, copied), its helpers and the data it reads: params.json
+        (numbers and flags only) beside the specimen's particles.csv and bonds.csv and platen_path.csv."""
         sc, sp = job.scenario, job.specimen
         steps = sc.time.steps
         # One more face than steps: the integrator's last move (never recorded) still needs a target.
@@ -178,27 +181,27 @@ class YadeAdapter(Adapter):
         hi = (sp.positions + sp.radii[:, None]).max(axis=0)
         size = float(max(np.max(hi - lo), 2 * sp.radii.max()))
         centre = 0.5 * (lo + hi)
-        values = {
-            "scenario_name": sc.name,
-            "dt": repr(job.dt),
-            "steps": steps,
-            "every": sc.output.every,
-            "snapshots": repr(sorted(sc.output.snapshots)),
-            "density": repr(sc.law.density),
-            "bond_stiffness": repr(sc.law.bond_stiffness),
-            "repulsion_stiffness": repr(sc.law.repulsion_stiffness),
-            "wall_stiffness": repr(sc.law.wall_stiffness),
-            "break_tension": _py_float(sc.law.break_distance("tension")),
-            "break_compression": _py_float(sc.law.break_distance("compression")),
-            "contact_fix": repr(job.options.contact_fix == "exact"),
-            "platens": repr(job.options.platens),
-            "platen_half_width": repr(50.0 * size),
-            "platen_half_thickness": repr(size),
-            "platen_centre_xy": repr((float(centre[0]), float(centre[1]))),
+        params = {
+            "dt": float(job.dt),
+            "steps": int(steps),
+            "every": int(sc.output.every),
+            "snapshots": sorted(int(s) for s in sc.output.snapshots),
+            "density": float(sc.law.density),
+            "bond_stiffness": float(sc.law.bond_stiffness),
+            "repulsion_stiffness": float(sc.law.repulsion_stiffness),
+            "wall_stiffness": float(sc.law.wall_stiffness),
+            "break_tension": finite_or_null(sc.law.break_distance("tension")),
+            "break_compression": finite_or_null(sc.law.break_distance("compression")),
+            "contact_fix": job.options.contact_fix == "exact",
+            "platens": bool(job.options.platens),
+            "platen_half_width": 50.0 * size,
+            "platen_half_thickness": size,
+            "platen_centre_xy": [float(centre[0]), float(centre[1])],
             # the reference solver's blow-up criterion: a sphere ten specimen sizes from its start
-            "escape_distance": repr(10.0 * (float(np.ptp(sp.positions, axis=0).max()) + 2 * float(sp.radii.max()))),
+            "escape_distance": 10.0 * (float(np.ptp(sp.positions, axis=0).max()) + 2 * float(sp.radii.max())),
         }
-        render_template("yade/crush.py", job.inputs / SCRIPT, values)
+        write_params(job.inputs, params)
+        copy_driver(job.inputs, "yade/crush.py", SCRIPT)
 
     def command(self, job: Job):
         profile = job.profile
@@ -230,7 +233,3 @@ class YadeAdapter(Adapter):
                            extra={"velocity": snap[["vx", "vy", "vz"]].to_numpy(float)})
         return df
 
-
-def _py_float(value: float) -> str:
-    """A float as Python source: "none" break distances become float('inf')."""
-    return "float('inf')" if math.isinf(value) else repr(float(value))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import ast
+import json
 
 import numpy as np
 import pandas as pd
@@ -36,11 +37,14 @@ def job(tmp_path):
 
 
 def test_script_is_valid_python_with_the_scenarios_numbers(job):
+    # The script is the static driver; the scenario's numbers are in params.json beside it (issue 11),
+    # where the rendered script used to hold DT = 0.001, STEPS = 7, BREAK_COMPRESSION = float('inf').
     adapter = YadeAdapter()
     adapter.write_inputs(job)
     text = (job.inputs / "crush.py").read_text()
     ast.parse(text)
-    assert "DT = 0.001" in text and "STEPS = 7" in text and "BREAK_COMPRESSION = float('inf')" in text
+    params = json.loads((job.inputs / "params.json").read_text())
+    assert params["dt"] == 0.001 and params["steps"] == 7 and params["break_compression"] is None
     assert "$" not in text
     path = pd.read_csv(job.inputs / "platen_path.csv")
     assert path["step"].tolist() == list(range(9))

@@ -4,12 +4,12 @@
    Fix platens: two platens normal to z, below and above the specimen, that
    only push: a sphere of radius r whose centre is at distance h inside the
    platen's side is pushed with k_w * pi * r^2 * (r - h), also when h < 0
-   (its centre has passed the platen). Each platen moves toward the centre by
-   s(t) = a*t^2/2 (accelerate A) or v*t (velocity V), with t = step*dt, so it
-   is exactly at s(t) at every step boundary.
+   (its centre has passed the platen). The platens' heights at every step
+   come from a file, the same platen path the other engines are given
+   (demcross.law.platen_travel): a header line, then rows "step,bottom_z,top_z"
+   for steps 0, 1, 2, ...; forces at step n use row n.
 
-     fix ID group platens bottom Z0 top Z0 stiffness KW accelerate A
-     fix ID group platens bottom Z0 top Z0 stiffness KW velocity V
+     fix ID group platens path FILE stiffness KW
 
    Global vector: 1 force on the bottom platen, 2 force on the top platen
    (both along z, compression positive), 3 bottom height, 4 top height.
@@ -31,6 +31,7 @@ FixStyle(platens,FixPlatens)
 #ifndef LMP_FIX_PLATENS_H
 #define LMP_FIX_PLATENS_H
 
+#include <vector>
 #include "fix.h"
 
 namespace LAMMPS_NS {
@@ -44,16 +45,15 @@ class FixPlatens : public Fix {
   double compute_vector(int);
 
  private:
-  double bottom_z0, top_z0;
   double wall_stiffness;
-  bool accelerate;
-  double rate;  // acceleration or velocity, by `accelerate`
+  std::vector<double> path_bottom, path_top;  // platen heights at steps 0, 1, ...
 
   double local_forces[2];
   double total_forces[2];
   bool forces_summed;
 
-  double travel() const;
+  void read_path(const char *);
+  int path_row();
 };
 
 }
@@ -65,7 +65,13 @@ class FixPlatens : public Fix {
 
 E: Illegal fix platens command
 
-fix ID group platens bottom Z0 top Z0 stiffness KW accelerate A|velocity V
+fix ID group platens path FILE stiffness KW
+
+E: Fix platens cannot open platen path file %s
+
+E: Fix platens: platen path file %s row %d is not '%d,bottom_z,top_z'
+
+E: Fix platens: the run goes beyond the last step of its platen path file
 
 E: Fix platens requires atom attribute radius
 

@@ -1,351 +1,445 @@
-# YADE script written by demcross from templates/yade/crush.py for scenario "$scenario_name".
-# Rerun by hand from the run directory:  sh inputs/rerun.sh   (yade -n -x inputs/crush.py)
-#
-# The paper's law through YADE's JCFpm (JointedCohesiveFrictionalPM), as adapters/yade.py explains:
-#   every body is "on a joint", so kn = jointNormalStiffness * pi*min(r1,r2)^2 and ks = 0;
-#   the law's force is kn*(penetration - initD): for a bond initD = r1 + r2 - l0;
-#   tension break: l - l0 > FnMax/kn;  compression break: its shear criterion 0 > FsMax + Fn*tan(phi)
-#   with tan(phi) = -1 and FsMax = kn*d_cmax fires at l0 - l > d_cmax.
-# Everything is read from files next to this script; the numbers below come from the scenario.
+"""demcross's YADE driver: the paper's cube crush through YADE's JCFpm (JointedCohesiveFrictionalPM).
 
-import csv
-import json
+A static file: the adapter (adapters/yade.py) copies it unchanged into the run's inputs/, with
+demcross's law (law.py, from demcross/law.py) and driver_files.py beside it, and everything it runs
+comes from data files there: params.json (numbers and flags), particles.csv, bonds.csv and
+platen_path.csv. Rerun by hand from the run directory: sh inputs/rerun.sh (yade -n -x inputs/crush.py).
+
+How JCFpm becomes the paper's law (adapters/yade.py explains each point and tests/test_yade.py pins it):
+  every body is "on a joint", so kn = jointNormalStiffness * pi*min(r1,r2)^2 and ks = 0;
+  the law's force is kn*(penetration - initD): for a bond initD = r1 + r2 - l0;
+  tension break: l - l0 > FnMax/kn;  compression break: its shear criterion 0 > FsMax + Fn*tan(phi)
+  with tan(phi) = -1 and FsMax = kn*d_cmax fires at l0 - l > d_cmax;
+  the contact fix gives every pair without an intact bond the law's repulsion (or wall) stiffness from
+  true contact (law.contact_area, law.wall_area).
+
+Under `yade -x` this file runs as __main__ with YADE's names imported, and main() runs the crush.
+Imported as a module (tests/test_drivers.py, on Debian's python3 without YADE), only the pure parts
+below main() are used: reading the parameters, the stiffness tables, the output rules and writers.
+"""
+
 import math
 import os
 import sys
 import time
 
-DT = $dt  # s
-STEPS = $steps
-EVERY = $every
-SNAPSHOTS = set($snapshots)
-DENSITY = $density  # kg/m^3
-BOND_STIFFNESS = $bond_stiffness  # k, N/m^3
-REPULSION_STIFFNESS = $repulsion_stiffness  # k_r, N/m^3
-WALL_STIFFNESS = $wall_stiffness  # k_w, N/m^3
-BREAK_TENSION = $break_tension  # m
-BREAK_COMPRESSION = $break_compression  # m
-CONTACT_FIX = $contact_fix  # True: new contacts and broken bonds repel from true contact
-PLATENS = $platens
-# A platen is a box 100 specimen sizes wide and 2 thick: a sphere whose centre passes the
-# working face stays nearest to that face, so the box keeps pushing it out (never pulls it through).
-PLATEN_HALF_WIDTH = $platen_half_width  # m
-PLATEN_HALF_THICKNESS = $platen_half_thickness  # m
-PLATEN_CENTRE_XY = $platen_centre_xy  # m
-# A sphere farther than this from where it started means the run blew up (the reference's criterion).
-ESCAPE_DISTANCE = $escape_distance  # m
-
 # Paths are relative to the run directory, the working directory yade is started in.
-HERE = "inputs"
+INPUTS = "inputs"
 RAW = "raw"
-wall_clock_start = time.perf_counter()
+
+if __name__ == "__main__":
+    # yade -x puts /usr/bin first on sys.path, not this file's folder: law.py and driver_files.py
+    # are beside this driver in inputs/.
+    sys.path.insert(0, os.path.abspath(INPUTS))
+
+import law  # noqa: E402  demcross/law.py, copied beside this driver
+from driver_files import read_params, read_rows, write_csv, write_json, write_progress  # noqa: E402
+
+# Distances that params.json holds as null when they are never reached.
+NULL_IS_INFINITE = ("break_tension", "break_compression")
+SERIES_HEADER = ["step", "time_s", "top_force_N", "bottom_force_N", "platen_gap_m", "bonds_intact",
+                 "bonds_broken_tension", "bonds_broken_compression", "kinetic_energy_J"]
+SNAPSHOT_HEADER = ["x", "y", "z", "vx", "vy", "vz", "broken_bonds"]
+# tan(-45 deg), exactly: JCFpm's shear criterion with Fs = 0 becomes l0 - l > FsMax/kn.
+TAN_COMPRESSION_BREAK = -1.0
 
 
-def read_rows(name):
-    with open(os.path.join(HERE, name), newline="") as f:
-        return list(csv.DictReader(f))
+# ----------------------------------------------------------------------------- pure parts
 
 
-particles = read_rows("particles.csv")
-bonds = [(int(b["i"]), int(b["j"]), float(b["l0"])) for b in read_rows("bonds.csv")]
-# Platen faces at every step boundary, computed by demcross from the scenario's motion law.
-platen_path = [(float(p["bottom_z"]), float(p["top_z"])) for p in read_rows("platen_path.csv")]
-
-sphere_mat = O.materials.append(JCFpmMat(
-    density=DENSITY, young=1.0, poisson=0.0, frictionAngle=0.0, tensileStrength=0.0, cohesion=0.0,
-    jointNormalStiffness=BOND_STIFFNESS, jointShearStiffness=0.0, jointFrictionAngle=0.0,
-    jointTensileStrength=0.0, jointCohesion=0.0, label="spheres"))
-# A sphere-platen pair gets the mean of both joint stiffnesses times pi*r^2: this makes it k_w*pi*r^2.
-platen_mat = O.materials.append(JCFpmMat(
-    density=DENSITY, young=1.0, poisson=0.0, frictionAngle=0.0, tensileStrength=0.0, cohesion=0.0,
-    jointNormalStiffness=2.0 * WALL_STIFFNESS - BOND_STIFFNESS, jointShearStiffness=0.0,
-    jointFrictionAngle=0.0, jointTensileStrength=0.0, jointCohesion=0.0, label="platens"))
+def read_inputs(folder):
+    """params.json (null break distances as inf), the specimen's spheres and bonds, the platen path."""
+    params = read_params(os.path.join(folder, "params.json"), NULL_IS_INFINITE)
+    particles = read_rows(os.path.join(folder, "particles.csv"))
+    spheres = [{"position": (float(p["x"]), float(p["y"]), float(p["z"])), "radius": float(p["r"]),
+                "velocity": (float(p["vx"]), float(p["vy"]), float(p["vz"])) if "vx" in p else None}
+               for p in particles]
+    bonds = [(int(b["i"]), int(b["j"]), float(b["l0"])) for b in read_rows(os.path.join(folder, "bonds.csv"))]
+    # Platen faces at every step boundary, computed by demcross from the scenario's motion law.
+    platen_path = [(float(p["bottom_z"]), float(p["top_z"]))
+                   for p in read_rows(os.path.join(folder, "platen_path.csv"))]
+    return params, spheres, bonds, platen_path
 
 
-def on_joint(body):
-    # JCFpm treats a pair as jointed when the two states carry opposite joint normals; giving every
-    # body both +z and -z makes every pair jointed, which is what selects the pi*min(r)^2 stiffness.
-    body.state.onJoint = True
-    body.state.joint = 2
-    body.state.jointNormal1 = (0.0, 0.0, 1.0)
-    body.state.jointNormal2 = (0.0, 0.0, -1.0)
+def stiffness_tables(radius, repulsion_stiffness, wall_stiffness):
+    """Per sphere: its repulsion stiffness k_r*pi*r^2 and its wall stiffness k_w*pi*r^2, N/m (the law's).
+
+    A pair's repulsion stiffness k_r*pi*min(ri,rj)^2 is the smaller of its two spheres' values, to the
+    bit (rounding is monotonic): looked up, not recomputed, in the per-pair pass.
+    """
+    r = [float(x) for x in radius]
+    repulsion = (repulsion_stiffness * law.contact_area(r, r)).tolist() if r else []
+    wall = (wall_stiffness * law.wall_area(r)).tolist() if r else []
+    return repulsion, wall
 
 
-radius = []
-start = []
-for p in particles:  # bodies in the specimen's order: body id == row index
-    b = utils.sphere((float(p["x"]), float(p["y"]), float(p["z"])), float(p["r"]), material=sphere_mat)
-    on_joint(b)
-    b.state.blockedDOFs = "XYZ"  # translations only
-    if "vx" in p:
-        b.state.vel = (float(p["vx"]), float(p["vy"]), float(p["vz"]))
-    radius.append(float(p["r"]))
-    start.append(Vector3(b.state.pos))
-    O.bodies.append(b)
-n_spheres = len(radius)
-# Looked up once: the per-output-step loop over the spheres is the dearest part of the script.
-sphere_states = [O.bodies[k].state for k in range(n_spheres)]
-half_kick = [0.5 * DT / st.mass for st in sphere_states]
-half_mass = [0.5 * st.mass for st in sphere_states]
-
-platen_ids = []
-if PLATENS:
-    (zb, zt) = platen_path[0]
-    for face, sign in ((zb, -1.0), (zt, 1.0)):
-        centre = (PLATEN_CENTRE_XY[0], PLATEN_CENTRE_XY[1], face + sign * PLATEN_HALF_THICKNESS)
-        b = utils.box(centre, (PLATEN_HALF_WIDTH, PLATEN_HALF_WIDTH, PLATEN_HALF_THICKNESS), fixed=True,
-                      material=platen_mat)
-        on_joint(b)
-        platen_ids.append(O.bodies.append(b))
-
-# With the contact fix the law never erases a pair (neverErase): a pair that parts keeps its interaction,
-# with no force while apart, so the only new interactions are new contacts and the number of real
-# interactions tells, at no cost, whether a step made any (see after_forces).
-law = Law2_ScGeom_JCFpmPhys_JointedCohesiveFrictionalPM(neverErase=CONTACT_FIX)
-O.engines = [
-    ForceResetter(),
-    InsertionSortCollider([Bo1_Sphere_Aabb(), Bo1_Box_Aabb()]),
-    InteractionLoop(
-        [Ig2_Sphere_Sphere_ScGeom(), Ig2_Box_Sphere_ScGeom()],
-        # cohesiveTresholdIteration=0: the law never bonds a pair by itself; bonds are made below.
-        [Ip2_JCFpmMat_JCFpmMat_JCFpmPhys(cohesiveTresholdIteration=0)],
-        [law],
-    ),
-    # Between the forces and the move: every force of step n is known, positions are still x_n.
-    PyRunner(iterPeriod=1, initRun=True, command="after_forces()"),
-    NewtonIntegrator(damping=0.0, gravity=(0.0, 0.0, 0.0)),
-]
-O.dt = DT
-
-TAN_COMPRESSION_BREAK = -1.0  # tan(-45 deg), exactly: the shear criterion becomes l0 - l > FsMax/kn
-intact_bonds = {}  # (id1, id2) -> bond row, for bonds the script still believes intact
-for row, (i, j, l0) in enumerate(bonds):
-    inter = utils.createInteraction(i, j)
-    phys = inter.phys
-    # The law takes the rest length from the first step it sees an interaction ("fresh"); marking the
-    # bond as made before step 0 keeps the specimen's l0 instead (pre-stretched bonds included).
-    inter.iterMadeReal = -1
-    phys.initD = radius[i] + radius[j] - l0
-    phys.isCohesive = True
-    phys.FnMax = phys.kn * BREAK_TENSION
-    phys.FsMax = phys.kn * BREAK_COMPRESSION
-    phys.tanFrictionAngle = TAN_COMPRESSION_BREAK
-    intact_bonds[(inter.id1, inter.id2)] = row
-n_bonds = len(bonds)
-
-broken_tension = 0
-broken_compression = 0
-broken_rows = set()  # bond rows broken so far
-series = []
-progress_every = max(1, STEPS // 100)
-
-
-def pair_stiffness(inter):
-    """The stiffness a pair without an intact bond should have: repulsion, or the wall law."""
-    i, j = inter.id1, inter.id2
+def pair_stiffness(i, j, n_spheres, repulsion_k, wall_k):
+    """The stiffness a pair without an intact bond should have: repulsion, or the wall law (ids from
+    n_spheres on are platens)."""
     if i >= n_spheres or j >= n_spheres:
-        r = radius[j] if i >= n_spheres else radius[i]
-        return WALL_STIFFNESS * math.pi * r * r
-    r = min(radius[i], radius[j])
-    return REPULSION_STIFFNESS * math.pi * r * r
+        return wall_k[j if i >= n_spheres else i]
+    a, b = repulsion_k[i], repulsion_k[j]
+    return a if a < b else b
 
 
-def pass_over_unbonded_pairs():
-    """Find the bonds the law broke, and (contact fix) repel every unbonded pair from true contact.
-
-    The law gives a new contact initD = its first penetration (so its first force is 0 instead of
-    k_r*A*overlap) and keeps l0 as the reference of a bond broken in either way (a bond broken in
-    compression pushes with the bond's kA*(l0 - l)). Here the force the law applied this step is
-    replaced by the paper's and the reference set to true contact, after which the law itself is exact
-    for that pair. Returns the number of intact bonds and the bond rows broken in tension and in
-    compression since the last pass.
-    """
-    # Iterating O.interactions yields the real ones only; bonds are most of them, so skip them fast.
-    loose = [inter for inter in O.interactions if not inter.phys.isCohesive]
-    intact = O.interactions.countReal() - len(loose)
-    tension_rows, compression_rows = [], []
-    for inter in loose:
-        phys = inter.phys
-        key = (inter.id1, inter.id2)
-        row = intact_bonds.pop(key, None)
-        if row is not None:  # broken since the last pass: stretched apart, or pushed together
-            stretched = inter.geom.penetrationDepth - phys.initD < 0.0
-            (tension_rows if stretched else compression_rows).append(row)
-        if not CONTACT_FIX:
-            continue
-        geom = inter.geom
-        penetration = geom.penetrationDepth
-        if phys.initD == 0.0 and row is None:
-            # Fixed by an earlier pass. A new contact starts with initD = its penetration > 0 (a platen
-            # contact met at exactly 0 keeps the platen material's stiffness, k_w to round-off); a bond
-            # whose l0 was exactly r1 + r2 breaks with initD = 0, but it has a row.
-            if penetration < 0.0:
-                forget_parted_pair(inter)
-            continue
-        wanted_kn = pair_stiffness(inter)
-        applied = phys.kn * (penetration - phys.initD)
-        if applied < 0.0:
-            applied = 0.0
-        wanted = wanted_kn * penetration if penetration > 0.0 else 0.0
-        delta = wanted - applied
-        if delta != 0.0:
-            O.forces.addF(inter.id2, geom.normal * delta)
-            O.forces.addF(inter.id1, geom.normal * (-delta))
-        phys.initD = 0.0
-        phys.kn = wanted_kn
-        if penetration < 0.0:
-            forget_parted_pair(inter)
-    return intact, tension_rows, compression_rows
+def stretched_when_broken(penetration, init_d):
+    """A bond the law broke was stretched apart (tension) rather than pushed together (compression)."""
+    return penetration - init_d < 0.0
 
 
-def forget_parted_pair(inter):
-    # neverErase keeps the interaction of a pair that parted: left alone, such pairs pile up and cost
-    # geometry every step. Erasing it makes it a potential interaction again (the collider keeps it
-    # while the bounds overlap), so touching again is a new contact that raises the real count.
-    O.interactions.erase(inter.id1, inter.id2)
+def is_series_step(step, every, steps):
+    """A dataset row every `every` steps and at the last step."""
+    return step % every == 0 or step == steps
 
 
-def forget_bonds_broken_in_tension():
-    # Without the contact fix the law erases a bond broken in tension; find which, so that the pair
-    # meeting again later is seen as a new contact and not as a bond breaking in compression.
-    rows = []
-    for key in list(intact_bonds):
-        i, j = key
-        inter = O.interactions[i, j] if O.interactions.has(i, j) else None
-        if inter is None or not inter.isReal or not inter.phys.isCohesive:
-            rows.append(intact_bonds.pop(key))
-    return rows
-
-
-def full_step_velocities():
-    """v(n) of every sphere and the kinetic energy with it.
-
-    NewtonIntegrator is a leapfrog: state.vel is v(n - 1/2) here. Half a kick with this step's force
-    gives v(n), the velocity velocity Verlet has at the step boundary.
-    """
-    out = []
-    kinetic = 0.0
-    force = O.forces.f
-    for k, st in enumerate(sphere_states):
-        v = st.vel + force(k) * half_kick[k]
-        kinetic += half_mass[k] * v.squaredNorm()
-        out.append(v)
-        if not (st.pos - start[k]).maxAbsCoeff() <= ESCAPE_DISTANCE:  # also catches NaN
-            blew_up("sphere %d moved more than %.3g m, ten specimen sizes" % (k, ESCAPE_DISTANCE))
-    return out, kinetic
-
-
-blow_up = []
-
-
-def blew_up(reason):
-    # sys.exit inside a PyRunner hangs YADE: stop the loop here and exit from the main script.
-    if not blow_up:
-        blow_up.append("yade: blew up at step %d: %s" % (O.iter, reason))
-    O.pause()
-
-
-def write_snapshot(step, velocities):
-    broken_per_particle = [0] * n_spheres
+def broken_bonds_per_particle(n_spheres, bonds, broken_rows):
+    counts = [0] * n_spheres
     for row in broken_rows:
         i, j, _ = bonds[row]
-        broken_per_particle[i] += 1
-        broken_per_particle[j] += 1
-    path = os.path.join(RAW, "snapshot_%06d.csv" % step)
-    with open(path + ".tmp", "w") as f:
-        f.write("x,y,z,vx,vy,vz,broken_bonds\n")
-        for k in range(n_spheres):
-            x = O.bodies[k].state.pos
-            v = velocities[k]
-            f.write("%r,%r,%r,%r,%r,%r,%d\n" % (x[0], x[1], x[2], v[0], v[1], v[2], broken_per_particle[k]))
-    os.replace(path + ".tmp", path)
+        counts[i] += 1
+        counts[j] += 1
+    return counts
 
 
-def platen_faces():
-    if not PLATENS:
-        return platen_path[min(O.iter, len(platen_path) - 1)]
-    zb = O.bodies[platen_ids[0]].state.pos[2] + PLATEN_HALF_THICKNESS
-    zt = O.bodies[platen_ids[1]].state.pos[2] - PLATEN_HALF_THICKNESS
-    return (zb, zt)
+def platen_boxes(platen_faces, half_width, half_thickness, centre_xy):
+    """(centre, half extents) of the bottom and the top platen box, whose working faces are the given
+    heights: boxes 100 specimen sizes wide and 2 thick, so a sphere whose centre passes a face stays
+    nearest to that face and is pushed out (never pulled through)."""
+    bottom, top = platen_faces
+    extents = (half_width, half_width, half_thickness)
+    return [((centre_xy[0], centre_xy[1], face + sign * half_thickness), extents)
+            for face, sign in ((bottom, -1.0), (top, 1.0))]
 
 
-last_seen = [-1, -1]  # real interactions and cracks the law had counted at the last pass
-passes = [0]
+def write_series(folder, rows):
+    write_csv(os.path.join(folder, "series.csv"), SERIES_HEADER, rows)
 
 
-def pass_needed(step):
-    if not CONTACT_FIX:  # only to count bonds
-        return step % EVERY == 0 or step == STEPS or step in SNAPSHOTS
-    # Nothing erases an interaction (neverErase), so a new contact raises the count of real ones; a
-    # break raises the law's crack counters (unsynchronised between threads, but a break always
-    # changes them). Steps with neither need no pass: every pair already repels from true contact.
-    return step == 0 or [O.interactions.countReal(), law.nbTensCracks + law.nbShearCracks] != last_seen
+def write_snapshot(folder, step, positions, velocities, broken_per_particle):
+    rows = [(x[0], x[1], x[2], v[0], v[1], v[2], b) for x, v, b in zip(positions, velocities, broken_per_particle)]
+    write_csv(os.path.join(folder, "snapshot_%06d.csv" % step), SNAPSHOT_HEADER, rows)
 
 
-def after_forces():
-    global broken_tension, broken_compression
-    step = O.iter
-    if pass_needed(step):
-        intact, tension_rows, compression_rows = pass_over_unbonded_pairs()
-        passes[0] += 1
-        last_seen[:] = [O.interactions.countReal(), law.nbTensCracks + law.nbShearCracks]
-        if n_bonds - intact - broken_compression - len(compression_rows) > broken_tension + len(tension_rows):
-            tension_rows += forget_bonds_broken_in_tension()
-        broken_tension += len(tension_rows)
-        broken_compression += len(compression_rows)
-        broken_rows.update(tension_rows + compression_rows)
-    if step == 0:
-        # Leapfrog starts from v(-1/2): half a kick back makes the run velocity Verlet's from any start.
-        for k in range(n_spheres):
-            st = O.bodies[k].state
-            st.vel = st.vel - O.forces.f(k) * (0.5 * DT / st.mass)
-    if step % EVERY == 0 or step == STEPS or step in SNAPSHOTS:
-        velocities, kinetic = full_step_velocities()
-        if not math.isfinite(kinetic):
-            blew_up("the kinetic energy is not finite")
-        if blow_up:
-            return
-        top = O.forces.f(platen_ids[1])[2] if PLATENS else 0.0
-        bottom = -O.forces.f(platen_ids[0])[2] if PLATENS else 0.0
-        zb, zt = platen_faces()
-        if step % EVERY == 0 or step == STEPS:
-            series.append((step, step * DT, top, bottom, zt - zb, n_bonds - broken_tension - broken_compression,
-                           broken_tension, broken_compression, kinetic))
-        if step in SNAPSHOTS:
-            write_snapshot(step, velocities)
-    if PLATENS and step < len(platen_path) - 1:
-        # Fixed bodies move by state.vel * dt in NewtonIntegrator: aim each platen exactly at its next face.
-        zb, zt = platen_faces()
-        next_zb, next_zt = platen_path[step + 1]
-        O.bodies[platen_ids[0]].state.vel = (0.0, 0.0, (next_zb - zb) / DT)
-        O.bodies[platen_ids[1]].state.vel = (0.0, 0.0, (next_zt - zt) / DT)
-    if step % progress_every == 0:
-        with open(os.path.join(RAW, "progress"), "w") as f:
-            f.write(str(step))
+# ----------------------------------------------------------------------------- the engine side
 
 
-def write_series():
-    path = os.path.join(RAW, "series.csv")
-    with open(path + ".tmp", "w") as f:
-        f.write("step,time_s,top_force_N,bottom_force_N,platen_gap_m,bonds_intact,bonds_broken_tension,"
-                "bonds_broken_compression,kinetic_energy_J\n")
-        for row in series:
-            f.write("%d,%r,%r,%r,%r,%d,%d,%d,%r\n" % row)
-    os.replace(path + ".tmp", path)
+class Crush:
+    """One run in YADE: bodies, bonds, engines, and the per-step hook between forces and move."""
+
+    def __init__(self, yade, params, spheres, bonds, platen_path):
+        self.y = yade
+        self.O = yade.O
+        self.p = params
+        self.bonds = bonds
+        self.platen_path = platen_path
+        self.dt = params["dt"]
+        self.steps = params["steps"]
+        self.every = params["every"]
+        self.snapshots = set(params["snapshots"])
+        self.contact_fix = params["contact_fix"]
+        self.platens = params["platens"]
+        self.half_thickness = params["platen_half_thickness"]
+        self.escape_distance = params["escape_distance"]
+        self.broken_tension = 0
+        self.broken_compression = 0
+        self.broken_rows = set()  # bond rows broken so far
+        self.series = []
+        self.progress_every = max(1, self.steps // 100)
+        self.blow_up = []
+        self.last_seen = [-1, -1]  # real interactions and cracks the law had counted at the last pass
+        self.passes = 0
+        self._materials()
+        self._bodies(spheres)
+        self._engines()
+        self._bonds()
+
+    def _materials(self):
+        y, p = self.y, self.p
+        common = dict(density=p["density"], young=1.0, poisson=0.0, frictionAngle=0.0, tensileStrength=0.0,
+                      cohesion=0.0, jointShearStiffness=0.0, jointFrictionAngle=0.0, jointTensileStrength=0.0,
+                      jointCohesion=0.0)
+        self.sphere_mat = self.O.materials.append(y.JCFpmMat(
+            jointNormalStiffness=p["bond_stiffness"], label="spheres", **common))
+        # A sphere-platen pair gets the mean of both joint stiffnesses times pi*r^2: this makes it k_w*pi*r^2.
+        self.platen_mat = self.O.materials.append(y.JCFpmMat(
+            jointNormalStiffness=2.0 * p["wall_stiffness"] - p["bond_stiffness"], label="platens", **common))
+
+    @staticmethod
+    def _on_joint(body):
+        # JCFpm treats a pair as jointed when the two states carry opposite joint normals; giving every
+        # body both +z and -z makes every pair jointed, which is what selects the pi*min(r)^2 stiffness.
+        body.state.onJoint = True
+        body.state.joint = 2
+        body.state.jointNormal1 = (0.0, 0.0, 1.0)
+        body.state.jointNormal2 = (0.0, 0.0, -1.0)
+
+    def _bodies(self, spheres):
+        y, O = self.y, self.O
+        self.radius = []
+        self.start = []
+        for s in spheres:  # bodies in the specimen's order: body id == row index
+            b = y.utils.sphere(s["position"], s["radius"], material=self.sphere_mat)
+            self._on_joint(b)
+            b.state.blockedDOFs = "XYZ"  # translations only
+            if s["velocity"] is not None:
+                b.state.vel = s["velocity"]
+            self.radius.append(s["radius"])
+            self.start.append(y.Vector3(b.state.pos))
+            O.bodies.append(b)
+        self.n_spheres = len(self.radius)
+        self.repulsion_k, self.wall_k = stiffness_tables(self.radius, self.p["repulsion_stiffness"],
+                                                         self.p["wall_stiffness"])
+        # Looked up once: the per-output-step loop over the spheres is the dearest part of the script.
+        self.sphere_states = [O.bodies[k].state for k in range(self.n_spheres)]
+        self.half_kick = [0.5 * self.dt / st.mass for st in self.sphere_states]
+        self.half_mass = [0.5 * st.mass for st in self.sphere_states]
+        self.platen_ids = []
+        if self.platens:
+            for centre, extents in platen_boxes(self.platen_path[0], self.p["platen_half_width"],
+                                                self.half_thickness, self.p["platen_centre_xy"]):
+                b = y.utils.box(centre, extents, fixed=True, material=self.platen_mat)
+                self._on_joint(b)
+                self.platen_ids.append(O.bodies.append(b))
+
+    def _engines(self):
+        y, O = self.y, self.O
+        # With the contact fix the law never erases a pair (neverErase): a pair that parts keeps its
+        # interaction, with no force while apart, so the only new interactions are new contacts and the
+        # number of real interactions tells, at no cost, whether a step made any (see after_forces).
+        self.law = y.Law2_ScGeom_JCFpmPhys_JointedCohesiveFrictionalPM(neverErase=self.contact_fix)
+        O.engines = [
+            y.ForceResetter(),
+            y.InsertionSortCollider([y.Bo1_Sphere_Aabb(), y.Bo1_Box_Aabb()]),
+            y.InteractionLoop(
+                [y.Ig2_Sphere_Sphere_ScGeom(), y.Ig2_Box_Sphere_ScGeom()],
+                # cohesiveTresholdIteration=0: the law never bonds a pair by itself; bonds are made below.
+                [y.Ip2_JCFpmMat_JCFpmMat_JCFpmPhys(cohesiveTresholdIteration=0)],
+                [self.law],
+            ),
+            # Between the forces and the move: every force of step n is known, positions are still x_n.
+            # The command runs in YADE's __main__, where main() put this object.
+            y.PyRunner(iterPeriod=1, initRun=True, command="demcross_crush.after_forces()"),
+            y.NewtonIntegrator(damping=0.0, gravity=(0.0, 0.0, 0.0)),
+        ]
+        O.dt = self.dt
+
+    def _bonds(self):
+        p = self.p
+        self.intact_bonds = {}  # (id1, id2) -> bond row, for bonds the script still believes intact
+        for row, (i, j, l0) in enumerate(self.bonds):
+            inter = self.y.utils.createInteraction(i, j)
+            phys = inter.phys
+            # The law takes the rest length from the first step it sees an interaction ("fresh"); marking
+            # the bond as made before step 0 keeps the specimen's l0 instead (pre-stretched bonds included).
+            inter.iterMadeReal = -1
+            phys.initD = self.radius[i] + self.radius[j] - l0
+            phys.isCohesive = True
+            phys.FnMax = phys.kn * p["break_tension"]
+            phys.FsMax = phys.kn * p["break_compression"]
+            phys.tanFrictionAngle = TAN_COMPRESSION_BREAK
+            self.intact_bonds[(inter.id1, inter.id2)] = row
+        self.n_bonds = len(self.bonds)
+
+    # ------------------------------------------------------------------ per step
+    def pass_over_unbonded_pairs(self):
+        """Find the bonds the law broke, and (contact fix) repel every unbonded pair from true contact.
+
+        The law gives a new contact initD = its first penetration (so its first force is 0 instead of
+        k_r*A*overlap) and keeps l0 as the reference of a bond broken in either way (a bond broken in
+        compression pushes with the bond's kA*(l0 - l)). Here the force the law applied this step is
+        replaced by the paper's and the reference set to true contact, after which the law itself is exact
+        for that pair. Returns the number of intact bonds and the bond rows broken in tension and in
+        compression since the last pass.
+        """
+        O = self.O
+        # Iterating O.interactions yields the real ones only; bonds are most of them, so skip them fast.
+        loose = [inter for inter in O.interactions if not inter.phys.isCohesive]
+        intact = O.interactions.countReal() - len(loose)
+        tension_rows, compression_rows = [], []
+        n, repulsion_k, wall_k = self.n_spheres, self.repulsion_k, self.wall_k
+        for inter in loose:
+            phys = inter.phys
+            key = (inter.id1, inter.id2)
+            row = self.intact_bonds.pop(key, None)
+            if row is not None:  # broken since the last pass: stretched apart, or pushed together
+                stretched = stretched_when_broken(inter.geom.penetrationDepth, phys.initD)
+                (tension_rows if stretched else compression_rows).append(row)
+            if not self.contact_fix:
+                continue
+            geom = inter.geom
+            penetration = geom.penetrationDepth
+            if phys.initD == 0.0 and row is None:
+                # Fixed by an earlier pass. A new contact starts with initD = its penetration > 0 (a platen
+                # contact met at exactly 0 keeps the platen material's stiffness, k_w to round-off); a bond
+                # whose l0 was exactly r1 + r2 breaks with initD = 0, but it has a row.
+                if penetration < 0.0:
+                    self.forget_parted_pair(inter)
+                continue
+            wanted_kn = pair_stiffness(inter.id1, inter.id2, n, repulsion_k, wall_k)
+            applied = phys.kn * (penetration - phys.initD)
+            if applied < 0.0:
+                applied = 0.0
+            wanted = wanted_kn * penetration if penetration > 0.0 else 0.0
+            delta = wanted - applied
+            if delta != 0.0:
+                O.forces.addF(inter.id2, geom.normal * delta)
+                O.forces.addF(inter.id1, geom.normal * (-delta))
+            phys.initD = 0.0
+            phys.kn = wanted_kn
+            if penetration < 0.0:
+                self.forget_parted_pair(inter)
+        return intact, tension_rows, compression_rows
+
+    def forget_parted_pair(self, inter):
+        # neverErase keeps the interaction of a pair that parted: left alone, such pairs pile up and cost
+        # geometry every step. Erasing it makes it a potential interaction again (the collider keeps it
+        # while the bounds overlap), so touching again is a new contact that raises the real count.
+        self.O.interactions.erase(inter.id1, inter.id2)
+
+    def forget_bonds_broken_in_tension(self):
+        # Without the contact fix the law erases a bond broken in tension; find which, so that the pair
+        # meeting again later is seen as a new contact and not as a bond breaking in compression.
+        O = self.O
+        rows = []
+        for key in list(self.intact_bonds):
+            i, j = key
+            inter = O.interactions[i, j] if O.interactions.has(i, j) else None
+            if inter is None or not inter.isReal or not inter.phys.isCohesive:
+                rows.append(self.intact_bonds.pop(key))
+        return rows
+
+    def full_step_velocities(self):
+        """v(n) of every sphere and the kinetic energy with it.
+
+        NewtonIntegrator is a leapfrog: state.vel is v(n - 1/2) here. Half a kick with this step's force
+        gives v(n), the velocity velocity Verlet has at the step boundary.
+        """
+        out = []
+        kinetic = 0.0
+        force = self.O.forces.f
+        half_kick, half_mass, start, escape = self.half_kick, self.half_mass, self.start, self.escape_distance
+        for k, st in enumerate(self.sphere_states):
+            v = st.vel + force(k) * half_kick[k]
+            kinetic += half_mass[k] * v.squaredNorm()
+            out.append(v)
+            if not (st.pos - start[k]).maxAbsCoeff() <= escape:  # also catches NaN
+                self.blew_up("sphere %d moved more than %.3g m, ten specimen sizes" % (k, escape))
+        return out, kinetic
+
+    def blew_up(self, reason):
+        # sys.exit inside a PyRunner hangs YADE: stop the loop here and exit from main().
+        if not self.blow_up:
+            self.blow_up.append("yade: blew up at step %d: %s" % (self.O.iter, reason))
+        self.O.pause()
+
+    def platen_faces(self):
+        O = self.O
+        if not self.platens:
+            return self.platen_path[min(O.iter, len(self.platen_path) - 1)]
+        zb = O.bodies[self.platen_ids[0]].state.pos[2] + self.half_thickness
+        zt = O.bodies[self.platen_ids[1]].state.pos[2] - self.half_thickness
+        return (zb, zt)
+
+    def pass_needed(self, step):
+        if not self.contact_fix:  # only to count bonds
+            return is_series_step(step, self.every, self.steps) or step in self.snapshots
+        # Nothing erases an interaction (neverErase), so a new contact raises the count of real ones; a
+        # break raises the law's crack counters (unsynchronised between threads, but a break always
+        # changes them). Steps with neither need no pass: every pair already repels from true contact.
+        return step == 0 or [self.O.interactions.countReal(),
+                             self.law.nbTensCracks + self.law.nbShearCracks] != self.last_seen
+
+    def after_forces(self):
+        O, dt = self.O, self.dt
+        step = O.iter
+        if self.pass_needed(step):
+            intact, tension_rows, compression_rows = self.pass_over_unbonded_pairs()
+            self.passes += 1
+            self.last_seen[:] = [O.interactions.countReal(), self.law.nbTensCracks + self.law.nbShearCracks]
+            if (self.n_bonds - intact - self.broken_compression - len(compression_rows)
+                    > self.broken_tension + len(tension_rows)):
+                tension_rows += self.forget_bonds_broken_in_tension()
+            self.broken_tension += len(tension_rows)
+            self.broken_compression += len(compression_rows)
+            self.broken_rows.update(tension_rows + compression_rows)
+        if step == 0:
+            # Leapfrog starts from v(-1/2): half a kick back makes the run velocity Verlet's from any start.
+            for k in range(self.n_spheres):
+                st = O.bodies[k].state
+                st.vel = st.vel - O.forces.f(k) * (0.5 * dt / st.mass)
+        series_step = is_series_step(step, self.every, self.steps)
+        if series_step or step in self.snapshots:
+            velocities, kinetic = self.full_step_velocities()
+            if not math.isfinite(kinetic):
+                self.blew_up("the kinetic energy is not finite")
+            if self.blow_up:
+                return
+            top = O.forces.f(self.platen_ids[1])[2] if self.platens else 0.0
+            bottom = -O.forces.f(self.platen_ids[0])[2] if self.platens else 0.0
+            zb, zt = self.platen_faces()
+            if series_step:
+                intact = self.n_bonds - self.broken_tension - self.broken_compression
+                self.series.append((step, step * dt, top, bottom, zt - zb, intact, self.broken_tension,
+                                    self.broken_compression, kinetic))
+            if step in self.snapshots:
+                positions = [O.bodies[k].state.pos for k in range(self.n_spheres)]
+                write_snapshot(RAW, step, positions, velocities,
+                               broken_bonds_per_particle(self.n_spheres, self.bonds, self.broken_rows))
+        if self.platens and step < len(self.platen_path) - 1:
+            # Fixed bodies move by state.vel * dt in NewtonIntegrator: aim each platen exactly at its next face.
+            zb, zt = self.platen_faces()
+            next_zb, next_zt = self.platen_path[step + 1]
+            O.bodies[self.platen_ids[0]].state.vel = (0.0, 0.0, (next_zb - zb) / dt)
+            O.bodies[self.platen_ids[1]].state.vel = (0.0, 0.0, (next_zt - zt) / dt)
+        if step % self.progress_every == 0:
+            write_progress(os.path.join(RAW, "progress"), step)
 
 
-setup_s = time.perf_counter() - wall_clock_start
-solve_start, solve_cpu_start = time.perf_counter(), time.process_time()
-O.run(STEPS + 1, True)  # steps 0..STEPS: the last move is never recorded
-solve_s, solve_cpu_s = time.perf_counter() - solve_start, time.process_time() - solve_cpu_start
-write_series()
-if blow_up:
-    print(blow_up[0], file=sys.stderr)
-    sys.exit(3)
-with open(os.path.join(RAW, "yade_info.json"), "w") as f:
+class YadeNames:
+    """The YADE names the driver uses, imported from YADE's own modules (under `yade -x` only)."""
+
+    def __init__(self):
+        import yade
+        from yade import wrapper
+        from yade.minieigenHP import Vector3
+
+        self.O = yade.O
+        self.utils = yade.utils
+        self.Vector3 = Vector3
+        for name in ("JCFpmMat", "ForceResetter", "InsertionSortCollider", "Bo1_Sphere_Aabb", "Bo1_Box_Aabb",
+                     "InteractionLoop", "Ig2_Sphere_Sphere_ScGeom", "Ig2_Box_Sphere_ScGeom",
+                     "Ip2_JCFpmMat_JCFpmMat_JCFpmPhys", "Law2_ScGeom_JCFpmPhys_JointedCohesiveFrictionalPM",
+                     "PyRunner", "NewtonIntegrator"):
+            setattr(self, name, getattr(wrapper, name))
+
+
+def main():
+    wall_clock_start = time.perf_counter()
+    params, spheres, bonds, platen_path = read_inputs(INPUTS)
+    yade = YadeNames()
+    crush = Crush(yade, params, spheres, bonds, platen_path)
+    # PyRunner commands are evaluated in YADE's __main__ namespace.
+    import __main__
+
+    __main__.demcross_crush = crush
+    O = yade.O
+    setup_s = time.perf_counter() - wall_clock_start
+    solve_start, solve_cpu_start = time.perf_counter(), time.process_time()
+    O.run(crush.steps + 1, True)  # steps 0..STEPS: the last move is never recorded
+    solve_s, solve_cpu_s = time.perf_counter() - solve_start, time.process_time() - solve_cpu_start
+    write_series(RAW, crush.series)
+    if crush.blow_up:
+        print(crush.blow_up[0], file=sys.stderr)
+        sys.exit(3)
     # CPU time (all threads) as well as wall time: on a shared machine the wall time says little.
-    json.dump({"yade_setup_s": setup_s, "yade_solve_s": solve_s, "yade_solve_cpu_s": solve_cpu_s,
-               "threads": O.numThreads, "steps_with_a_pass": passes[0],
-               "interactions_at_end": O.interactions.countReal(), "steps_run": O.iter}, f)
-print("yade: %d steps done, %d bonds intact (%d broken in tension, %d in compression)"
-      % (STEPS, n_bonds - broken_tension - broken_compression, broken_tension, broken_compression))
+    write_json(os.path.join(RAW, "yade_info.json"), {
+        "yade_setup_s": setup_s, "yade_solve_s": solve_s, "yade_solve_cpu_s": solve_cpu_s,
+        "threads": O.numThreads, "steps_with_a_pass": crush.passes,
+        "interactions_at_end": O.interactions.countReal(), "steps_run": O.iter})
+    intact = crush.n_bonds - crush.broken_tension - crush.broken_compression
+    print("yade: %d steps done, %d bonds intact (%d broken in tension, %d in compression)"
+          % (crush.steps, intact, crush.broken_tension, crush.broken_compression))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,48 @@
+"""How an adapter hands a static engine driver its run: files copied unchanged, parameters as data.
+
+The YADE and ESyS-Particle drivers (templates/ENGINE/crush.py) are ordinary Python files that parse and
+import as they stand; nothing is ever substituted into them. An adapter copies the driver into the run's
+inputs/ together with what it imports there -- demcross's law (demcross/law.py, so that a driver uses
+the law's own rules rather than restating them) and templates/driver_files.py (how drivers read and
+write their files) -- and writes the run's numbers and flags into inputs/params.json with json.dump.
+No scenario string (name, description, paths, options) goes into params.json: a driver needs numbers.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+from pathlib import Path
+
+import demcross.law
+from demcross.errors import InputError
+from demcross.templates import driver_files
+from demcross.templates.driver_files import finite_or_null  # noqa: F401  (the writer's side of read_params)
+
+from .base import TEMPLATES
+
+PARAMS = "params.json"
+LAW = "law.py"
+DRIVER_FILES = "driver_files.py"
+
+
+def copy_driver(inputs: Path, template: str, script: str) -> Path:
+    """templates/TEMPLATE as inputs/SCRIPT, byte for byte, with law.py and driver_files.py beside it."""
+    shutil.copyfile(TEMPLATES / template, inputs / script)
+    shutil.copyfile(Path(demcross.law.__file__), inputs / LAW)
+    shutil.copyfile(Path(driver_files.__file__), inputs / DRIVER_FILES)
+    return inputs / script
+
+
+def write_params(inputs: Path, params: dict) -> Path:
+    """inputs/params.json; infinite values must come as None (finite_or_null): NaN or inf is refused
+    here rather than written as non-JSON."""
+    try:
+        text = json.dumps(params, indent=2, allow_nan=False)
+    except ValueError:
+        bad = sorted(k for k, v in params.items() if isinstance(v, float) and not math.isfinite(v))
+        raise InputError(f"engine parameters {bad} are not finite numbers") from None
+    path = inputs / PARAMS
+    path.write_text(text + "\n")
+    return path

@@ -1,0 +1,63 @@
+"""The files an engine driver (templates/yade/crush.py, templates/esys/crush.py) reads and writes.
+
+The adapter copies this module into the run's inputs/ beside the driver. It needs the standard library
+only, so that the drivers' pure parts import on any Python (Debian's /usr/bin/python3 runs the engines).
+
+Run parameters come in inputs/params.json, written by the adapter with json.dump: numbers, flags and
+lists of numbers, never code. JSON has no infinity, so a distance that is never reached (a break
+distance of "none") is written as null and read back as inf.
+"""
+
+import csv
+import json
+import math
+import os
+
+
+def read_params(path, null_is_infinite=()):
+    """params.json as a dict; each key in `null_is_infinite` that holds null becomes inf."""
+    with open(path) as f:
+        params = json.load(f)
+    for key in null_is_infinite:
+        if params[key] is None:
+            params[key] = math.inf
+    return params
+
+
+def finite_or_null(value):
+    """The writer's side of read_params: inf as null (JSON cannot hold it)."""
+    return None if math.isinf(value) else float(value)
+
+
+def read_rows(path):
+    """A CSV file with a header row, as a list of dicts of strings."""
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def csv_line(values):
+    # repr keeps every float to the last bit (17 significant digits where needed), ints as digits.
+    return ",".join(repr(v) for v in values) + "\n"
+
+
+def write_csv(path, header, rows):
+    """Written under a temporary name and renamed: a reader never sees half a table."""
+    tmp = path + ".tmp"
+    with open(tmp, "w") as f:
+        f.write(",".join(header) + "\n")
+        for row in rows:
+            f.write(csv_line(row))
+    os.replace(tmp, path)
+
+
+def write_json(path, data):
+    tmp = path + ".tmp"
+    with open(tmp, "w") as f:
+        json.dump(data, f, indent=2)
+    os.replace(tmp, path)
+
+
+def write_progress(path, step):
+    """The step reached, for demcross's progress bar (adapters/base.py, Adapter.progress)."""
+    with open(path, "w") as f:
+        f.write(str(step))
