@@ -3,9 +3,10 @@
 ESyS-Particle cannot give every bond its own stiffness k*pi*min(ri,rj)^2: its interaction groups carry
 one stiffness (and, for bonds, one break ratio) each. So the spheres are sorted into radius classes and
 the bonds into groups, and each group gets the value that keeps its worst relative error smallest.
-The rule lives in `esys_model` and nowhere else: the adapter writes it into the script, and
-`emulated_bond_law` / `emulated_particle_law` hand the same numbers to the reference adapter
-(`[engines.reference] emulate = "esys"`), which is then the like-for-like oracle for this engine.
+The rule lives in `esys_model` and nowhere else: the adapter writes its result into inputs/params.json
+for the static driver (templates/esys/crush.py), and `emulated_bond_law` / `emulated_particle_law`
+hand the same numbers to the reference adapter (`[engines.reference] emulate = "esys"`), which is then
+the like-for-like oracle for this engine.
 
 How each part of the law is expressed (what is approximate is measured in docs/esys.md):
 
@@ -64,8 +65,8 @@ from demcross.scenario import Scenario
 from demcross.snapshots import write_snapshot
 from demcross.specimen import Specimen, rest_lengths
 
-from .base import (Adapter, EngineInfo, FidelityItem, Job, Level, Profile, mpirun_env, read_raw_table,
-                   render_template, which)
+from .base import Adapter, EngineInfo, FidelityItem, Job, Level, Profile, mpirun_env, read_raw_table, which
+from .drivers import copy_driver, finite_or_null, write_params
 
 SCRIPT = "crush.py"
 # The value of pi ESyS-Particle's elastic wall interaction (EWallInteraction.hpp) multiplies by.
@@ -454,32 +455,33 @@ class EsysAdapter(Adapter):
         dmin = [float(lo[0] - margin), float(lo[1] - margin), float(min(lo[2], z0_bottom) - 2.0 * grid)]
         dmax = [float(hi[0] + margin), float(hi[1] + margin), float(max(hi[2], z0_top) + 2.0 * grid)]
 
-        classes = ",\n    ".join(
-            f"({int(model.class_tag[c])}, {int(model.class_exact_mask[c])}, {int(model.class_at_least_mask[c])}, "
-            f"{float(model.class_repulsion_k[c])!r}, {float(model.class_wall_k[c])!r})"
-            for c in range(len(model.class_tag)))
-        groups = ",\n    ".join(
-            f"({g}, {int(model.group_class[g])}, {float(model.group_k[g])!r}, {_py_float(model.group_break_ratio[g])})"
-            for g in range(len(model.group_k)))
-        values = {
-            "scenario_name": sc.name,
-            "workers": job.profile.ranks,
-            "dt": repr(job.dt),
-            "steps": steps,
-            "every": sc.output.every,
-            "output_steps": repr(sc.output_steps()),
-            "snapshots": repr(sorted(set(sc.output.snapshots))),
-            "grid_spacing": repr(grid),
-            "verlet_distance": repr(verlet),
-            "domain_min": repr(dmin),
-            "domain_max": repr(dmax),
-            "platens": repr(o.platens),
-            "wall_travel_before_rebuild": repr(wall_travel),
-            "sink_break_pairs": repr(o.break_fix),
-            "classes": f"[\n    {classes},\n]",
-            "bond_groups": f"[\n    {groups},\n]" if groups else "[]",
+        # The binning rule's result as data (esys_model): one entry per radius class and per bond group.
+        classes = [{"tag": int(model.class_tag[c]), "exact_mask": int(model.class_exact_mask[c]),
+                    "at_least_mask": int(model.class_at_least_mask[c]),
+                    "repulsion_k": float(model.class_repulsion_k[c]), "wall_k": float(model.class_wall_k[c])}
+                   for c in range(len(model.class_tag))]
+        bond_groups = [{"tag": g, "radius_class": int(model.group_class[g]), "normal_k": float(model.group_k[g]),
+                        "break_ratio": finite_or_null(model.group_break_ratio[g])}
+                       for g in range(len(model.group_k))]
+        params = {
+            "workers": int(job.profile.ranks),
+            "dt": float(job.dt),
+            "steps": int(steps),
+            "every": int(sc.output.every),
+            "output_steps": [int(s) for s in sc.output_steps()],
+            "snapshots": sorted({int(s) for s in sc.output.snapshots}),
+            "grid_spacing": float(grid),
+            "verlet_distance": float(verlet),
+            "domain_min": dmin,
+            "domain_max": dmax,
+            "platens": bool(o.platens),
+            "wall_travel_before_rebuild": float(wall_travel),
+            "sink_break_pairs": bool(o.break_fix),
+            "classes": classes,
+            "bond_groups": bond_groups,
         }
-        render_template("esys/crush.py", job.inputs / SCRIPT, values)
+        write_params(job.inputs, params)
+        copy_driver(job.inputs, "esys/crush.py", SCRIPT)
 
     def command(self, job: Job):
         workers = job.profile.ranks
@@ -552,10 +554,6 @@ class EsysAdapter(Adapter):
 
 
 # ----------------------------------------------------------------------------- raw-file readers
-
-
-def _py_float(value: float) -> str:
-    return "float('inf')" if math.isinf(value) else repr(float(value))
 
 
 def _read_json(path) -> dict:

@@ -11,13 +11,15 @@ builds Debian's LIGGGHTS source with four styles from styles/liggghts/:
                                       l0-l >= C ("none" disables either), checked before the bond acts;
                                       an intact bond cancels the repulsion linear/area gave its pair
   fix platens                         two z-planes that only push, k_w*pi*r^2*penetration, also when a
-                                      centre has passed the platen; at s(t) = a*t^2/2 or v*t, t = step*dt
+                                      centre has passed the platen; heights at step n from row n of
+                                      inputs/platen_path.csv (demcross.law.platen_travel, as for YADE, ESyS)
   compute bond/counts                 intact, broken in tension, broken in compression (all ranks)
 
 The deck (templates/liggghts/deck.in) reads atoms and bonds from inputs/specimen.data, integrates
 translations only with fix nve (velocity Verlet: all forces, then all positions), and prints the dataset
-quantities as thermo output every output.every steps; snapshot steps cut the run into segments with a
-dump each (positions, velocities, forces and the intact bonds), converted to VTU afterwards.
+quantities as thermo output every output.every steps; snapshot steps cut the run into segments
+(run_segments) with a dump each (positions, velocities, forces and the intact bonds), converted to VTU
+afterwards. Only numbers (and the word none) are rendered into the deck: no scenario string reaches it.
 
 Fidelity, per part of the law: exact everywhere (see `fidelity()`); the two-particle tests in
 tests/test_liggghts.py check each claim against the formula and against the reference engine, serial and
@@ -35,6 +37,7 @@ import shutil
 import subprocess
 import tempfile
 from pathlib import Path
+from string import Template
 
 import numpy as np
 import pandas as pd
@@ -45,17 +48,32 @@ from demcross.scenario import Scenario
 from demcross.snapshots import broken_bonds_per_particle, write_snapshot
 
 from . import liggghts_build
-from .base import Adapter, EngineInfo, FidelityItem, Job, Level, Profile, mpirun_env, render_template
+from .base import TEMPLATES, Adapter, EngineInfo, FidelityItem, Job, Level, Profile, mpirun_env, render_template
 
 THERMO_COLUMNS = ["step", "bottom_force_N", "top_force_N", "bottom_z", "top_z", "bonds_intact",
                   "bonds_broken_tension", "bonds_broken_compression", "kinetic_energy_J"]
 LOG = "log.liggghts"
+# fix platens reads the platen heights of every step from here (the deck names it, relative to the run
+# directory LIGGGHTS runs in); demcross.law.platen_travel via Job.write_platen_path, as for every engine.
+PLATEN_PATH = "platen_path.csv"
 
 
 class LiggghtsOptions(BaseModel):
     model_config = ConfigDict(extra="forbid")
     skin: float | None = Field(None, gt=0, description="neighbour-list skin, m (default: the smallest radius)")
     platens: bool = Field(True, description="false: platens push with zero stiffness (free specimen tests)")
+
+
+def run_segments(steps: int, snapshots) -> list[tuple[int, int | None]]:
+    """(length, snapshot step at its end or None) of each `run` of the deck: the run is cut at every
+    snapshot step, so that a dump defined for one segment writes at its last step."""
+    out, done = [], 0
+    for s in sorted(set(snapshots)):
+        out.append((s - done, s))
+        done = s
+    if done < steps or not out:
+        out.append((steps - done, None))
+    return out
 
 
 def _number(x: float) -> str:
@@ -94,6 +112,7 @@ class LiggghtsAdapter(Adapter):
                 "probe\n\n2 atoms\n1 bonds\n1 atom types\n1 bond types\n\n-0.01 0.01 xlo xhi\n"
                 "-0.01 0.01 ylo yhi\n-0.01 0.01 zlo zhi\n\nBond Coeffs\n\n1 0.002\n\nAtoms\n\n1 1 0 0 0 0.002 1000 1\n"
                 "2 1 0.002 0 0 0.002 1000 1\n\nBonds\n\n1 1 1 2\n")
+            (tmp / "platen_path.csv").write_text("step,bottom_z,top_z\n0,-1,1\n")  # read by fix platens
             styles = liggghts_build.REQUIRED_STYLES
             deck = ["units si", "atom_style hybrid sphere molecular", "atom_modify map array", "boundary m m m",
                     styles["pair_style linear/area"], styles["bond_style linear/breakable"],
@@ -140,14 +159,17 @@ class LiggghtsAdapter(Adapter):
                          "applied to its pair (same formula, same step): round-off only"),
             FidelityItem("wall_law", exact, "fix platens: k_w*pi*r^2*penetration along z, pushing only, also for "
                          "a sphere whose centre has passed the platen"),
-            FidelityItem("platen_motion", exact, "fix platens places each platen at z0 +/- s(step*dt) when forces "
-                         "are computed, so exactly s(t) at every step boundary"),
+            FidelityItem("platen_motion", exact, "fix platens places each platen, when forces are computed at "
+                         "step n, at row n of inputs/platen_path.csv: demcross's s(t) at every step boundary, "
+                         "the same path YADE and ESyS are given"),
             FidelityItem("translations_only", exact, "fix nve integrates translations only; no friction, "
                          "gravity or damping is defined"),
             FidelityItem("integrator", exact, "velocity Verlet (fix nve): all forces, then all positions"),
         ]
 
     def write_inputs(self, job: Job) -> None:
+        """inputs/deck.in from templates/liggghts/deck.in with numbers only (no scenario string reaches the
+        deck), inputs/specimen.data, and inputs/platen_path.csv, the path fix platens follows."""
         sc, sp, opt = job.scenario, job.specimen, job.options
         r = sp.radii
         rmax = float(r.max())
@@ -157,9 +179,9 @@ class LiggghtsAdapter(Adapter):
         break_t = sc.law.break_distance("tension")
         reach = max(2.0 * rmax, longest_bond + min(break_t, 2.0 * rmax))
         self._write_data(job)
-        motion = sc.loading.motion
+        # Forces at step n use row n: steps 0..steps, the same path the other engines are given.
+        job.write_platen_path(job.inputs / PLATEN_PATH, sc.time.steps + 1)
         values = {
-            "scenario_name": sc.name,
             "comm_cutoff": _number(reach + skin),
             "repulsion_stiffness": _number(sc.law.repulsion_stiffness),
             "bond_stiffness": _number(sc.law.bond_stiffness),
@@ -167,12 +189,8 @@ class LiggghtsAdapter(Adapter):
             "break_compression": _break_word(sc.law.break_distance("compression")),
             "skin": _number(skin),
             "dt": _number(job.dt),
-            "bottom_z0": _number(job.platen_z0[0]),
-            "top_z0": _number(job.platen_z0[1]),
             "wall_stiffness": _number(sc.law.wall_stiffness if opt.platens else 0.0),
-            "motion": motion,
-            "rate": _number(sc.loading.acceleration if motion == "accelerate" else sc.loading.velocity),
-            "every": str(sc.output.every),
+            "every": str(int(sc.output.every)),
             "run_commands": self._run_commands(sc),
         }
         render_template("liggghts/deck.in", job.inputs / "deck.in", values)
@@ -213,21 +231,16 @@ class LiggghtsAdapter(Adapter):
 
     @staticmethod
     def _run_commands(sc: Scenario) -> str:
-        out, done = [], 0
-        atom_format = '"%d' + " %.17g" * 9 + '"'
-        for s in sorted(set(sc.output.snapshots)):
-            every = max(s, 1)
-            out += [f"# snapshot at step {s}",
-                    f"dump            snap{s} all custom {every} raw/snapshot_*.txt id x y z vx vy vz fx fy fz",
-                    f"dump_modify     snap{s} sort id format {atom_format}",
-                    f"dump            bonds{s} all local {every} raw/bonds_*.txt c_intact[1] c_intact[2]",
-                    f'dump_modify     bonds{s} format "%.0f %.0f"',
-                    f"run             {s - done}",
-                    f"undump          snap{s}",
-                    f"undump          bonds{s}"]
-            done = s
-        if done < sc.time.steps or not out:
-            out.append(f"run             {sc.time.steps - done}")
+        """The deck's `run` commands, one per segment of run_segments: a snapshot segment from
+        templates/liggghts/snapshot_segment.in (its dumps write at the segment's last step)."""
+        template = Template((TEMPLATES / "liggghts" / "snapshot_segment.in").read_text())
+        out = []
+        for length, snapshot in run_segments(sc.time.steps, sc.output.snapshots):
+            if snapshot is None:
+                out.append(f"run             {int(length)}")
+            else:
+                out.append(template.substitute(step=int(snapshot), every=max(int(snapshot), 1),
+                                               length=int(length)).rstrip("\n"))
         return "\n".join(out)
 
     def command(self, job: Job):

@@ -19,9 +19,13 @@ def read_params(path, null_is_infinite=()):
     with open(path) as f:
         params = json.load(f)
     for key in null_is_infinite:
-        if params[key] is None:
-            params[key] = math.inf
+        params[key] = infinite_if_null(params[key])
     return params
+
+
+def infinite_if_null(value):
+    """A number from params.json that may be null (never reached): inf for null."""
+    return math.inf if value is None else value
 
 
 def finite_or_null(value):

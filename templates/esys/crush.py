@@ -1,24 +1,34 @@
-# ESyS-Particle script written by demcross from templates/esys/crush.py for scenario "$scenario_name".
-# Rerun by hand from the run directory:  sh inputs/rerun.sh   (mpirun -np WORKERS+1 esysparticle inputs/crush.py)
-#
-# The paper's law as ESyS-Particle 2.3.5 can express it (adapters/esys.py says how and how closely):
-#   bonds: NRotShortBondPrms, rest length = initial distance, one stiffness and one relative break
-#     ratio per bond group, groups = radius class of the smaller sphere x rest-length bin;
-#   repulsion: NRotElasticPrms (scaling off, F = K*overlap), one group per radius class of the
-#     smaller sphere, selected by particle tags; an exclusion per bond group keeps it off bonded pairs;
-#   platens: walls with NRotElasticWallPrms (ESyS applies pi*r*K), one group per wall and radius class.
-# Particles, bonds and the platen path are read from files next to this script; the numbers below come
-# from the scenario and from demcross's binning (adapters/esys.py), never computed here.
+"""demcross's ESyS-Particle driver: the paper's cube crush as ESyS-Particle 2.3.5 can express it.
 
-import csv
-import json
-import math
+A static file: the adapter (adapters/esys.py) copies it unchanged into the run's inputs/, with
+driver_files.py (and demcross's law.py) beside it, and everything it runs comes from data files there:
+params.json (numbers, flags, the radius classes and bond groups of adapters/esys.py's binning rule),
+esys_particles.csv (with each sphere's mass and class tag), esys_bonds.csv (with each bond's group tag)
+and platen_path.csv. Rerun by hand from the run directory: sh inputs/rerun.sh
+(mpirun -np WORKERS+1 esysparticle inputs/crush.py).
+
+The law as ESyS can express it (adapters/esys.py says how and how closely):
+  bonds: NRotShortBondPrms, rest length = initial distance, one stiffness and one relative break
+    ratio per bond group, groups = radius class of the smaller sphere x rest-length bin;
+  repulsion: NRotElasticPrms (scaling off, F = K*overlap), one group per radius class of the
+    smaller sphere, selected by particle tags; an exclusion per bond group keeps it off bonded pairs;
+  platens: walls with NRotElasticWallPrms (ESyS applies pi*r*K), one group per wall and radius class.
+Every value comes from demcross's binning, never computed here.
+
+Run by esysparticle, this file is __main__ and main() runs the crush on the master. Imported as a
+module (tests/test_drivers.py, on Debian's python3 without ESyS), only the pure parts below main()
+are used: reading the parameters, the saver and wall schedules, the writers.
+"""
+
 import os
 import sys
 import time
 import traceback
 
-wall_clock_start = time.perf_counter()
+# Paths are relative to the run directory, the working directory mpirun is started in. esysparticle
+# puts this file's folder (inputs/) first on sys.path, so driver_files.py beside it imports.
+INPUTS = "inputs"
+RAW = "raw"
 
 
 def fail(kind, value, tb):
@@ -30,203 +40,118 @@ def fail(kind, value, tb):
     os._exit(3)
 
 
-sys.excepthook = fail
+if __name__ == "__main__":
+    sys.excepthook = fail
 
-from esys.lsm import (LsmMpi, NRotElasticPrms, NRotElasticWallPrms, NRotShortBondPrms, NRotSphere,
-                      InteractionScalarFieldSaverPrms, ParticleScalarFieldSaverPrms)
-from esys.lsm.geometry import TaggedIdConnection
-from esys.lsm.util import BoundingBox, Vec3
+from driver_files import infinite_if_null, read_params, read_rows, write_csv, write_json, write_progress  # noqa: E402
 
-WORKERS = $workers
-DT = $dt  # s
-STEPS = $steps  # the scenario's steps; the loop runs two more (see CALLS)
-EVERY = $every  # dataset row every EVERY steps, and at the last step
-OUTPUT_STEPS = $output_steps
-SNAPSHOTS = $snapshots
-GRID_SPACING = $grid_spacing  # m, ESyS's neighbour cell; also how far from a wall particles are listed
-VERLET_DISTANCE = $verlet_distance  # m, a rebuild happens when a particle has moved half of it
-DOMAIN_MIN = $domain_min  # m
-DOMAIN_MAX = $domain_max  # m
-PLATENS = $platens
-# A wall only sees the particles listed near it at the last neighbour rebuild, and ESyS does not rebuild
-# when a wall moves: the loop forces a rebuild once a wall has moved this far since the last forced one.
-WALL_TRAVEL_BEFORE_REBUILD = $wall_travel_before_rebuild  # m
-# After a bond breaks, ESyS 2.3.5 hands every neighbour pair of two spheres flagged by breaks to the first
-# dynamic group it updates (groups go in name order), which adds them again if they are already there
-# (such a pair then repels twice until the next rebuild); the list is then used up, other groups get none.
-# True: an empty group named to come first takes that list, so nothing is duplicated; a broken pair joins
-# its repulsion group at the next neighbour rebuild, which the Verlet distance makes come before it can
-# touch again (adapters/esys.py).
-SINK_BREAK_PAIRS = $sink_break_pairs
-
-# Radius classes: (particle tag, mask matching this class only, mask matching this class and larger,
-#   repulsion normalK in N/m for pairs whose smaller sphere is in the class,
-#   wall normalK: ESyS multiplies it by pi*r of each sphere).
-# Tags are thermometer codes (class c sets bits 0..c), so "this class or larger" is a single bit.
-CLASSES = $classes
-# Bond groups: (connection tag, radius class of the smaller sphere, normalK in N/m,
-#   breakDistance: ESyS breaks a bond when l - l0 > breakDistance * l0).
-BOND_GROUPS = $bond_groups
-
-# ESyS's console lines go to the engine log; ours are prefixed "demcross:".
-HERE = "inputs"
-RAW = "raw"
-
-
-def say(text):
-    print("demcross: " + text)
-    sys.stdout.flush()
-
-
-def read_rows(name):
-    with open(os.path.join(HERE, name), newline="") as f:
-        return list(csv.DictReader(f))
-
-
-def write_csv(name, header, rows):
-    tmp = os.path.join(RAW, name + ".tmp")
-    with open(tmp, "w") as f:
-        f.write(",".join(header) + "\n")
-        for row in rows:
-            f.write(",".join(repr(v) for v in row) + "\n")
-    os.replace(tmp, os.path.join(RAW, name))
-
-
-particles = read_rows("esys_particles.csv")
-bonds = read_rows("esys_bonds.csv")
-platen_path = [(float(p["bottom_z"]), float(p["top_z"])) for p in read_rows("platen_path.csv")]
-
+FORCES_HEADER = ["step", "top_wall_fz", "bottom_wall_fz", "top_wall_z", "bottom_wall_z"]
+SNAPSHOT_HEADER = ["id", "x", "y", "z", "vx", "vy", "vz"]
 # Savers append to existing files: a rerun starts from empty ones.
-for name in os.listdir(RAW):
-    if name.startswith(("bonds_intact_", "kinetic_energy")):
-        os.remove(os.path.join(RAW, name))
-
-sim = LsmMpi(numWorkerProcesses=WORKERS, mpiDimList=[WORKERS, 1, 1])
-sim.initNeighbourSearch(particleType="NRotSphere", gridSpacing=GRID_SPACING, verletDist=VERLET_DISTANCE)
-sim.setSpatialDomain(BoundingBox(Vec3(*DOMAIN_MIN), Vec3(*DOMAIN_MAX)))
-sim.setTimeStepSize(DT)
-# runTimeStep is driven by the loop below; the count only has to cover it.
-CALLS = STEPS + 2
-sim.setNumTimeSteps(CALLS)
-
-# One batched call: measured 70x faster than createParticle per sphere and exact in mass, where a
-# geometry file would leave the mass to setParticleDensity's pi = 3.141592654 (docs/esys.md).
-spheres = []
-for p in particles:
-    sphere = NRotSphere(id=int(p["id"]), posn=Vec3(float(p["x"]), float(p["y"]), float(p["z"])),
-                        radius=float(p["r"]), mass=float(p["mass"]))
-    sphere.setTag(int(p["tag"]))
-    if "vx" in p:
-        sphere.setVelocity(Vec3(float(p["vx"]), float(p["vy"]), float(p["vz"])))
-    spheres.append(sphere)
-sim.createParticles(spheres)
-sim.createConnections([TaggedIdConnection(int(b["i"]), int(b["j"]), int(b["tag"])) for b in bonds])
-
-if SINK_BREAK_PAIRS:
-    # "broken..." sorts before "repulsion_..."; tag 0 with every bit masked matches no sphere.
-    sim.createInteractionGroupTagged(
-        NRotElasticPrms(name="broken_bond_pairs_sink", normalK=0.0, scaling=False), 0, -1, 0, -1)
-for c, (tag, exact_mask, at_least_mask, repulsion_k, wall_k) in enumerate(CLASSES):
-    sim.createInteractionGroupTagged(
-        NRotElasticPrms(name="repulsion_%d" % c, normalK=repulsion_k, scaling=False),
-        tag, exact_mask, tag, at_least_mask)
-for g, (tag, c, k, ratio) in enumerate(BOND_GROUPS):
-    sim.createInteractionGroup(NRotShortBondPrms(name="bond_%d" % g, normalK=k, breakDistance=ratio, tag=tag))
-    sim.createExclusion("bond_%d" % g, "repulsion_%d" % c)
-
-if PLATENS:
-    sim.createWall(name="bottom", posn=Vec3(0.0, 0.0, platen_path[0][0]), normal=Vec3(0.0, 0.0, 1.0))
-    sim.createWall(name="top", posn=Vec3(0.0, 0.0, platen_path[0][1]), normal=Vec3(0.0, 0.0, -1.0))
-    for c, (tag, exact_mask, at_least_mask, repulsion_k, wall_k) in enumerate(CLASSES):
-        for wall in ("bottom", "top"):
-            sim.createInteractionGroupTagged(
-                NRotElasticWallPrms(name="%s_wall_%d" % (wall, c), wallName=wall, normalK=wall_k),
-                tag, exact_mask)
-
-# Timing of ESyS's step m: its updateInteractions removes the bonds whose extension passed the break in
-# step m-1, its forces use the positions of step m-1 and the walls as placed before it, then it moves
-# everything to step m. So dataset step n takes positions after call n, platen forces from call n+1
-# (walls placed at step n's heights) and intact bonds after call n+2.
-# A saver costs a gather and a file write per group each time it saves: only at output steps.
-for g in range(len(BOND_GROUPS)):
-    sim.createFieldSaver(InteractionScalarFieldSaverPrms(
-        interactionName="bond_%d" % g, fieldName="count", fileName=os.path.join(RAW, "bonds_intact_%d.dat" % g),
-        fileFormat="SUM", beginTimeStep=2, endTimeStep=CALLS, timeStepIncr=EVERY))
-    if STEPS % EVERY:
-        sim.createFieldSaver(InteractionScalarFieldSaverPrms(
-            interactionName="bond_%d" % g, fieldName="count",
-            fileName=os.path.join(RAW, "bonds_intact_%d_last.dat" % g),
-            fileFormat="SUM", beginTimeStep=CALLS, endTimeStep=CALLS, timeStepIncr=1))
-for n in SNAPSHOTS:
-    for g in range(len(BOND_GROUPS)):
-        sim.createFieldSaver(InteractionScalarFieldSaverPrms(
-            interactionName="bond_%d" % g, fieldName="count",
-            fileName=os.path.join(RAW, "bonds_intact_snapshot_%06d_%d.dat" % (n, g)),
-            fileFormat="RAW_WITH_ID", beginTimeStep=n + 2, endTimeStep=n + 2, timeStepIncr=1))
-
-
-# Kinetic energy after call n (= step n, the saver's own step 0 is the initial state). The SUM saver
-# writes 6 significant digits; gathering the particle table instead cost 10x more per output step.
-sim.createFieldSaver(ParticleScalarFieldSaverPrms(
-    fieldName="e_kin", fileName=os.path.join(RAW, "kinetic_energy.dat"), fileFormat="SUM",
-    beginTimeStep=0, endTimeStep=STEPS, timeStepIncr=EVERY))
-if STEPS % EVERY:
-    sim.createFieldSaver(ParticleScalarFieldSaverPrms(
-        fieldName="e_kin", fileName=os.path.join(RAW, "kinetic_energy_last.dat"), fileFormat="SUM",
-        beginTimeStep=STEPS, endTimeStep=STEPS, timeStepIncr=1))
-
-
-def snapshot(n):
-    """Positions and velocities after call n (= step n), at full precision."""
-    rows = []
-    for p in sim.getParticleList():
-        x, v = p.getPosn(), p.getVelocity()
-        rows.append((p.getId(), x[0], x[1], x[2], v[0], v[1], v[2]))
-    rows.sort()
-    write_csv("snapshot_%06d.csv" % n, ["id", "x", "y", "z", "vx", "vy", "vz"], rows)
-
-
-output = set(OUTPUT_STEPS)
-forces = []
-wall_z = list(platen_path[0])
-travel_since_rebuild = 0.0
+APPENDING_SAVERS = ("bonds_intact_", "kinetic_energy")
 # Truncating a file took 4-8 ms on the project's machine: progress is written at most twice a second.
-last_progress = 0.0
-setup_s = time.perf_counter() - wall_clock_start
-say("set up %d particles, %d bonds, %d bond groups, %d radius classes in %.3f s"
-    % (len(particles), len(bonds), len(BOND_GROUPS), len(CLASSES), setup_s))
-if 0 in SNAPSHOTS:
-    snapshot(0)
-solve_start = time.perf_counter()
-for call in range(1, CALLS + 1):
-    if PLATENS and call >= 2:
-        # Call `call` computes the forces of step call-1: the walls go to that step's heights.
-        target = platen_path[call - 1]
-        moves = [target[0] - wall_z[0], target[1] - wall_z[1]]
-        sim.moveWallBy("bottom", Vec3(0.0, 0.0, moves[0]))
-        sim.moveWallBy("top", Vec3(0.0, 0.0, moves[1]))
-        wall_z = [wall_z[0] + moves[0], wall_z[1] + moves[1]]
-        travel_since_rebuild += max(abs(moves[0]), abs(moves[1]))
-    if travel_since_rebuild > WALL_TRAVEL_BEFORE_REBUILD:
-        # Moving no particle (tag 0 is no particle's) still makes ESyS rebuild its neighbour table.
-        sim.moveTaggedParticlesBy(0, Vec3(0.0, 0.0, 0.0))
-        travel_since_rebuild = 0.0
-    sim.runTimeStep()
-    step = call - 1
-    if step in output:
-        if PLATENS:
-            top, bottom = sim.getWallForce("top"), sim.getWallForce("bottom")
-            forces.append((step, top[2], bottom[2], wall_z[1], wall_z[0]))
-        else:
-            forces.append((step, 0.0, 0.0, wall_z[1], wall_z[0]))
-    if call in SNAPSHOTS:
-        snapshot(call)
-    if time.perf_counter() - last_progress > 0.5:
-        last_progress = time.perf_counter()
-        with open(os.path.join(RAW, "progress"), "w") as f:
-            f.write(str(min(call, STEPS)))
-solve_s = time.perf_counter() - solve_start
+PROGRESS_INTERVAL_S = 0.5
 
+
+# ----------------------------------------------------------------------------- pure parts
+
+
+def read_inputs(folder):
+    """params.json (null break ratios as inf), the spheres, the bonds and the platen path."""
+    params = read_params(os.path.join(folder, "params.json"))
+    for group in params["bond_groups"]:
+        group["break_ratio"] = infinite_if_null(group["break_ratio"])
+    particles = [{"id": int(p["id"]), "position": (float(p["x"]), float(p["y"]), float(p["z"])),
+                  "radius": float(p["r"]), "mass": float(p["mass"]), "tag": int(p["tag"]),
+                  "velocity": (float(p["vx"]), float(p["vy"]), float(p["vz"])) if "vx" in p else None}
+                 for p in read_rows(os.path.join(folder, "esys_particles.csv"))]
+    bonds = [(int(b["i"]), int(b["j"]), int(b["tag"])) for b in read_rows(os.path.join(folder, "esys_bonds.csv"))]
+    platen_path = [(float(p["bottom_z"]), float(p["top_z"]))
+                   for p in read_rows(os.path.join(folder, "platen_path.csv"))]
+    return params, particles, bonds, platen_path
+
+
+def calls(steps):
+    """runTimeStep calls: dataset step n takes positions after call n, platen forces from call n+1 and
+    intact bonds after call n+2 (the timing of ESyS's step, adapters/esys.py)."""
+    return steps + 2
+
+
+def stale_saver_files(names):
+    return [name for name in names if name.startswith(APPENDING_SAVERS)]
+
+
+def bond_count_savers(n_groups, steps, every, snapshots, raw=RAW):
+    """InteractionScalarFieldSaverPrms arguments for the intact-bond counts: a SUM per group every
+    `every` steps (and one at the last step), and the intact pairs at each snapshot.
+
+    A saver costs a gather and a file write per group each time it saves: only at output steps.
+    """
+    last = calls(steps)
+    out = []
+    for g in range(n_groups):
+        out.append(dict(interactionName="bond_%d" % g, fieldName="count", fileFormat="SUM",
+                        fileName=os.path.join(raw, "bonds_intact_%d.dat" % g),
+                        beginTimeStep=2, endTimeStep=last, timeStepIncr=every))
+        if steps % every:
+            out.append(dict(interactionName="bond_%d" % g, fieldName="count", fileFormat="SUM",
+                            fileName=os.path.join(raw, "bonds_intact_%d_last.dat" % g),
+                            beginTimeStep=last, endTimeStep=last, timeStepIncr=1))
+    for n in snapshots:
+        for g in range(n_groups):
+            out.append(dict(interactionName="bond_%d" % g, fieldName="count", fileFormat="RAW_WITH_ID",
+                            fileName=os.path.join(raw, "bonds_intact_snapshot_%06d_%d.dat" % (n, g)),
+                            beginTimeStep=n + 2, endTimeStep=n + 2, timeStepIncr=1))
+    return out
+
+
+def kinetic_energy_savers(steps, every, raw=RAW):
+    """ParticleScalarFieldSaverPrms arguments for the kinetic energy after call n (= step n; the saver's
+    own step 0 is the initial state). The SUM saver writes 6 significant digits; gathering the
+    particle table instead cost 10x more per output step."""
+    out = [dict(fieldName="e_kin", fileName=os.path.join(raw, "kinetic_energy.dat"), fileFormat="SUM",
+                beginTimeStep=0, endTimeStep=steps, timeStepIncr=every)]
+    if steps % every:
+        out.append(dict(fieldName="e_kin", fileName=os.path.join(raw, "kinetic_energy_last.dat"), fileFormat="SUM",
+                        beginTimeStep=steps, endTimeStep=steps, timeStepIncr=1))
+    return out
+
+
+class WallSchedule:
+    """Where the walls go before each call, and when ESyS must rebuild its neighbour table for them.
+
+    Call `call` computes the forces of step call-1: the walls go to that step's heights (platen_path
+    row call-1). A wall only sees the particles listed near it at the last neighbour rebuild, and ESyS
+    does not rebuild when a wall moves: a rebuild is due once a wall has moved `travel_before_rebuild`
+    since the last forced one.
+    """
+
+    def __init__(self, platen_path, travel_before_rebuild):
+        self.platen_path = platen_path
+        self.travel_before_rebuild = travel_before_rebuild
+        self.wall_z = list(platen_path[0])
+        self.travel_since_rebuild = 0.0
+
+    def moves(self, call):
+        """(bottom, top) displacement before call `call`; (0, 0) for the first call."""
+        if call < 2:
+            return (0.0, 0.0)
+        target = self.platen_path[call - 1]
+        moves = [target[0] - self.wall_z[0], target[1] - self.wall_z[1]]
+        self.wall_z = [self.wall_z[0] + moves[0], self.wall_z[1] + moves[1]]
+        self.travel_since_rebuild += max(abs(moves[0]), abs(moves[1]))
+        return tuple(moves)
+
+    def rebuild_due(self):
+        if self.travel_since_rebuild > self.travel_before_rebuild:
+            self.travel_since_rebuild = 0.0
+            return True
+        return False
+
+
+def snapshot_rows(particles):
+    """(id, x, y, z, vx, vy, vz) per particle, in id order, from (id, position, velocity) triples."""
+    return sorted((i, x[0], x[1], x[2], v[0], v[1], v[2]) for i, x, v in particles)
 
 
 def worker_cpu_seconds():
@@ -246,11 +171,142 @@ def worker_cpu_seconds():
         return None
 
 
-write_csv("platen_forces.csv", ["step", "top_wall_fz", "bottom_wall_fz", "top_wall_z", "bottom_wall_z"], forces)
-with open(os.path.join(RAW, "esys_info.json"), "w") as f:
-    json.dump({"esys_setup_s": setup_s, "esys_solve_s": solve_s, "esys_worker_cpu_s": worker_cpu_seconds(),
-               "esys_calls": CALLS,
-               "particles_at_end": sim.getNumParticles(), "particles_at_start": len(particles)}, f, indent=2)
-say("%d time steps in %.3f s" % (CALLS, solve_s))
-# A runTimeStep loop ends with exit(); run() followed by exit() would hang.
-sim.exit()
+def say(text):
+    # ESyS's console lines go to the engine log; ours are prefixed "demcross:".
+    print("demcross: " + text)
+    sys.stdout.flush()
+
+
+# ----------------------------------------------------------------------------- the engine side
+
+
+def build(esys, params, particles, bonds, platen_path):
+    """The ESyS simulation with its particles, bonds, interaction groups, walls and savers."""
+    lsm, Vec3 = esys.lsm, esys.lsm.util.Vec3
+    workers = params["workers"]
+    classes, bond_groups = params["classes"], params["bond_groups"]
+    sim = lsm.LsmMpi(numWorkerProcesses=workers, mpiDimList=[workers, 1, 1])
+    sim.initNeighbourSearch(particleType="NRotSphere", gridSpacing=params["grid_spacing"],
+                            verletDist=params["verlet_distance"])
+    sim.setSpatialDomain(esys.lsm.util.BoundingBox(Vec3(*params["domain_min"]), Vec3(*params["domain_max"])))
+    sim.setTimeStepSize(params["dt"])
+    # runTimeStep is driven by the loop in main(); the count only has to cover it.
+    sim.setNumTimeSteps(calls(params["steps"]))
+
+    # One batched call: measured 70x faster than createParticle per sphere and exact in mass, where a
+    # geometry file would leave the mass to setParticleDensity's pi = 3.141592654 (docs/esys.md).
+    spheres = []
+    for p in particles:
+        sphere = lsm.NRotSphere(id=p["id"], posn=Vec3(*p["position"]), radius=p["radius"], mass=p["mass"])
+        sphere.setTag(p["tag"])
+        if p["velocity"] is not None:
+            sphere.setVelocity(Vec3(*p["velocity"]))
+        spheres.append(sphere)
+    sim.createParticles(spheres)
+    sim.createConnections([esys.lsm.geometry.TaggedIdConnection(i, j, tag) for i, j, tag in bonds])
+
+    # After a bond breaks, ESyS 2.3.5 hands every neighbour pair of two spheres flagged by breaks to the
+    # first dynamic group it updates (groups go in name order), which adds them again if they are already
+    # there (such a pair then repels twice until the next rebuild); the list is then used up, other groups
+    # get none. sink_break_pairs: an empty group named to come first takes that list, so nothing is
+    # duplicated; a broken pair joins its repulsion group at the next neighbour rebuild, which the Verlet
+    # distance makes come before it can touch again (adapters/esys.py).
+    if params["sink_break_pairs"]:
+        # "broken..." sorts before "repulsion_..."; tag 0 with every bit masked matches no sphere.
+        sim.createInteractionGroupTagged(
+            lsm.NRotElasticPrms(name="broken_bond_pairs_sink", normalK=0.0, scaling=False), 0, -1, 0, -1)
+    # Radius classes: tags are thermometer codes (class c sets bits 0..c), so "this class or larger" is
+    # a single bit; a pair repels with the class of its smaller sphere.
+    for c, cls in enumerate(classes):
+        sim.createInteractionGroupTagged(
+            lsm.NRotElasticPrms(name="repulsion_%d" % c, normalK=cls["repulsion_k"], scaling=False),
+            cls["tag"], cls["exact_mask"], cls["tag"], cls["at_least_mask"])
+    # Bond groups: ESyS breaks a bond when l - l0 > break_ratio * l0.
+    for g, group in enumerate(bond_groups):
+        sim.createInteractionGroup(lsm.NRotShortBondPrms(
+            name="bond_%d" % g, normalK=group["normal_k"], breakDistance=group["break_ratio"], tag=group["tag"]))
+        sim.createExclusion("bond_%d" % g, "repulsion_%d" % group["radius_class"])
+
+    if params["platens"]:
+        sim.createWall(name="bottom", posn=Vec3(0.0, 0.0, platen_path[0][0]), normal=Vec3(0.0, 0.0, 1.0))
+        sim.createWall(name="top", posn=Vec3(0.0, 0.0, platen_path[0][1]), normal=Vec3(0.0, 0.0, -1.0))
+        # wall normalK: ESyS multiplies it by pi*r of each sphere
+        for c, cls in enumerate(classes):
+            for wall in ("bottom", "top"):
+                sim.createInteractionGroupTagged(
+                    lsm.NRotElasticWallPrms(name="%s_wall_%d" % (wall, c), wallName=wall, normalK=cls["wall_k"]),
+                    cls["tag"], cls["exact_mask"])
+
+    for saver in bond_count_savers(len(bond_groups), params["steps"], params["every"], params["snapshots"]):
+        sim.createFieldSaver(lsm.InteractionScalarFieldSaverPrms(**saver))
+    for saver in kinetic_energy_savers(params["steps"], params["every"]):
+        sim.createFieldSaver(lsm.ParticleScalarFieldSaverPrms(**saver))
+    return sim
+
+
+def snapshot(sim, n):
+    """Positions and velocities after call n (= step n), at full precision."""
+    rows = snapshot_rows((p.getId(), p.getPosn(), p.getVelocity()) for p in sim.getParticleList())
+    write_csv(os.path.join(RAW, "snapshot_%06d.csv" % n), SNAPSHOT_HEADER, rows)
+
+
+def main():
+    wall_clock_start = time.perf_counter()
+    import esys.lsm
+    import esys.lsm.geometry
+    import esys.lsm.util
+
+    params, particles, bonds, platen_path = read_inputs(INPUTS)
+    for name in stale_saver_files(os.listdir(RAW)):
+        os.remove(os.path.join(RAW, name))
+    sim = build(esys, params, particles, bonds, platen_path)
+    Vec3 = esys.lsm.util.Vec3
+
+    steps, snapshots, platens = params["steps"], params["snapshots"], params["platens"]
+    n_calls = calls(steps)
+    output = set(params["output_steps"])
+    forces = []
+    walls = WallSchedule(platen_path, params["wall_travel_before_rebuild"])
+    last_progress = 0.0
+    setup_s = time.perf_counter() - wall_clock_start
+    say("set up %d particles, %d bonds, %d bond groups, %d radius classes in %.3f s"
+        % (len(particles), len(bonds), len(params["bond_groups"]), len(params["classes"]), setup_s))
+    if 0 in snapshots:
+        snapshot(sim, 0)
+    solve_start = time.perf_counter()
+    for call in range(1, n_calls + 1):
+        if platens:
+            bottom_move, top_move = walls.moves(call)
+            if call >= 2:
+                sim.moveWallBy("bottom", Vec3(0.0, 0.0, bottom_move))
+                sim.moveWallBy("top", Vec3(0.0, 0.0, top_move))
+        if walls.rebuild_due():
+            # Moving no particle (tag 0 is no particle's) still makes ESyS rebuild its neighbour table.
+            sim.moveTaggedParticlesBy(0, Vec3(0.0, 0.0, 0.0))
+        sim.runTimeStep()
+        step = call - 1
+        if step in output:
+            wall_z = walls.wall_z
+            if platens:
+                top, bottom = sim.getWallForce("top"), sim.getWallForce("bottom")
+                forces.append((step, top[2], bottom[2], wall_z[1], wall_z[0]))
+            else:
+                forces.append((step, 0.0, 0.0, wall_z[1], wall_z[0]))
+        if call in snapshots:
+            snapshot(sim, call)
+        if time.perf_counter() - last_progress > PROGRESS_INTERVAL_S:
+            last_progress = time.perf_counter()
+            write_progress(os.path.join(RAW, "progress"), min(call, steps))
+    solve_s = time.perf_counter() - solve_start
+
+    write_csv(os.path.join(RAW, "platen_forces.csv"), FORCES_HEADER, forces)
+    write_json(os.path.join(RAW, "esys_info.json"), {
+        "esys_setup_s": setup_s, "esys_solve_s": solve_s, "esys_worker_cpu_s": worker_cpu_seconds(),
+        "esys_calls": n_calls, "particles_at_end": sim.getNumParticles(), "particles_at_start": len(particles)})
+    say("%d time steps in %.3f s" % (n_calls, solve_s))
+    # A runTimeStep loop ends with exit(); run() followed by exit() would hang.
+    sim.exit()
+
+
+if __name__ == "__main__":
+    main()
