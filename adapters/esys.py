@@ -43,8 +43,10 @@ How each part of the law is expressed (what is approximate is measured in docs/e
 * particles are created with one `createParticles` call (exact masses from demcross.law.sphere_mass);
   measured against `createParticle` per sphere and a geometry-file read in docs/esys.md.
 
-Run as `mpirun -np W+1 esysparticle inputs/crush.py` (one master, W workers = `--ranks`) under
-Debian's Python, never imported here.
+The script is the static driver templates/esys/crush.py, copied unchanged into inputs/ (adapters/drivers.py);
+write_inputs gives it its numbers, classes and bond groups in inputs/params.json. Run as
+`mpirun -np W+1 esysparticle inputs/crush.py` (one master, W workers = `--ranks`) under Debian's Python,
+never imported here.
 """
 
 from __future__ import annotations

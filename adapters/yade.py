@@ -39,6 +39,8 @@ two-particle test in tests/test_yade.py that fails loudly if a YADE upgrade chan
   positions and all. Kinetic energy is reported at step boundaries from v(n) = v(n-1/2) + dt/2*F(n)/m,
   the full-step velocity velocity Verlet has, so it compares with the reference directly.
 
+The script is the static driver templates/yade/crush.py, copied unchanged into inputs/ (with law.py and
+driver_files.py, adapters/drivers.py); write_inputs gives it its numbers in inputs/params.json.
 Run headless as `yade -jN -n -x inputs/crush.py` under Debian's Python (never imported here);
 OMP_WAIT_POLICY=passive because spinning OpenMP threads made -j2 several times slower than -j1 on a
 loaded 2-core machine. YADE exits 1 on an uncaught exception (mapped to an engine failure by the runner)

@@ -1,0 +1,244 @@
+"""The engine drivers are static files that read data (issue 11), and no scenario string reaches an
+engine's input as code (issue 12).
+
+* templates/yade/crush.py and templates/esys/crush.py parse as they stand, are copied unchanged into a
+  run's inputs/, and take every number from inputs/params.json, which holds numbers and flags only;
+* their pure parts run on Debian's /usr/bin/python3 without the engines (tests/driver_checks.py);
+* hostile scenario names and specimen paths run normally on all four engines and execute nothing;
+* the LIGGGHTS deck holds numbers only, its run segments come from run_segments, and fix platens
+  follows inputs/platen_path.csv, the platen path every engine is given.
+"""
+
+from __future__ import annotations
+
+import ast
+import json
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+import pandas as pd
+import pytest
+from driver_checks import CHECKS
+from helpers import demcross, run_ok, write_scenario
+
+import demcross.law
+from demcross.adapters import get_adapter
+from demcross.adapters.base import TEMPLATES, Job, Profile
+from demcross.adapters.liggghts import run_segments
+from demcross.law import initial_platen_z
+from demcross.scenario import load_scenario
+from demcross.specimen import build_specimen
+
+DRIVERS = {"yade": TEMPLATES / "yade" / "crush.py", "esys": TEMPLATES / "esys" / "crush.py"}
+DEBIAN_PYTHON = Path("/usr/bin/python3")
+ENGINES = ["reference", "liggghts", "yade", "esys"]
+PLACEHOLDER = re.compile(r"\$\{?[A-Za-z_]")
+
+HOSTILE_NAMES = {
+    "triple-quote": 'x"""; import os; os.system("touch pwned") #',
+    "python-newline": 'x\nimport os; os.system("touch pwned")\n#',
+    "deck-newline": "x\nshell touch pwned\n#",
+}
+# quotes of both kinds, $ expansions of the shell, Python's string.Template and LAMMPS, and a newline
+HOSTILE_FOLDER = "spec \"dq\" 'sq' $HOME ${pwned} $(touch pwned)\nshell touch pwned\n#"
+
+# Two spheres touching, bonded at their initial distance (ESyS takes that as rest length).
+R1, R2 = 0.002, 0.0015
+PAIR = [{"x": 0.0, "y": 0.0, "z": 0.0, "r": R1}, {"x": R1 + R2, "y": 0.0, "z": 0.0, "r": R2}]
+PAIR_BOND = [{"i": 0, "j": 1, "l0": R1 + R2}]
+LAW = {"bond_stiffness": 1000.0, "repulsion_stiffness": 700.0, "wall_stiffness": 1300.0}
+TINY = dict(loading={"platen_gap": 1e-4, "acceleration": 0.3}, time={"dt": 1e-3, "steps": 7},
+            output={"every": 3, "snapshots": [7]})
+
+
+def make_job(folder: Path, engine: str, name: str = "tiny", law: dict | None = None) -> Job:
+    sc_path = write_scenario(folder / "sc", PAIR, PAIR_BOND, name=name, law={**LAW, **(law or {})}, **TINY)
+    scenario = load_scenario(sc_path)
+    specimen = build_specimen(scenario)
+    run = folder / "run"
+    (run / "inputs").mkdir(parents=True)
+    (run / "raw").mkdir()
+    specimen.write_csv(run / "inputs")
+    z0 = initial_platen_z(specimen.positions[:, 2], specimen.radii, scenario.loading.platen_gap)
+    adapter = get_adapter(engine)
+    return Job(scenario=scenario, specimen=specimen, run_dir=run, profile=Profile(), platen_z0=z0,
+               options=adapter.parse_options(scenario))
+
+
+def strings_in(value) -> list[str]:
+    if isinstance(value, str):
+        return [value]
+    if isinstance(value, dict):
+        return [s for v in value.values() for s in strings_in(v)]
+    if isinstance(value, list):
+        return [s for v in value for s in strings_in(v)]
+    return []
+
+
+# ----------------------------------------------------------------------------- static drivers
+
+
+@pytest.mark.parametrize("engine", sorted(DRIVERS))
+def test_driver_parses_as_it_stands_in_the_repository(engine):
+    for path in (DRIVERS[engine], TEMPLATES / "driver_files.py"):
+        text = path.read_text()
+        tree = ast.parse(text, filename=str(path))
+        assert not PLACEHOLDER.search(text), f"{path} has a $placeholder"
+        names = {n.name for n in tree.body if isinstance(n, ast.FunctionDef)}
+        assert path.name != "crush.py" or "main" in names
+
+
+@pytest.mark.parametrize("engine", sorted(DRIVERS))
+def test_write_inputs_copies_the_driver_and_writes_numbers_only(tmp_path, engine):
+    job = make_job(tmp_path, engine, name=HOSTILE_NAMES["triple-quote"], law={"break_compression": "none"})
+    get_adapter(engine).write_inputs(job)
+    assert (job.inputs / "crush.py").read_bytes() == DRIVERS[engine].read_bytes()
+    assert (job.inputs / "law.py").read_bytes() == Path(demcross.law.__file__).read_bytes()
+    assert (job.inputs / "driver_files.py").read_bytes() == (TEMPLATES / "driver_files.py").read_bytes()
+    text = (job.inputs / "params.json").read_text()
+    params = json.loads(text, parse_constant=lambda c: pytest.fail(f"params.json holds {c}"))
+    assert strings_in(params) == [], "params.json holds numbers, flags and lists of them only"
+    assert params["dt"] == 1e-3 and params["steps"] == 7
+    for path in job.inputs.iterdir():
+        assert b"pwned" not in path.read_bytes(), f"the scenario name reached inputs/{path.name}"
+
+
+def debian_python_or_skip():
+    if not DEBIAN_PYTHON.is_file():
+        pytest.skip("Debian's /usr/bin/python3 (the engines' interpreter) is not on this machine")
+    return str(DEBIAN_PYTHON)
+
+
+@pytest.fixture(scope="module")
+def driver_inputs(tmp_path_factory):
+    """Each driver's inputs/ as its adapter writes them (break_compression "none"; ESyS's break_tension
+    "none" too, so that its bond group's break ratio is null)."""
+    out = {}
+    for engine, law in (("yade", {"break_compression": "none"}),
+                        ("esys", {"break_compression": "none", "break_tension": "none"})):
+        job = make_job(tmp_path_factory.mktemp(engine), engine, law=law)
+        get_adapter(engine).write_inputs(job)
+        out[engine] = job.inputs
+    return out
+
+
+@pytest.mark.parametrize("engine, check", [(e, c.__name__) for e, checks in CHECKS.items() for c in checks])
+def test_pure_parts_on_debian_python_without_the_engine(driver_inputs, engine, check):
+    python = debian_python_or_skip()
+    script = Path(__file__).with_name("driver_checks.py")
+    proc = subprocess.run([python, str(script), engine, str(driver_inputs[engine]), check],
+                          capture_output=True, text=True, timeout=120, cwd=driver_inputs[engine].parent)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert proc.stdout.strip() == f"ok {check}"
+
+
+def test_driver_writes_the_columns_its_adapter_reads():
+    from demcross.adapters.yade import SERIES_COLUMNS
+
+    tree = ast.parse(DRIVERS["yade"].read_text())
+    header = next(n.value for n in tree.body if isinstance(n, ast.Assign) and n.targets[0].id == "SERIES_HEADER")
+    assert ast.literal_eval(header) == SERIES_COLUMNS
+
+
+# ----------------------------------------------------------------------------- LIGGGHTS deck
+
+DECK_COMMANDS = {"units", "atom_style", "atom_modify", "boundary", "newton", "communicate", "pair_style",
+                 "bond_style", "read_data", "pair_coeff", "neighbor", "neigh_modify", "timestep", "fix",
+                 "compute", "thermo_style", "thermo_modify", "thermo", "dump", "dump_modify", "run", "undump"}
+
+
+def test_run_segments_cut_the_run_at_each_snapshot():
+    assert run_segments(10, []) == [(10, None)]
+    assert run_segments(10, [3]) == [(3, 3), (7, None)]
+    assert run_segments(10, [10, 0, 5, 5]) == [(0, 0), (5, 5), (5, 10)]
+    assert sum(length for length, _ in run_segments(400, [0, 100, 400])) == 400
+
+
+def test_deck_holds_commands_of_its_template_and_numbers_only(tmp_path):
+    job = make_job(tmp_path, "liggghts", name=HOSTILE_NAMES["deck-newline"])
+    get_adapter("liggghts").write_inputs(job)
+    deck = (job.inputs / "deck.in").read_text()
+    assert "pwned" not in deck and not PLACEHOLDER.search(deck)
+    commands = [line.split()[0] for line in deck.splitlines() if line.strip() and not line.startswith("#")]
+    assert set(commands) <= DECK_COMMANDS, set(commands) - DECK_COMMANDS
+    assert commands.count("run") == len(run_segments(7, [7])) == 1
+    assert "fix             platens all platens path inputs/platen_path.csv stiffness 1300.0" in deck
+    path = pd.read_csv(job.inputs / "platen_path.csv")
+    assert path["step"].tolist() == list(range(8)), "forces at steps 0..steps use rows 0..steps"
+    for path in job.inputs.iterdir():
+        assert b"pwned" not in path.read_bytes(), f"the scenario name reached inputs/{path.name}"
+
+
+@pytest.mark.engine("liggghts")
+def test_fix_platens_follows_the_platen_path_file(tmp_path):
+    """The platens are where inputs/platen_path.csv says, bit for bit: edited, the rerun follows it; too
+    short, LIGGGHTS stops naming the file."""
+    sc = write_scenario(tmp_path / "sc", PAIR, PAIR_BOND, law=LAW, **TINY)
+    run = tmp_path / "run"
+    df = run_ok(sc, "liggghts", run)
+    path = pd.read_csv(run / "inputs" / "platen_path.csv").set_index("step")
+    steps = df["step"].to_numpy()
+    assert (df["platen_gap_m"].to_numpy() == (path["top_z"] - path["bottom_z"]).loc[steps].to_numpy()).all()
+    reference = run_ok(sc, "reference", tmp_path / "reference")
+    assert (df["platen_gap_m"].to_numpy() == reference["platen_gap_m"].to_numpy()).all()
+
+    adapter = get_adapter("liggghts")
+    copy = tmp_path / "copy"
+    shutil.copytree(run, copy)
+    moved = path.copy()
+    moved["bottom_z"] -= 1e-3 * moved.index.to_numpy()
+    moved.reset_index().to_csv(copy / "inputs" / "platen_path.csv", index=False, float_format="%.17g")
+    proc = subprocess.run(["sh", "inputs/rerun.sh"], cwd=copy, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    thermo = adapter.read_thermo(copy / "raw" / "log.liggghts").set_index("step")
+    assert (thermo["bottom_z"].loc[steps].to_numpy() == moved["bottom_z"].loc[steps].to_numpy()).all()
+    assert (thermo["top_z"].loc[steps].to_numpy() == path["top_z"].loc[steps].to_numpy()).all()
+
+    short = path.reset_index().iloc[:4]
+    short.to_csv(copy / "inputs" / "platen_path.csv", index=False, float_format="%.17g")
+    proc = subprocess.run(["sh", "inputs/rerun.sh"], cwd=copy, capture_output=True, text=True, timeout=120)
+    log = proc.stdout + proc.stderr + (copy / "raw" / "log.liggghts").read_text(errors="replace")
+    assert proc.returncode != 0 and "beyond the last step of its platen path file" in log
+
+
+# ----------------------------------------------------------------------------- hostile strings, every engine
+
+
+def assert_nothing_ran(root: Path, run: Path):
+    touched = [p for p in root.rglob("*pwned*") if p.name == "pwned"]
+    assert touched == [], f"a scenario string was executed: {touched}"
+    for path in (run / "inputs").iterdir():
+        assert b"touch pwned" not in path.read_bytes(), f"a scenario string reached inputs/{path.name}"
+
+
+@pytest.mark.parametrize("engine", [pytest.param(e, marks=pytest.mark.engine(e)) for e in ENGINES])
+@pytest.mark.parametrize("case", sorted(HOSTILE_NAMES))
+def test_hostile_scenario_name_runs_and_executes_nothing(tmp_path, engine, case):
+    name = HOSTILE_NAMES[case]
+    sc = write_scenario(tmp_path / "sc", PAIR, PAIR_BOND, name=name, law=LAW, **TINY)
+    cwd = tmp_path / "cwd"
+    cwd.mkdir()
+    run = tmp_path / "run"
+    proc = demcross("run", sc, "--engine", engine, "--out", run, "--quiet", cwd=cwd)
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads((run / "run.json").read_text())["scenario"]["name"] == name
+    assert len(pd.read_parquet(run / "dataset.parquet")) == 4
+    assert_nothing_ran(tmp_path, run)
+
+
+@pytest.mark.parametrize("engine", [pytest.param(e, marks=pytest.mark.engine(e)) for e in ENGINES])
+def test_hostile_specimen_path_runs_and_executes_nothing(tmp_path, engine):
+    folder = tmp_path / HOSTILE_FOLDER
+    sc = write_scenario(folder, PAIR, PAIR_BOND, law=LAW, **TINY)
+    cwd = tmp_path / "cwd"
+    cwd.mkdir()
+    run = tmp_path / "run"
+    proc = demcross("run", sc, "--engine", engine, "--out", run, "--quiet", cwd=cwd)
+    assert proc.returncode == 0, proc.stderr
+    meta = json.loads((run / "run.json").read_text())
+    assert HOSTILE_FOLDER in json.dumps(meta["scenario"], ensure_ascii=False) or HOSTILE_FOLDER in str(
+        meta["scenario_source"])
+    assert len(pd.read_parquet(run / "dataset.parquet")) == 4
+    assert_nothing_ran(tmp_path, run)
