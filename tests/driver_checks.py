@@ -70,6 +70,19 @@ def yade_stiffness_tables_are_the_laws(crush, inputs):
     assert crush.stiffness_tables([], 1.0, 1.0) == ([], [])
 
 
+def yade_parameter_mapping(crush, inputs):
+    sphere_k, platen_k = crush.joint_stiffnesses(1000.0, 1300.0)
+    # JCFpm takes the mean of the two materials' values: spheres k, sphere-platen k_w
+    assert sphere_k == 1000.0 and (sphere_k + platen_k) / 2.0 == 1300.0
+    kn = 700.0 * math.pi * 0.0015**2
+    fn_max, fs_max = crush.bond_strengths(kn, 1e-3, math.inf)
+    assert close(fn_max / kn, 1e-3) and fs_max == math.inf
+    params = crush.read_inputs(inputs)[0]
+    assert params["contact_fix"] is True and params["platens"] is True
+    assert params["platen_half_width"] == 50.0 * params["platen_half_thickness"]
+    assert crush.TAN_COMPRESSION_BREAK == -1.0
+
+
 def yade_break_kind_and_output_rules(crush, inputs):
     # the law's force is kn*(penetration - initD): negative means pulled apart
     assert crush.stretched_when_broken(-1e-4, 0.0) and not crush.stretched_when_broken(2e-5, 1e-5)
@@ -129,10 +142,31 @@ def esys_null_break_ratio_is_infinite(crush, inputs):
     with open(os.path.join(inputs, "params.json")) as f:
         raw = json.load(f)
     (group,) = params["bond_groups"]
-    if raw["bond_groups"][0]["break_ratio"] is None:
-        assert group["break_ratio"] == math.inf
-    else:
-        assert close(group["break_ratio"], 1e-3 / 0.0035)
+    assert raw["bond_groups"][0]["break_ratio"] is None and group["break_ratio"] == math.inf
+
+
+def esys_interaction_groups_from_params(crush, inputs):
+    params = crush.read_inputs(inputs)[0]
+    repulsion = crush.repulsion_groups(params)
+    names = [prms["name"] for prms, _ in repulsion]
+    # the sink for ESyS's after-break pair list must be the first group in name order
+    assert names == ["broken_bond_pairs_sink", "repulsion_0", "repulsion_1"] and sorted(names) == names
+    assert repulsion[0][1] == (0, -1, 0, -1)
+    for c, (prms, tags) in enumerate(repulsion[1:]):
+        cls = params["classes"][c]
+        assert prms == {"name": "repulsion_%d" % c, "normalK": cls["repulsion_k"], "scaling": False}
+        assert tags == (cls["tag"], cls["exact_mask"], cls["tag"], cls["at_least_mask"])
+    (bond, excluded), = crush.bond_groups(params)
+    group = params["bond_groups"][0]
+    assert bond == {"name": "bond_0", "normalK": group["normal_k"], "breakDistance": math.inf, "tag": 0}
+    assert excluded == "repulsion_0", "a bond keeps repulsion off its pair through its smaller sphere's class"
+    walls = crush.wall_groups(params)
+    assert [(w["name"], w["wallName"]) for w, _ in walls] == [
+        ("bottom_wall_0", "bottom"), ("top_wall_0", "top"), ("bottom_wall_1", "bottom"), ("top_wall_1", "top")]
+    assert walls[3] == ({"name": "top_wall_1", "wallName": "top", "normalK": params["classes"][1]["wall_k"]},
+                        (params["classes"][1]["tag"], params["classes"][1]["exact_mask"]))
+    no_sink = dict(params, sink_break_pairs=False)
+    assert [prms["name"] for prms, _ in crush.repulsion_groups(no_sink)] == ["repulsion_0", "repulsion_1"]
 
 
 def esys_saver_schedule(crush, inputs):
@@ -175,9 +209,9 @@ def esys_snapshot_rows_in_id_order(crush, inputs):
 
 CHECKS = {
     "yade": [yade_imports_without_yade, yade_reads_params_and_specimen, yade_stiffness_tables_are_the_laws,
-             yade_break_kind_and_output_rules, yade_writers_keep_every_bit],
+             yade_parameter_mapping, yade_break_kind_and_output_rules, yade_writers_keep_every_bit],
     "esys": [esys_imports_without_esys, esys_reads_params_classes_and_groups, esys_null_break_ratio_is_infinite,
-             esys_saver_schedule, esys_walls_follow_the_path_and_rebuild, esys_snapshot_rows_in_id_order],
+             esys_interaction_groups_from_params, esys_saver_schedule, esys_walls_follow_the_path_and_rebuild, esys_snapshot_rows_in_id_order],
 }
 
 

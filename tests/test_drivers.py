@@ -23,7 +23,7 @@ import pytest
 from driver_checks import CHECKS
 from helpers import demcross, run_ok, write_scenario
 
-import demcross.law
+from demcross import law as demcross_law
 from demcross.adapters import get_adapter
 from demcross.adapters.base import TEMPLATES, Job, Profile
 from demcross.adapters.liggghts import run_segments
@@ -95,7 +95,7 @@ def test_write_inputs_copies_the_driver_and_writes_numbers_only(tmp_path, engine
     job = make_job(tmp_path, engine, name=HOSTILE_NAMES["triple-quote"], law={"break_compression": "none"})
     get_adapter(engine).write_inputs(job)
     assert (job.inputs / "crush.py").read_bytes() == DRIVERS[engine].read_bytes()
-    assert (job.inputs / "law.py").read_bytes() == Path(demcross.law.__file__).read_bytes()
+    assert (job.inputs / "law.py").read_bytes() == Path(demcross_law.__file__).read_bytes()
     assert (job.inputs / "driver_files.py").read_bytes() == (TEMPLATES / "driver_files.py").read_bytes()
     text = (job.inputs / "params.json").read_text()
     params = json.loads(text, parse_constant=lambda c: pytest.fail(f"params.json holds {c}"))
@@ -242,3 +242,16 @@ def test_hostile_specimen_path_runs_and_executes_nothing(tmp_path, engine):
         meta["scenario_source"])
     assert len(pd.read_parquet(run / "dataset.parquet")) == 4
     assert_nothing_ran(tmp_path, run)
+
+
+def test_params_json_refuses_what_json_cannot_hold(tmp_path):
+    from demcross.adapters.drivers import finite_or_null, write_params
+    from demcross.errors import InputError
+
+    with pytest.raises(InputError, match="grid_spacing"):
+        write_params(tmp_path, {"dt": 1e-3, "grid_spacing": float("inf")})
+    with pytest.raises(InputError, match="dt"):
+        write_params(tmp_path, {"dt": float("nan")})
+    assert not (tmp_path / "params.json").exists()
+    write_params(tmp_path, {"break_tension": finite_or_null(float("inf")), "dt": finite_or_null(1e-3)})
+    assert json.loads((tmp_path / "params.json").read_text()) == {"break_tension": None, "dt": 1e-3}

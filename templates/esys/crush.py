@@ -71,6 +71,43 @@ def read_inputs(folder):
     return params, particles, bonds, platen_path
 
 
+def repulsion_groups(params):
+    """NRotElasticPrms arguments and tag selection (tag1, mask1, tag2, mask2) of each repulsion group.
+
+    After a bond breaks, ESyS 2.3.5 hands every neighbour pair of two spheres flagged by breaks to the
+    first dynamic group it updates (groups go in name order), which adds them again if they are already
+    there (such a pair then repels twice until the next rebuild); the list is then used up, other groups
+    get none. sink_break_pairs: an empty group named to come first takes that list, so nothing is
+    duplicated; a broken pair joins its repulsion group at the next neighbour rebuild, which the Verlet
+    distance makes come before it can touch again (adapters/esys.py).
+    Radius classes: tags are thermometer codes (class c sets bits 0..c), so "this class or larger" is a
+    single bit; a pair repels with the class of its smaller sphere.
+    """
+    out = []
+    if params["sink_break_pairs"]:
+        # "broken..." sorts before "repulsion_..."; tag 0 with every bit masked matches no sphere.
+        out.append((dict(name="broken_bond_pairs_sink", normalK=0.0, scaling=False), (0, -1, 0, -1)))
+    for c, cls in enumerate(params["classes"]):
+        out.append((dict(name="repulsion_%d" % c, normalK=cls["repulsion_k"], scaling=False),
+                    (cls["tag"], cls["exact_mask"], cls["tag"], cls["at_least_mask"])))
+    return out
+
+
+def bond_groups(params):
+    """NRotShortBondPrms arguments of each bond group (ESyS breaks a bond when l - l0 > breakDistance *
+    l0), and the repulsion group its bonds keep off their pairs while they hold."""
+    return [(dict(name="bond_%d" % g, normalK=group["normal_k"], breakDistance=group["break_ratio"], tag=group["tag"]),
+             "repulsion_%d" % group["radius_class"])
+            for g, group in enumerate(params["bond_groups"])]
+
+
+def wall_groups(params):
+    """NRotElasticWallPrms arguments and tag selection (tag, mask) per wall and radius class; ESyS
+    multiplies normalK by pi*r of each sphere."""
+    return [(dict(name="%s_wall_%d" % (wall, c), wallName=wall, normalK=cls["wall_k"]), (cls["tag"], cls["exact_mask"]))
+            for c, cls in enumerate(params["classes"]) for wall in ("bottom", "top")]
+
+
 def calls(steps):
     """runTimeStep calls: dataset step n takes positions after call n, platen forces from call n+1 and
     intact bonds after call n+2 (the timing of ESyS's step, adapters/esys.py)."""
@@ -184,7 +221,6 @@ def build(esys, params, particles, bonds, platen_path):
     """The ESyS simulation with its particles, bonds, interaction groups, walls and savers."""
     lsm, Vec3 = esys.lsm, esys.lsm.util.Vec3
     workers = params["workers"]
-    classes, bond_groups = params["classes"], params["bond_groups"]
     sim = lsm.LsmMpi(numWorkerProcesses=workers, mpiDimList=[workers, 1, 1])
     sim.initNeighbourSearch(particleType="NRotSphere", gridSpacing=params["grid_spacing"],
                             verletDist=params["verlet_distance"])
@@ -205,39 +241,18 @@ def build(esys, params, particles, bonds, platen_path):
     sim.createParticles(spheres)
     sim.createConnections([esys.lsm.geometry.TaggedIdConnection(i, j, tag) for i, j, tag in bonds])
 
-    # After a bond breaks, ESyS 2.3.5 hands every neighbour pair of two spheres flagged by breaks to the
-    # first dynamic group it updates (groups go in name order), which adds them again if they are already
-    # there (such a pair then repels twice until the next rebuild); the list is then used up, other groups
-    # get none. sink_break_pairs: an empty group named to come first takes that list, so nothing is
-    # duplicated; a broken pair joins its repulsion group at the next neighbour rebuild, which the Verlet
-    # distance makes come before it can touch again (adapters/esys.py).
-    if params["sink_break_pairs"]:
-        # "broken..." sorts before "repulsion_..."; tag 0 with every bit masked matches no sphere.
-        sim.createInteractionGroupTagged(
-            lsm.NRotElasticPrms(name="broken_bond_pairs_sink", normalK=0.0, scaling=False), 0, -1, 0, -1)
-    # Radius classes: tags are thermometer codes (class c sets bits 0..c), so "this class or larger" is
-    # a single bit; a pair repels with the class of its smaller sphere.
-    for c, cls in enumerate(classes):
-        sim.createInteractionGroupTagged(
-            lsm.NRotElasticPrms(name="repulsion_%d" % c, normalK=cls["repulsion_k"], scaling=False),
-            cls["tag"], cls["exact_mask"], cls["tag"], cls["at_least_mask"])
-    # Bond groups: ESyS breaks a bond when l - l0 > break_ratio * l0.
-    for g, group in enumerate(bond_groups):
-        sim.createInteractionGroup(lsm.NRotShortBondPrms(
-            name="bond_%d" % g, normalK=group["normal_k"], breakDistance=group["break_ratio"], tag=group["tag"]))
-        sim.createExclusion("bond_%d" % g, "repulsion_%d" % group["radius_class"])
-
+    for prms, tags in repulsion_groups(params):
+        sim.createInteractionGroupTagged(lsm.NRotElasticPrms(**prms), *tags)
+    for prms, excluded in bond_groups(params):
+        sim.createInteractionGroup(lsm.NRotShortBondPrms(**prms))
+        sim.createExclusion(prms["name"], excluded)
     if params["platens"]:
         sim.createWall(name="bottom", posn=Vec3(0.0, 0.0, platen_path[0][0]), normal=Vec3(0.0, 0.0, 1.0))
         sim.createWall(name="top", posn=Vec3(0.0, 0.0, platen_path[0][1]), normal=Vec3(0.0, 0.0, -1.0))
-        # wall normalK: ESyS multiplies it by pi*r of each sphere
-        for c, cls in enumerate(classes):
-            for wall in ("bottom", "top"):
-                sim.createInteractionGroupTagged(
-                    lsm.NRotElasticWallPrms(name="%s_wall_%d" % (wall, c), wallName=wall, normalK=cls["wall_k"]),
-                    cls["tag"], cls["exact_mask"])
+        for prms, tags in wall_groups(params):
+            sim.createInteractionGroupTagged(lsm.NRotElasticWallPrms(**prms), *tags)
 
-    for saver in bond_count_savers(len(bond_groups), params["steps"], params["every"], params["snapshots"]):
+    for saver in bond_count_savers(len(params["bond_groups"]), params["steps"], params["every"], params["snapshots"]):
         sim.createFieldSaver(lsm.InteractionScalarFieldSaverPrms(**saver))
     for saver in kinetic_energy_savers(params["steps"], params["every"]):
         sim.createFieldSaver(lsm.ParticleScalarFieldSaverPrms(**saver))

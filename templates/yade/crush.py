@@ -61,6 +61,22 @@ def read_inputs(folder):
     return params, spheres, bonds, platen_path
 
 
+def joint_stiffnesses(bond_stiffness, wall_stiffness):
+    """jointNormalStiffness of the sphere material and of the platen material.
+
+    JCFpm gives a jointed pair the mean of its two materials' values times pi*min(r1,r2)^2: spheres get
+    k, so a sphere pair gets k*A, and platens 2*k_w - k, so a sphere-platen pair gets k_w*pi*r^2.
+    """
+    return bond_stiffness, 2.0 * wall_stiffness - bond_stiffness
+
+
+def bond_strengths(kn, break_tension, break_compression):
+    """FnMax and FsMax of a bond of normal stiffness kn: JCFpm breaks it at l - l0 > FnMax/kn, and its
+    shear criterion with tan(phi) = -1 (TAN_COMPRESSION_BREAK) at l0 - l > FsMax/kn. An infinite
+    distance (never breaks) gives an infinite strength."""
+    return kn * break_tension, kn * break_compression
+
+
 def stiffness_tables(radius, repulsion_stiffness, wall_stiffness):
     """Per sphere: its repulsion stiffness k_r*pi*r^2 and its wall stiffness k_w*pi*r^2, N/m (the law's).
 
@@ -158,11 +174,9 @@ class Crush:
         common = dict(density=p["density"], young=1.0, poisson=0.0, frictionAngle=0.0, tensileStrength=0.0,
                       cohesion=0.0, jointShearStiffness=0.0, jointFrictionAngle=0.0, jointTensileStrength=0.0,
                       jointCohesion=0.0)
-        self.sphere_mat = self.O.materials.append(y.JCFpmMat(
-            jointNormalStiffness=p["bond_stiffness"], label="spheres", **common))
-        # A sphere-platen pair gets the mean of both joint stiffnesses times pi*r^2: this makes it k_w*pi*r^2.
-        self.platen_mat = self.O.materials.append(y.JCFpmMat(
-            jointNormalStiffness=2.0 * p["wall_stiffness"] - p["bond_stiffness"], label="platens", **common))
+        sphere_k, platen_k = joint_stiffnesses(p["bond_stiffness"], p["wall_stiffness"])
+        self.sphere_mat = self.O.materials.append(y.JCFpmMat(jointNormalStiffness=sphere_k, label="spheres", **common))
+        self.platen_mat = self.O.materials.append(y.JCFpmMat(jointNormalStiffness=platen_k, label="platens", **common))
 
     @staticmethod
     def _on_joint(body):
@@ -234,8 +248,7 @@ class Crush:
             inter.iterMadeReal = -1
             phys.initD = self.radius[i] + self.radius[j] - l0
             phys.isCohesive = True
-            phys.FnMax = phys.kn * p["break_tension"]
-            phys.FsMax = phys.kn * p["break_compression"]
+            phys.FnMax, phys.FsMax = bond_strengths(phys.kn, p["break_tension"], p["break_compression"])
             phys.tanFrictionAngle = TAN_COMPRESSION_BREAK
             self.intact_bonds[(inter.id1, inter.id2)] = row
         self.n_bonds = len(self.bonds)
