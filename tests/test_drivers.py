@@ -190,7 +190,8 @@ def test_fix_platens_follows_the_platen_path_file(tmp_path):
     moved = path.copy()
     moved["bottom_z"] -= 1e-3 * moved.index.to_numpy()
     moved.reset_index().to_csv(copy / "inputs" / "platen_path.csv", index=False, float_format="%.17g")
-    proc = subprocess.run(["sh", "inputs/rerun.sh"], cwd=copy, capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(["sh", "inputs/rerun.sh"], cwd=copy, capture_output=True, text=True, errors="replace",
+                          timeout=120)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     thermo = adapter.read_thermo(copy / "raw" / "log.liggghts").set_index("step")
     assert (thermo["bottom_z"].loc[steps].to_numpy() == moved["bottom_z"].loc[steps].to_numpy()).all()
@@ -198,7 +199,8 @@ def test_fix_platens_follows_the_platen_path_file(tmp_path):
 
     short = path.reset_index().iloc[:4]
     short.to_csv(copy / "inputs" / "platen_path.csv", index=False, float_format="%.17g")
-    proc = subprocess.run(["sh", "inputs/rerun.sh"], cwd=copy, capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(["sh", "inputs/rerun.sh"], cwd=copy, capture_output=True, text=True, errors="replace",
+                          timeout=120)
     log = proc.stdout + proc.stderr + (copy / "raw" / "log.liggghts").read_text(errors="replace")
     assert proc.returncode != 0 and "beyond the last step of its platen path file" in log
 
