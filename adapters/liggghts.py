@@ -12,7 +12,7 @@ builds Debian's LIGGGHTS source with four styles from styles/liggghts/:
                                       an intact bond cancels the repulsion linear/area gave its pair
   fix platens                         two z-planes that only push, k_w*pi*r^2*penetration, also when a
                                       centre has passed the platen; heights at step n from row n of
-                                      inputs/platen_path.csv (demcross.law.platen_travel, as for YADE, ESyS)
+                                      inputs/platen_path.bin (demcross.law.platen_faces, as YADE, ESyS get)
   compute bond/counts                 intact, broken in tension, broken in compression (all ranks)
 
 The deck (templates/liggghts/deck.in) reads atoms and bonds from inputs/specimen.data, integrates
@@ -34,6 +34,7 @@ from __future__ import annotations
 import math
 import os
 import shutil
+import struct
 import subprocess
 import tempfile
 from pathlib import Path
@@ -44,6 +45,7 @@ import pandas as pd
 from pydantic import BaseModel, ConfigDict, Field
 
 from demcross.errors import EngineFailure
+from demcross.law import platen_faces
 from demcross.scenario import Scenario
 from demcross.snapshots import broken_bonds_per_particle, write_snapshot
 
@@ -54,14 +56,30 @@ THERMO_COLUMNS = ["step", "bottom_force_N", "top_force_N", "bottom_z", "top_z", 
                   "bonds_broken_tension", "bonds_broken_compression", "kinetic_energy_J"]
 LOG = "log.liggghts"
 # fix platens reads the platen heights of every step from here (the deck names it, relative to the run
-# directory LIGGGHTS runs in); demcross.law.platen_travel via Job.write_platen_path, as for every engine.
-PLATEN_PATH = "platen_path.csv"
+# directory LIGGGHTS runs in): demcross.law.platen_faces, the heights YADE and ESyS get in platen_path.csv,
+# as native doubles (bottom, top) per step. Binary because LIGGGHTS runs are long: 1e7 steps are 160 MB
+# written in about 2 s, where the CSV would be about 460 MB and 140 s (docs/liggghts.md).
+PLATEN_PATH = "platen_path.bin"
+# rows written at a time, to bound the memory a long run's path takes while it is written
+PATH_CHUNK = 1 << 20
 
 
 class LiggghtsOptions(BaseModel):
     model_config = ConfigDict(extra="forbid")
     skin: float | None = Field(None, gt=0, description="neighbour-list skin, m (default: the smallest radius)")
     platens: bool = Field(True, description="false: platens push with zero stiffness (free specimen tests)")
+
+
+def write_platen_path_binary(job: Job, path: Path, count: int) -> Path:
+    """Both platen heights at steps 0..count-1 (demcross.law.platen_faces) as native doubles, bottom then
+    top per step, for fix platens; bit for bit the numbers of Job.write_platen_path."""
+    ld = job.scenario.loading
+    with open(path, "wb") as f:
+        for start in range(0, count, PATH_CHUNK):
+            steps = np.arange(start, min(count, start + PATH_CHUNK))
+            bottom, top = platen_faces(steps, job.dt, job.platen_z0, ld.motion, ld.acceleration, ld.velocity)
+            np.column_stack([bottom, top]).astype(np.float64).tofile(f)
+    return path
 
 
 def run_segments(steps: int, snapshots) -> list[tuple[int, int | None]]:
@@ -112,7 +130,7 @@ class LiggghtsAdapter(Adapter):
                 "probe\n\n2 atoms\n1 bonds\n1 atom types\n1 bond types\n\n-0.01 0.01 xlo xhi\n"
                 "-0.01 0.01 ylo yhi\n-0.01 0.01 zlo zhi\n\nBond Coeffs\n\n1 0.002\n\nAtoms\n\n1 1 0 0 0 0.002 1000 1\n"
                 "2 1 0.002 0 0 0.002 1000 1\n\nBonds\n\n1 1 1 2\n")
-            (tmp / "platen_path.csv").write_text("step,bottom_z,top_z\n0,-1,1\n")  # read by fix platens
+            (tmp / "platen_path.bin").write_bytes(struct.pack("=2d", -1.0, 1.0))  # read by fix platens
             styles = liggghts_build.REQUIRED_STYLES
             deck = ["units si", "atom_style hybrid sphere molecular", "atom_modify map array", "boundary m m m",
                     styles["pair_style linear/area"], styles["bond_style linear/breakable"],
@@ -160,7 +178,7 @@ class LiggghtsAdapter(Adapter):
             FidelityItem("wall_law", exact, "fix platens: k_w*pi*r^2*penetration along z, pushing only, also for "
                          "a sphere whose centre has passed the platen"),
             FidelityItem("platen_motion", exact, "fix platens places each platen, when forces are computed at "
-                         "step n, at row n of inputs/platen_path.csv: demcross's s(t) at every step boundary, "
+                         "step n, at row n of inputs/platen_path.bin: demcross's s(t) at every step boundary, "
                          "the same path YADE and ESyS are given"),
             FidelityItem("translations_only", exact, "fix nve integrates translations only; no friction, "
                          "gravity or damping is defined"),
@@ -169,7 +187,7 @@ class LiggghtsAdapter(Adapter):
 
     def write_inputs(self, job: Job) -> None:
         """inputs/deck.in from templates/liggghts/deck.in with numbers only (no scenario string reaches the
-        deck), inputs/specimen.data, and inputs/platen_path.csv, the path fix platens follows."""
+        deck), inputs/specimen.data, and inputs/platen_path.bin, the path fix platens follows."""
         sc, sp, opt = job.scenario, job.specimen, job.options
         r = sp.radii
         rmax = float(r.max())
@@ -180,7 +198,7 @@ class LiggghtsAdapter(Adapter):
         reach = max(2.0 * rmax, longest_bond + min(break_t, 2.0 * rmax))
         self._write_data(job)
         # Forces at step n use row n: steps 0..steps, the same path the other engines are given.
-        job.write_platen_path(job.inputs / PLATEN_PATH, sc.time.steps + 1)
+        write_platen_path_binary(job, job.inputs / PLATEN_PATH, sc.time.steps + 1)
         values = {
             "comm_cutoff": _number(reach + skin),
             "repulsion_stiffness": _number(sc.law.repulsion_stiffness),

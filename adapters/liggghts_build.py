@@ -48,7 +48,7 @@ CMAKE_FLAGS = ("-DCMAKE_BUILD_TYPE=Release",)
 REQUIRED_STYLES = {
     "pair_style linear/area": "pair_style linear/area 1000",
     "bond_style linear/breakable": "bond_style linear/breakable 1000 0.001 none",
-    "fix platens": "fix p all platens path platen_path.csv stiffness 1000",
+    "fix platens": "fix p all platens path platen_path.bin stiffness 1000",
     "compute bond/counts": "compute c all bond/counts",
 }
 

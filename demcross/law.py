@@ -46,3 +46,10 @@ def platen_speed(t, motion: str, acceleration: float, velocity: float):
 def initial_platen_z(z, r, gap: float) -> tuple[float, float]:
     """Bottom and top platen heights at t = 0: `gap` below the lowest and above the highest sphere."""
     return float(np.min(z - r) - gap), float(np.max(z + r) + gap)
+
+
+def platen_faces(steps, dt: float, z0: tuple[float, float], motion: str, acceleration: float, velocity: float):
+    """Bottom and top platen heights at the given step numbers (t = step * dt): each platen has moved
+    platen_travel toward the centre from its height z0 = (bottom, top) at t = 0."""
+    travel = platen_travel(np.asarray(steps) * dt, motion, acceleration, velocity)
+    return z0[0] + travel, z0[1] - travel

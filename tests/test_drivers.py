@@ -18,6 +18,7 @@ import shutil
 import subprocess
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 from driver_checks import CHECKS
@@ -164,45 +165,52 @@ def test_deck_holds_commands_of_its_template_and_numbers_only(tmp_path):
     commands = [line.split()[0] for line in deck.splitlines() if line.strip() and not line.startswith("#")]
     assert set(commands) <= DECK_COMMANDS, set(commands) - DECK_COMMANDS
     assert commands.count("run") == len(run_segments(7, [7])) == 1
-    assert "fix             platens all platens path inputs/platen_path.csv stiffness 1300.0" in deck
-    path = pd.read_csv(job.inputs / "platen_path.csv")
-    assert path["step"].tolist() == list(range(8)), "forces at steps 0..steps use rows 0..steps"
+    assert "fix             platens all platens path inputs/platen_path.bin stiffness 1300.0" in deck
+    heights = np.fromfile(job.inputs / "platen_path.bin", dtype=np.float64).reshape(-1, 2)
+    assert len(heights) == 8, "forces at steps 0..steps use rows 0..steps"
+    # the same numbers, bit for bit, as the platen path the YADE and ESyS drivers read
+    job.write_platen_path(tmp_path / "platen_path.csv", 8)
+    csv = pd.read_csv(tmp_path / "platen_path.csv")
+    assert (heights[:, 0] == csv["bottom_z"].to_numpy()).all() and (heights[:, 1] == csv["top_z"].to_numpy()).all()
     for path in job.inputs.iterdir():
         assert b"pwned" not in path.read_bytes(), f"the scenario name reached inputs/{path.name}"
 
 
 @pytest.mark.engine("liggghts")
 def test_fix_platens_follows_the_platen_path_file(tmp_path):
-    """The platens are where inputs/platen_path.csv says, bit for bit: edited, the rerun follows it; too
-    short, LIGGGHTS stops naming the file."""
+    """The platens are where inputs/platen_path.bin says, bit for bit: edited, the rerun follows it; too
+    short or malformed, LIGGGHTS stops naming the file."""
     sc = write_scenario(tmp_path / "sc", PAIR, PAIR_BOND, law=LAW, **TINY)
     run = tmp_path / "run"
     df = run_ok(sc, "liggghts", run)
-    path = pd.read_csv(run / "inputs" / "platen_path.csv").set_index("step")
+    heights = np.fromfile(run / "inputs" / "platen_path.bin", dtype=np.float64).reshape(-1, 2)
     steps = df["step"].to_numpy()
-    assert (df["platen_gap_m"].to_numpy() == (path["top_z"] - path["bottom_z"]).loc[steps].to_numpy()).all()
+    assert (df["platen_gap_m"].to_numpy() == (heights[steps, 1] - heights[steps, 0])).all()
     reference = run_ok(sc, "reference", tmp_path / "reference")
     assert (df["platen_gap_m"].to_numpy() == reference["platen_gap_m"].to_numpy()).all()
+
+    def rerun(path_rows: np.ndarray | bytes) -> tuple[subprocess.CompletedProcess, str]:
+        target = copy / "inputs" / "platen_path.bin"
+        target.write_bytes(path_rows if isinstance(path_rows, bytes) else path_rows.astype(np.float64).tobytes())
+        proc = subprocess.run(["sh", "inputs/rerun.sh"], cwd=copy, capture_output=True, text=True, errors="replace",
+                              timeout=120)
+        return proc, proc.stdout + proc.stderr + (copy / "raw" / "log.liggghts").read_text(errors="replace")
 
     adapter = get_adapter("liggghts")
     copy = tmp_path / "copy"
     shutil.copytree(run, copy)
-    moved = path.copy()
-    moved["bottom_z"] -= 1e-3 * moved.index.to_numpy()
-    moved.reset_index().to_csv(copy / "inputs" / "platen_path.csv", index=False, float_format="%.17g")
-    proc = subprocess.run(["sh", "inputs/rerun.sh"], cwd=copy, capture_output=True, text=True, errors="replace",
-                          timeout=120)
-    assert proc.returncode == 0, proc.stdout + proc.stderr
+    moved = heights.copy()
+    moved[:, 0] -= 1e-3 * np.arange(len(moved))
+    proc, log = rerun(moved)
+    assert proc.returncode == 0, log
     thermo = adapter.read_thermo(copy / "raw" / "log.liggghts").set_index("step")
-    assert (thermo["bottom_z"].loc[steps].to_numpy() == moved["bottom_z"].loc[steps].to_numpy()).all()
-    assert (thermo["top_z"].loc[steps].to_numpy() == path["top_z"].loc[steps].to_numpy()).all()
+    assert (thermo["bottom_z"].loc[steps].to_numpy() == moved[steps, 0]).all()
+    assert (thermo["top_z"].loc[steps].to_numpy() == heights[steps, 1]).all()
 
-    short = path.reset_index().iloc[:4]
-    short.to_csv(copy / "inputs" / "platen_path.csv", index=False, float_format="%.17g")
-    proc = subprocess.run(["sh", "inputs/rerun.sh"], cwd=copy, capture_output=True, text=True, errors="replace",
-                          timeout=120)
-    log = proc.stdout + proc.stderr + (copy / "raw" / "log.liggghts").read_text(errors="replace")
+    proc, log = rerun(heights[:4])
     assert proc.returncode != 0 and "beyond the last step of its platen path file" in log
+    proc, log = rerun(heights.tobytes()[:-3])
+    assert proc.returncode != 0 and "is not pairs of doubles" in log
 
 
 # ----------------------------------------------------------------------------- hostile strings, every engine

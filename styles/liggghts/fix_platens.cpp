@@ -11,11 +11,12 @@
 
 #include <cmath>
 #include <cstdio>
-#include <cstdlib>
 #include <string.h>
+#include <fcntl.h>
+#include <unistd.h>
+#include <sys/stat.h>
 #include "fix_platens.h"
 #include "atom.h"
-#include "comm.h"
 #include "force.h"
 #include "update.h"
 #include "error.h"
@@ -27,6 +28,7 @@ using namespace FixConst;
 
 FixPlatens::FixPlatens(LAMMPS *lmp, int narg, char **arg) : Fix(lmp, narg, arg)
 {
+  path_fd = -1;
   if (narg != 7) error->all(FLERR,"Illegal fix platens command");
   if (strcmp(arg[3],"path") != 0 || strcmp(arg[5],"stiffness") != 0)
     error->all(FLERR,"Illegal fix platens command");
@@ -34,7 +36,7 @@ FixPlatens::FixPlatens(LAMMPS *lmp, int narg, char **arg) : Fix(lmp, narg, arg)
   if (wall_stiffness < 0.0) error->all(FLERR,"Illegal fix platens command");
   if (!atom->radius_flag)
     error->all(FLERR,"Fix platens requires atom attribute radius");
-  read_path(arg[4]);
+  open_path(arg[4]);
 
   vector_flag = 1;
   size_vector = 4;
@@ -46,58 +48,45 @@ FixPlatens::FixPlatens(LAMMPS *lmp, int narg, char **arg) : Fix(lmp, narg, arg)
   forces_summed = false;
 }
 
-// One row "step,bottom_z,top_z": true when it parses and its step is `expected`.
-static bool parse_row(const char *line, long expected, double &zb, double &zt)
+FixPlatens::~FixPlatens()
 {
-  char *end;
-  const long step = strtol(line,&end,10);
-  if (end == line || *end != ',' || step != expected) return false;
-  const char *next = end + 1;
-  zb = strtod(next,&end);
-  if (end == next || *end != ',') return false;
-  next = end + 1;
-  zt = strtod(next,&end);
-  return end != next;
+  if (path_fd >= 0) close(path_fd);
 }
 
-// The platen path file (demcross.law.platen_travel, written by demcross as for the other engines):
-// a header line, then "step,bottom_z,top_z" for steps 0, 1, 2, ... in order. Rank 0 reads it, every
-// rank gets the same numbers (strtod of 17 significant digits: the values demcross computed).
-void FixPlatens::read_path(const char *file)
+// The platen path file (demcross.law.platen_faces, the heights the other engines are given): for steps
+// 0, 1, 2, ... in order, two native doubles, bottom then top height. Every rank opens it and reads the
+// row of each step when it needs it (one pread of 16 bytes), so a long run costs no memory for it.
+void FixPlatens::open_path(const char *file)
 {
-  int count = 0;
   char message[512];
-  message[0] = '\0';
-  if (comm->me == 0) {
-    FILE *fp = fopen(file,"r");
-    if (fp == NULL) snprintf(message,sizeof(message),"Fix platens cannot open platen path file %s",file);
-    else {
-      char line[256];
-      if (fgets(line,sizeof(line),fp) == NULL)
-        snprintf(message,sizeof(message),"Fix platens: platen path file %s is empty",file);
-      double zb, zt;
-      while (message[0] == '\0' && fgets(line,sizeof(line),fp) != NULL) {
-        if (!parse_row(line,count,zb,zt)) {
-          snprintf(message,sizeof(message),"Fix platens: platen path file %s row %d is not "
-                   "'%d,bottom_z,top_z'",file,count + 1,count);
-          break;
-        }
-        path_bottom.push_back(zb);
-        path_top.push_back(zt);
-        count++;
-      }
-      fclose(fp);
-      if (message[0] == '\0' && count == 0)
-        snprintf(message,sizeof(message),"Fix platens: platen path file %s has no rows",file);
-    }
+  path_fd = open(file,O_RDONLY);
+  struct stat info;
+  if (path_fd < 0 || fstat(path_fd,&info) != 0) {
+    snprintf(message,sizeof(message),"Fix platens cannot open platen path file %s",file);
+    error->one(FLERR,message);
   }
-  MPI_Bcast(message,sizeof(message),MPI_CHAR,0,world);
-  if (message[0] != '\0') error->all(FLERR,message);
-  MPI_Bcast(&count,1,MPI_INT,0,world);
-  path_bottom.resize(count);
-  path_top.resize(count);
-  MPI_Bcast(&path_bottom[0],count,MPI_DOUBLE,0,world);
-  MPI_Bcast(&path_top[0],count,MPI_DOUBLE,0,world);
+  if (info.st_size <= 0 || info.st_size % (2 * sizeof(double)) != 0) {
+    snprintf(message,sizeof(message),"Fix platens: platen path file %s is not pairs of doubles "
+             "(bottom, top) for steps 0, 1, ...",file);
+    error->one(FLERR,message);
+  }
+  path_rows = (bigint) (info.st_size / (2 * sizeof(double)));
+  row_step = -1;
+  row[0] = row[1] = 0.0;
+}
+
+// Heights at this step: positions are already at this step's time when forces are computed.
+const double *FixPlatens::heights()
+{
+  const bigint n = update->ntimestep;
+  if (n == row_step) return row;
+  if (n < 0 || n >= path_rows)
+    error->all(FLERR,"Fix platens: the run goes beyond the last step of its platen path file");
+  const off_t offset = (off_t) n * (off_t) sizeof(row);
+  if (pread(path_fd,row,sizeof(row),offset) != (ssize_t) sizeof(row))
+    error->one(FLERR,"Fix platens: cannot read the platen path file");
+  row_step = n;
+  return row;
 }
 
 int FixPlatens::setmask()
@@ -112,15 +101,6 @@ void FixPlatens::setup(int vflag)
   post_force(vflag);
 }
 
-// Positions are already at this step's time when forces are computed: row ntimestep of the path.
-int FixPlatens::path_row()
-{
-  const bigint n = update->ntimestep;
-  if (n < 0 || n >= (bigint) path_bottom.size())
-    error->all(FLERR,"Fix platens: the run goes beyond the last step of its platen path file");
-  return (int) n;
-}
-
 void FixPlatens::post_force(int)
 {
   double **x = atom->x;
@@ -129,9 +109,9 @@ void FixPlatens::post_force(int)
   int *mask = atom->mask;
   const int nlocal = atom->nlocal;
 
-  const int row = path_row();
-  const double zb = path_bottom[row];
-  const double zt = path_top[row];
+  const double *z = heights();
+  const double zb = z[0];
+  const double zt = z[1];
   double bottom = 0.0, top = 0.0;
 
   for (int i = 0; i < nlocal; i++) {
@@ -165,7 +145,5 @@ double FixPlatens::compute_vector(int n)
     }
     return total_forces[n];
   }
-  const int row = path_row();
-  if (n == 2) return path_bottom[row];
-  return path_top[row];
+  return heights()[n - 2];
 }

@@ -5,9 +5,9 @@
    only push: a sphere of radius r whose centre is at distance h inside the
    platen's side is pushed with k_w * pi * r^2 * (r - h), also when h < 0
    (its centre has passed the platen). The platens' heights at every step
-   come from a file, the same platen path the other engines are given
-   (demcross.law.platen_travel): a header line, then rows "step,bottom_z,top_z"
-   for steps 0, 1, 2, ...; forces at step n use row n.
+   come from a file, the platen path the other engines are given
+   (demcross.law.platen_faces): for steps 0, 1, 2, ... two native doubles,
+   bottom then top; forces at step n use row n (read when needed).
 
      fix ID group platens path FILE stiffness KW
 
@@ -31,7 +31,6 @@ FixStyle(platens,FixPlatens)
 #ifndef LMP_FIX_PLATENS_H
 #define LMP_FIX_PLATENS_H
 
-#include <vector>
 #include "fix.h"
 
 namespace LAMMPS_NS {
@@ -39,6 +38,7 @@ namespace LAMMPS_NS {
 class FixPlatens : public Fix {
  public:
   FixPlatens(class LAMMPS *, int, char **);
+  ~FixPlatens();
   int setmask();
   void setup(int);
   void post_force(int);
@@ -46,14 +46,17 @@ class FixPlatens : public Fix {
 
  private:
   double wall_stiffness;
-  std::vector<double> path_bottom, path_top;  // platen heights at steps 0, 1, ...
+  int path_fd;             // the platen path file, open for reading
+  bigint path_rows;        // steps it covers: 0 .. path_rows-1
+  bigint row_step;         // the step whose heights are in row
+  double row[2];           // bottom, top height at row_step
 
   double local_forces[2];
   double total_forces[2];
   bool forces_summed;
 
-  void read_path(const char *);
-  int path_row();
+  void open_path(const char *);
+  const double *heights();
 };
 
 }
@@ -69,7 +72,9 @@ fix ID group platens path FILE stiffness KW
 
 E: Fix platens cannot open platen path file %s
 
-E: Fix platens: platen path file %s row %d is not '%d,bottom_z,top_z'
+E: Fix platens: platen path file %s is not pairs of doubles (bottom, top) for steps 0, 1, ...
+
+E: Fix platens: cannot read the platen path file
 
 E: Fix platens: the run goes beyond the last step of its platen path file
 
