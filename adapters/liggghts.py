@@ -58,7 +58,7 @@ LOG = "log.liggghts"
 # fix platens reads the platen heights of every step from here (the deck names it, relative to the run
 # directory LIGGGHTS runs in): demcross.law.platen_faces, the heights YADE and ESyS get in platen_path.csv,
 # as native doubles (bottom, top) per step. Binary because LIGGGHTS runs are long: 1e7 steps are 160 MB
-# written in about 2 s, where the CSV would be about 460 MB and 140 s (docs/liggghts.md).
+# written in 6 s on a loaded machine, where the CSV would be about 460 MB and 140 s (docs/liggghts.md).
 PLATEN_PATH = "platen_path.bin"
 # rows written at a time, to bound the memory a long run's path takes while it is written
 PATH_CHUNK = 1 << 20
