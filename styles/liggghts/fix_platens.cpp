@@ -56,6 +56,8 @@ FixPlatens::~FixPlatens()
 // The platen path file (demcross.law.platen_faces, the heights the other engines are given): for steps
 // 0, 1, 2, ... in order, two native doubles, bottom then top height. Every rank opens it and reads the
 // row of each step when it needs it (one pread of 16 bytes), so a long run costs no memory for it.
+// Every rank sees the same file, so a bad one stops all of them alike (error->all, which also gets the
+// message into the log; error->one's MPI_Abort lost it from a piped screen).
 void FixPlatens::open_path(const char *file)
 {
   char message[512];
@@ -63,12 +65,12 @@ void FixPlatens::open_path(const char *file)
   struct stat info;
   if (path_fd < 0 || fstat(path_fd,&info) != 0) {
     snprintf(message,sizeof(message),"Fix platens cannot open platen path file %s",file);
-    error->one(FLERR,message);
+    error->all(FLERR,message);
   }
   if (info.st_size <= 0 || info.st_size % (2 * sizeof(double)) != 0) {
     snprintf(message,sizeof(message),"Fix platens: platen path file %s is not pairs of doubles "
              "(bottom, top) for steps 0, 1, ...",file);
-    error->one(FLERR,message);
+    error->all(FLERR,message);
   }
   path_rows = (bigint) (info.st_size / (2 * sizeof(double)));
   row_step = -1;
