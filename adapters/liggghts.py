@@ -11,13 +11,15 @@ builds Debian's LIGGGHTS source with four styles from styles/liggghts/:
                                       l0-l >= C ("none" disables either), checked before the bond acts;
                                       an intact bond cancels the repulsion linear/area gave its pair
   fix platens                         two z-planes that only push, k_w*pi*r^2*penetration, also when a
-                                      centre has passed the platen; at s(t) = a*t^2/2 or v*t, t = step*dt
+                                      centre has passed the platen; heights at step n from row n of
+                                      inputs/platen_path.bin (demcross.law.platen_faces, as YADE, ESyS get)
   compute bond/counts                 intact, broken in tension, broken in compression (all ranks)
 
 The deck (templates/liggghts/deck.in) reads atoms and bonds from inputs/specimen.data, integrates
 translations only with fix nve (velocity Verlet: all forces, then all positions), and prints the dataset
-quantities as thermo output every output.every steps; snapshot steps cut the run into segments with a
-dump each (positions, velocities, forces and the intact bonds), converted to VTU afterwards.
+quantities as thermo output every output.every steps; snapshot steps cut the run into segments
+(run_segments) with a dump each (positions, velocities, forces and the intact bonds), converted to VTU
+afterwards. Only numbers (and the word none) are rendered into the deck: no scenario string reaches it.
 
 Fidelity, per part of the law: exact everywhere (see `fidelity()`); the two-particle tests in
 tests/test_liggghts.py check each claim against the formula and against the reference engine, serial and
@@ -32,9 +34,11 @@ from __future__ import annotations
 import math
 import os
 import shutil
+import struct
 import subprocess
 import tempfile
 from pathlib import Path
+from string import Template
 
 import numpy as np
 import pandas as pd
@@ -42,21 +46,53 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from demcross import dataset
 from demcross.errors import EngineFailure
+from demcross.law import platen_faces
 from demcross.scenario import Scenario
 from demcross.snapshots import SnapshotFrame, broken_bonds_per_particle
 
 from . import liggghts_build
-from .base import Adapter, EngineInfo, FidelityItem, Job, Level, Mpirun, Profile, Results, render_template
+from .base import TEMPLATES, Adapter, EngineInfo, FidelityItem, Job, Level, Mpirun, Profile, Results, render_template
 
 THERMO_COLUMNS = ["step", "bottom_force_N", "top_force_N", "bottom_z", "top_z", "bonds_intact",
                   "bonds_broken_tension", "bonds_broken_compression", "kinetic_energy_J"]
 LOG = "log.liggghts"
+# fix platens reads the platen heights of every step from here (the deck names it, relative to the run
+# directory LIGGGHTS runs in): demcross.law.platen_faces, the heights YADE and ESyS get in platen_path.csv,
+# as native doubles (bottom, top) per step. Binary because LIGGGHTS runs are long: 1e7 steps are 160 MB
+# written in 6 s on a loaded machine, where the CSV would be about 460 MB and 140 s (docs/liggghts.md).
+PLATEN_PATH = "platen_path.bin"
+# rows written at a time, to bound the memory a long run's path takes while it is written
+PATH_CHUNK = 1 << 20
 
 
 class LiggghtsOptions(BaseModel):
     model_config = ConfigDict(extra="forbid")
     skin: float | None = Field(None, gt=0, description="neighbour-list skin, m (default: the smallest radius)")
     platens: bool = Field(True, description="false: platens push with zero stiffness (free specimen tests)")
+
+
+def write_platen_path_binary(job: Job, path: Path, count: int) -> Path:
+    """Both platen heights at steps 0..count-1 (demcross.law.platen_faces) as native doubles, bottom then
+    top per step, for fix platens; bit for bit the numbers of Job.write_platen_path."""
+    ld = job.scenario.loading
+    with open(path, "wb") as f:
+        for start in range(0, count, PATH_CHUNK):
+            steps = np.arange(start, min(count, start + PATH_CHUNK))
+            bottom, top = platen_faces(steps, job.dt, job.platen_z0, ld.motion, ld.acceleration, ld.velocity)
+            np.column_stack([bottom, top]).astype(np.float64).tofile(f)
+    return path
+
+
+def run_segments(steps: int, snapshots) -> list[tuple[int, int | None]]:
+    """(length, snapshot step at its end or None) of each `run` of the deck: the run is cut at every
+    snapshot step, so that a dump defined for one segment writes at its last step."""
+    out, done = [], 0
+    for s in sorted(set(snapshots)):
+        out.append((s - done, s))
+        done = s
+    if done < steps or not out:
+        out.append((steps - done, None))
+    return out
 
 
 def _number(x: float) -> str:
@@ -107,6 +143,7 @@ class LiggghtsAdapter(Adapter):
                 "probe\n\n2 atoms\n1 bonds\n1 atom types\n1 bond types\n\n-0.01 0.01 xlo xhi\n"
                 "-0.01 0.01 ylo yhi\n-0.01 0.01 zlo zhi\n\nBond Coeffs\n\n1 0.002\n\nAtoms\n\n1 1 0 0 0 0.002 1000 1\n"
                 "2 1 0.002 0 0 0.002 1000 1\n\nBonds\n\n1 1 1 2\n")
+            (tmp / "platen_path.bin").write_bytes(struct.pack("=2d", -1.0, 1.0))  # read by fix platens
             styles = liggghts_build.REQUIRED_STYLES
             deck = ["units si", "atom_style hybrid sphere molecular", "atom_modify map array", "boundary m m m",
                     styles["pair_style linear/area"], styles["bond_style linear/breakable"],
@@ -153,14 +190,17 @@ class LiggghtsAdapter(Adapter):
                          "applied to its pair (same formula, same step): round-off only"),
             FidelityItem("wall_law", exact, "fix platens: k_w*pi*r^2*penetration along z, pushing only, also for "
                          "a sphere whose centre has passed the platen"),
-            FidelityItem("platen_motion", exact, "fix platens places each platen at z0 +/- s(step*dt) when forces "
-                         "are computed, so exactly s(t) at every step boundary"),
+            FidelityItem("platen_motion", exact, "fix platens places each platen, when forces are computed at "
+                         "step n, at row n of inputs/platen_path.bin: demcross's s(t) at every step boundary, "
+                         "the same path YADE and ESyS are given"),
             FidelityItem("translations_only", exact, "fix nve integrates translations only; no friction, "
                          "gravity or damping is defined"),
             FidelityItem("integrator", exact, "velocity Verlet (fix nve): all forces, then all positions"),
         ]
 
     def write_inputs(self, job: Job) -> None:
+        """inputs/deck.in from templates/liggghts/deck.in with numbers only (no scenario string reaches the
+        deck), inputs/specimen.data, and inputs/platen_path.bin, the path fix platens follows."""
         sc, sp, opt = job.scenario, job.specimen, job.options
         r = sp.radii
         rmax = float(r.max())
@@ -170,9 +210,9 @@ class LiggghtsAdapter(Adapter):
         break_t = sc.law.break_distance("tension")
         reach = max(2.0 * rmax, longest_bond + min(break_t, 2.0 * rmax))
         self._write_data(job)
-        motion = sc.loading.motion
+        # Forces at step n use row n: steps 0..steps, the same path the other engines are given.
+        write_platen_path_binary(job, job.inputs / PLATEN_PATH, sc.time.steps + 1)
         values = {
-            "scenario_name": sc.name,
             "comm_cutoff": _number(reach + skin),
             "repulsion_stiffness": _number(sc.law.repulsion_stiffness),
             "bond_stiffness": _number(sc.law.bond_stiffness),
@@ -180,12 +220,8 @@ class LiggghtsAdapter(Adapter):
             "break_compression": _break_word(sc.law.break_distance("compression")),
             "skin": _number(skin),
             "dt": _number(job.dt),
-            "bottom_z0": _number(job.platen_z0[0]),
-            "top_z0": _number(job.platen_z0[1]),
             "wall_stiffness": _number(sc.law.wall_stiffness if opt.platens else 0.0),
-            "motion": motion,
-            "rate": _number(sc.loading.acceleration if motion == "accelerate" else sc.loading.velocity),
-            "every": str(sc.output.every),
+            "every": str(int(sc.output.every)),
             "run_commands": self._run_commands(sc),
         }
         render_template("liggghts/deck.in", job.inputs / "deck.in", values)
@@ -226,21 +262,16 @@ class LiggghtsAdapter(Adapter):
 
     @staticmethod
     def _run_commands(sc: Scenario) -> str:
-        out, done = [], 0
-        atom_format = '"%d' + " %.17g" * 9 + '"'
-        for s in sorted(set(sc.output.snapshots)):
-            every = max(s, 1)
-            out += [f"# snapshot at step {s}",
-                    f"dump            snap{s} all custom {every} raw/snapshot_*.txt id x y z vx vy vz fx fy fz",
-                    f"dump_modify     snap{s} sort id format {atom_format}",
-                    f"dump            bonds{s} all local {every} raw/bonds_*.txt c_intact[1] c_intact[2]",
-                    f'dump_modify     bonds{s} format "%.0f %.0f"',
-                    f"run             {s - done}",
-                    f"undump          snap{s}",
-                    f"undump          bonds{s}"]
-            done = s
-        if done < sc.time.steps or not out:
-            out.append(f"run             {sc.time.steps - done}")
+        """The deck's `run` commands, one per segment of run_segments: a snapshot segment from
+        templates/liggghts/snapshot_segment.in (its dumps write at the segment's last step)."""
+        template = Template((TEMPLATES / "liggghts" / "snapshot_segment.in").read_text())
+        out = []
+        for length, snapshot in run_segments(sc.time.steps, sc.output.snapshots):
+            if snapshot is None:
+                out.append(f"run             {int(length)}")
+            else:
+                out.append(template.substitute(step=int(snapshot), every=max(int(snapshot), 1),
+                                               length=int(length)).rstrip("\n"))
         return "\n".join(out)
 
     def command(self, job: Job):

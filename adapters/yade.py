@@ -39,6 +39,8 @@ two-particle test in tests/test_yade.py that fails loudly if a YADE upgrade chan
   positions and all. Kinetic energy is reported at step boundaries from v(n) = v(n-1/2) + dt/2*F(n)/m,
   the full-step velocity velocity Verlet has, so it compares with the reference directly.
 
+The script is the static driver templates/yade/crush.py, copied unchanged into inputs/ (with law.py and
+driver_files.py, adapters/drivers.py); write_inputs gives it its numbers in inputs/params.json.
 Run headless as `yade -jN -n -x inputs/crush.py` under Debian's Python (never imported here);
 OMP_WAIT_POLICY=passive because spinning OpenMP threads made -j2 several times slower than -j1 on a
 loaded 2-core machine. YADE exits 1 on an uncaught exception (mapped to an engine failure by the runner)
@@ -49,7 +51,6 @@ stability check applies.
 from __future__ import annotations
 
 import json
-import math
 import re
 from typing import Literal
 
@@ -62,10 +63,10 @@ from demcross.errors import EngineFailure, InputError
 from demcross.scenario import Scenario
 from demcross.snapshots import SnapshotFrame
 
-from .base import BINARY, Adapter, EngineInfo, FidelityItem, Job, Level, Profile, Results, read_raw_table, render_template
+from .base import BINARY, Adapter, EngineInfo, FidelityItem, Job, Level, Profile, Results, read_raw_table
+from .drivers import copy_driver, finite_or_null, write_params
 
 SCRIPT = "crush.py"
-# The script writes the dataset's declared columns, in their order.
 # what the driver writes to raw/series.csv: the dataset columns a platen crush has
 SERIES_COLUMNS = ["step", "time_s", "top_force_N", "bottom_force_N", "platen_gap_m", "bonds_intact",
                   "bonds_broken_tension", "bonds_broken_compression", "kinetic_energy_J"]
@@ -168,6 +169,8 @@ class YadeAdapter(Adapter):
 
     # ------------------------------------------------------------------ inputs
     def write_inputs(self, job: Job) -> None:
+        """inputs/crush.py (the static driver, copied), its helpers and the data it reads: params.json
+        (numbers and flags only) beside the specimen's particles.csv and bonds.csv and platen_path.csv."""
         sc, sp = job.scenario, job.specimen
         steps = sc.time.steps
         # One more face than steps: the integrator's last move (never recorded) still needs a target.
@@ -176,27 +179,27 @@ class YadeAdapter(Adapter):
         hi = (sp.positions + sp.radii[:, None]).max(axis=0)
         size = float(max(np.max(hi - lo), 2 * sp.radii.max()))
         centre = 0.5 * (lo + hi)
-        values = {
-            "scenario_name": sc.name,
-            "dt": repr(job.dt),
-            "steps": steps,
-            "every": sc.output.every,
-            "snapshots": repr(sorted(sc.output.snapshots)),
-            "density": repr(sc.law.density),
-            "bond_stiffness": repr(sc.law.bond_stiffness),
-            "repulsion_stiffness": repr(sc.law.repulsion_stiffness),
-            "wall_stiffness": repr(sc.law.wall_stiffness),
-            "break_tension": _py_float(sc.law.break_distance("tension")),
-            "break_compression": _py_float(sc.law.break_distance("compression")),
-            "contact_fix": repr(job.options.contact_fix == "exact"),
-            "platens": repr(job.options.platens),
-            "platen_half_width": repr(50.0 * size),
-            "platen_half_thickness": repr(size),
-            "platen_centre_xy": repr((float(centre[0]), float(centre[1]))),
+        params = {
+            "dt": float(job.dt),
+            "steps": int(steps),
+            "every": int(sc.output.every),
+            "snapshots": sorted(int(s) for s in sc.output.snapshots),
+            "density": float(sc.law.density),
+            "bond_stiffness": float(sc.law.bond_stiffness),
+            "repulsion_stiffness": float(sc.law.repulsion_stiffness),
+            "wall_stiffness": float(sc.law.wall_stiffness),
+            "break_tension": finite_or_null(sc.law.break_distance("tension")),
+            "break_compression": finite_or_null(sc.law.break_distance("compression")),
+            "contact_fix": job.options.contact_fix == "exact",
+            "platens": bool(job.options.platens),
+            "platen_half_width": 50.0 * size,
+            "platen_half_thickness": size,
+            "platen_centre_xy": [float(centre[0]), float(centre[1])],
             # the reference solver's blow-up criterion: a sphere ten specimen sizes from its start
-            "escape_distance": repr(10.0 * (float(np.ptp(sp.positions, axis=0).max()) + 2 * float(sp.radii.max()))),
+            "escape_distance": 10.0 * (float(np.ptp(sp.positions, axis=0).max()) + 2 * float(sp.radii.max())),
         }
-        render_template("yade/crush.py", job.inputs / SCRIPT, values)
+        write_params(job.inputs, params)
+        copy_driver(job.inputs, "yade/crush.py", SCRIPT)
 
     def command(self, job: Job):
         profile = job.profile
@@ -230,7 +233,3 @@ class YadeAdapter(Adapter):
                                         {"velocity": snap[["vx", "vy", "vz"]].to_numpy(float)}))
         return Results(table, tuple(frames), timings)
 
-
-def _py_float(value: float) -> str:
-    """A float as Python source: "none" break distances become float('inf')."""
-    return "float('inf')" if math.isinf(value) else repr(float(value))

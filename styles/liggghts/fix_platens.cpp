@@ -10,7 +10,11 @@
 ------------------------------------------------------------------------- */
 
 #include <cmath>
+#include <cstdio>
 #include <string.h>
+#include <fcntl.h>
+#include <unistd.h>
+#include <sys/stat.h>
 #include "fix_platens.h"
 #include "atom.h"
 #include "force.h"
@@ -24,21 +28,15 @@ using namespace FixConst;
 
 FixPlatens::FixPlatens(LAMMPS *lmp, int narg, char **arg) : Fix(lmp, narg, arg)
 {
-  if (narg != 11) error->all(FLERR,"Illegal fix platens command");
-  if (strcmp(arg[3],"bottom") != 0 || strcmp(arg[5],"top") != 0 ||
-      strcmp(arg[7],"stiffness") != 0)
+  path_fd = -1;
+  if (narg != 7) error->all(FLERR,"Illegal fix platens command");
+  if (strcmp(arg[3],"path") != 0 || strcmp(arg[5],"stiffness") != 0)
     error->all(FLERR,"Illegal fix platens command");
-  bottom_z0 = force->numeric(FLERR,arg[4]);
-  top_z0 = force->numeric(FLERR,arg[6]);
-  wall_stiffness = force->numeric(FLERR,arg[8]);
-  if (strcmp(arg[9],"accelerate") == 0) accelerate = true;
-  else if (strcmp(arg[9],"velocity") == 0) accelerate = false;
-  else error->all(FLERR,"Illegal fix platens command");
-  rate = force->numeric(FLERR,arg[10]);
-  if (top_z0 <= bottom_z0 || wall_stiffness < 0.0)
-    error->all(FLERR,"Illegal fix platens command");
+  wall_stiffness = force->numeric(FLERR,arg[6]);
+  if (wall_stiffness < 0.0) error->all(FLERR,"Illegal fix platens command");
   if (!atom->radius_flag)
     error->all(FLERR,"Fix platens requires atom attribute radius");
+  open_path(arg[4]);
 
   vector_flag = 1;
   size_vector = 4;
@@ -48,6 +46,49 @@ FixPlatens::FixPlatens(LAMMPS *lmp, int narg, char **arg) : Fix(lmp, narg, arg)
   local_forces[0] = local_forces[1] = 0.0;
   total_forces[0] = total_forces[1] = 0.0;
   forces_summed = false;
+}
+
+FixPlatens::~FixPlatens()
+{
+  if (path_fd >= 0) close(path_fd);
+}
+
+// The platen path file (demcross.law.platen_faces, the heights the other engines are given): for steps
+// 0, 1, 2, ... in order, two native doubles, bottom then top height. Every rank opens it and reads the
+// row of each step when it needs it (one pread of 16 bytes), so a long run costs no memory for it.
+// Every rank sees the same file, so a bad one stops all of them alike (error->all, which also gets the
+// message into the log; error->one's MPI_Abort lost it from a piped screen).
+void FixPlatens::open_path(const char *file)
+{
+  char message[512];
+  path_fd = open(file,O_RDONLY);
+  struct stat info;
+  if (path_fd < 0 || fstat(path_fd,&info) != 0) {
+    snprintf(message,sizeof(message),"Fix platens cannot open platen path file %s",file);
+    error->all(FLERR,message);
+  }
+  if (info.st_size <= 0 || info.st_size % (2 * sizeof(double)) != 0) {
+    snprintf(message,sizeof(message),"Fix platens: platen path file %s is not pairs of doubles "
+             "(bottom, top) for steps 0, 1, ...",file);
+    error->all(FLERR,message);
+  }
+  path_rows = (bigint) (info.st_size / (2 * sizeof(double)));
+  row_step = -1;
+  row[0] = row[1] = 0.0;
+}
+
+// Heights at this step: positions are already at this step's time when forces are computed.
+const double *FixPlatens::heights()
+{
+  const bigint n = update->ntimestep;
+  if (n == row_step) return row;
+  if (n < 0 || n >= path_rows)
+    error->all(FLERR,"Fix platens: the run goes beyond the last step of its platen path file");
+  const off_t offset = (off_t) n * (off_t) sizeof(row);
+  if (pread(path_fd,row,sizeof(row),offset) != (ssize_t) sizeof(row))
+    error->one(FLERR,"Fix platens: cannot read the platen path file");
+  row_step = n;
+  return row;
 }
 
 int FixPlatens::setmask()
@@ -62,13 +103,6 @@ void FixPlatens::setup(int vflag)
   post_force(vflag);
 }
 
-// Positions are already at this step's time when forces are computed.
-double FixPlatens::travel() const
-{
-  const double t = update->ntimestep * update->dt;
-  return accelerate ? 0.5*rate*t*t : rate*t;
-}
-
 void FixPlatens::post_force(int)
 {
   double **x = atom->x;
@@ -77,9 +111,9 @@ void FixPlatens::post_force(int)
   int *mask = atom->mask;
   const int nlocal = atom->nlocal;
 
-  const double s = travel();
-  const double zb = bottom_z0 + s;
-  const double zt = top_z0 - s;
+  const double *z = heights();
+  const double zb = z[0];
+  const double zt = z[1];
   double bottom = 0.0, top = 0.0;
 
   for (int i = 0; i < nlocal; i++) {
@@ -113,7 +147,5 @@ double FixPlatens::compute_vector(int n)
     }
     return total_forces[n];
   }
-  const double s = travel();
-  if (n == 2) return bottom_z0 + s;
-  return top_z0 - s;
+  return heights()[n - 2];
 }

@@ -4,12 +4,12 @@
    Fix platens: two platens normal to z, below and above the specimen, that
    only push: a sphere of radius r whose centre is at distance h inside the
    platen's side is pushed with k_w * pi * r^2 * (r - h), also when h < 0
-   (its centre has passed the platen). Each platen moves toward the centre by
-   s(t) = a*t^2/2 (accelerate A) or v*t (velocity V), with t = step*dt, so it
-   is exactly at s(t) at every step boundary.
+   (its centre has passed the platen). The platens' heights at every step
+   come from a file, the platen path the other engines are given
+   (demcross.law.platen_faces): for steps 0, 1, 2, ... two native doubles,
+   bottom then top; forces at step n use row n (read when needed).
 
-     fix ID group platens bottom Z0 top Z0 stiffness KW accelerate A
-     fix ID group platens bottom Z0 top Z0 stiffness KW velocity V
+     fix ID group platens path FILE stiffness KW
 
    Global vector: 1 force on the bottom platen, 2 force on the top platen
    (both along z, compression positive), 3 bottom height, 4 top height.
@@ -38,22 +38,25 @@ namespace LAMMPS_NS {
 class FixPlatens : public Fix {
  public:
   FixPlatens(class LAMMPS *, int, char **);
+  ~FixPlatens();
   int setmask();
   void setup(int);
   void post_force(int);
   double compute_vector(int);
 
  private:
-  double bottom_z0, top_z0;
   double wall_stiffness;
-  bool accelerate;
-  double rate;  // acceleration or velocity, by `accelerate`
+  int path_fd;             // the platen path file, open for reading
+  bigint path_rows;        // steps it covers: 0 .. path_rows-1
+  bigint row_step;         // the step whose heights are in row
+  double row[2];           // bottom, top height at row_step
 
   double local_forces[2];
   double total_forces[2];
   bool forces_summed;
 
-  double travel() const;
+  void open_path(const char *);
+  const double *heights();
 };
 
 }
@@ -65,7 +68,15 @@ class FixPlatens : public Fix {
 
 E: Illegal fix platens command
 
-fix ID group platens bottom Z0 top Z0 stiffness KW accelerate A|velocity V
+fix ID group platens path FILE stiffness KW
+
+E: Fix platens cannot open platen path file %s
+
+E: Fix platens: platen path file %s is not pairs of doubles (bottom, top) for steps 0, 1, ...
+
+E: Fix platens: cannot read the platen path file
+
+E: Fix platens: the run goes beyond the last step of its platen path file
 
 E: Fix platens requires atom attribute radius
 
