@@ -185,10 +185,9 @@ def _summary_text(run_dir: Path) -> str:
 @click.argument("run_dir", type=click.Path(path_type=Path))
 def show(run_dir):
     """Print a summary of a run directory."""
-    from .errors import InputError
+    from .rundir import RunDir
 
-    if not (run_dir / "run.json").is_file():
-        raise InputError(f"{run_dir}: not a run directory (no run.json)")
+    RunDir.open(run_dir)
     click.echo(_summary_text(run_dir))
     if (run_dir / "dataset.parquet").is_file():
         from . import dataset

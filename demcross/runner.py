@@ -1,19 +1,19 @@
 """One run, end to end: scenario -> specimen -> inputs -> engine child process -> dataset + run.json.
 
-A run directory is built under a temporary name beside its target and renamed into place only when
-it is complete (finished, failed or interrupted, each marked in run.json), so a crash never leaves a
-half-written dataset and an existing run is never overwritten silently.
+A run directory (demcross/rundir.py: its layout, its lock, how it is published) is built under a
+temporary name beside its target and renamed into place only when it is complete (finished, failed or
+interrupted, each marked in run.json), so a crash never leaves a half-written dataset and an existing
+run is never overwritten silently. The engine's processes (demcross/processes.py) never outlive the run.
 """
 
 from __future__ import annotations
 
 import json
+import math
 import os
 import platform
 import shlex
 import shutil
-import signal
-import subprocess
 import sys
 import time
 from contextlib import contextmanager
@@ -25,6 +25,8 @@ from . import __version__, dataset
 from .errors import EngineFailure, InputError, Interrupted
 from .blowup import detect_blowup
 from .law import initial_platen_z
+from .processes import interruption_reason, run_child, signals_deferred, signals_interrupt_the_run
+from .rundir import RunDir, RunTarget
 from .scenario import Scenario
 from .specimen import Specimen, build_specimen
 from .stability import StabilityLimit, specimen_stability_limit
@@ -47,6 +49,49 @@ class RunRequest:
     scenario_source: str = ""
     overrides: list[str] = field(default_factory=list)
     quiet: bool = False
+
+
+def check_launch(req: RunRequest) -> None:
+    """--timeout, --ranks and --threads, for the CLI and for workflows that build a RunRequest alike."""
+    from demcross.adapters import get_adapter
+
+    timeout = req.timeout_s
+    if timeout is not None:
+        if isinstance(timeout, bool) or not isinstance(timeout, (int, float)):
+            raise InputError(f"--timeout {timeout!r}: must be a number of seconds")
+        if not (math.isfinite(timeout) and timeout > 0):
+            raise InputError(f"--timeout {timeout:g}: must be a finite number of seconds above 0 "
+                             "(leave --timeout out for no timeout)")
+    adapter = get_adapter(req.engine)
+    for knob in ("ranks", "threads"):
+        value = getattr(req, knob)
+        if value is None:
+            continue
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise InputError(f"--{knob} {value!r}: must be a whole number >= 1")
+        if value > 1 and not adapter.supports.get(knob):
+            raise InputError(f"--{knob} {value}: the {req.engine} adapter does not take {knob}")
+    if req.ranks is not None and req.ranks > 1:
+        check_ranks_fit(req.ranks)
+
+
+def check_ranks_fit(ranks: int) -> None:
+    """More ranks than cores only slow a run down, unless a launcher places them on other machines:
+    inside a SLURM allocation mpirun spreads them over its nodes, up to the allocation's tasks."""
+    if os.environ.get("SLURM_JOB_ID"):
+        tasks = os.environ.get("SLURM_NTASKS", "")
+        if tasks.isdigit() and ranks > int(tasks):
+            raise InputError(f"--ranks {ranks}: this SLURM allocation (job {os.environ['SLURM_JOB_ID']}) has "
+                             f"{tasks} tasks; ask for more (e.g. sbatch -n {ranks}) or use fewer ranks")
+        return
+    cores = len(os.sched_getaffinity(0))
+    if ranks > cores:
+        raise InputError(
+            f"--ranks {ranks}: this machine has {cores} cores available, and more ranks than cores only slow "
+            f"a run down here; use --ranks {cores} or fewer, or run it on a cluster inside a SLURM allocation "
+            f"(salloc -n {ranks} demcross run ..., or an sbatch script with -n {ranks}), where mpirun places "
+            "the ranks on the allocated nodes"
+        )
 
 
 def resolve_dt(scenario: Scenario, specimen: Specimen, allow_unstable: bool) -> tuple[Scenario, StabilityLimit]:
@@ -79,99 +124,23 @@ def host_info() -> dict:
     }
 
 
-@contextmanager
-def run_lock(target: Path):
-    """Two runs into one directory: the second refuses instead of interleaving."""
-    lock = target.parent / f".{target.name}.lock"
-    try:
-        fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
-    except FileExistsError:
-        raise InputError(
-            f"--out {str(target)!r}: another run is writing there (lock {lock.name}; "
-            "delete it if that run is gone)"
-        ) from None
-    try:
-        os.write(fd, str(os.getpid()).encode())
-        os.close(fd)
-        yield
-    finally:
-        lock.unlink(missing_ok=True)
-
-
 def write_json_atomic(path: Path, data: dict) -> None:
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_text(json.dumps(data, indent=2, default=str) + "\n")
     os.replace(tmp, path)
 
 
-def publish(tmp_dir: Path, target: Path, force: bool) -> None:
-    """Rename the finished temporary folder onto its target; with force, the old run goes last."""
-    if target.exists():
-        if not force:  # checked before the run as well; a run may have appeared meanwhile
-            raise InputError(f"--out {str(target)!r} already exists (use --force to replace it)")
-        trash = target.parent / f".{target.name}.replaced-{os.getpid()}"
-        os.rename(target, trash)
-        os.rename(tmp_dir, target)
-        shutil.rmtree(trash, ignore_errors=True)
-    else:
-        os.rename(tmp_dir, target)
-
-
-def run_child(argv, env_extra, cwd: Path, log_path: Path, timeout_s, progress=None) -> tuple[int, float]:
-    """Run the engine in its own process group, output to log_path; Ctrl-C and timeouts end it."""
-    env = dict(os.environ)
-    env.update(env_extra)
-    start = time.perf_counter()
-    with open(log_path, "wb") as log:
-        proc = subprocess.Popen(
-            argv, cwd=cwd, env=env, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-            start_new_session=True,
-        )
-        try:
-            while True:
-                try:
-                    rc = proc.wait(timeout=0.25)
-                    break
-                except subprocess.TimeoutExpired:
-                    if progress:
-                        progress()
-                    if timeout_s and time.perf_counter() - start > timeout_s:
-                        _kill_group(proc)
-                        raise EngineFailure(
-                            f"engine did not finish within the timeout of {timeout_s:g} s and was killed"
-                        )
-        except BaseException:
-            _kill_group(proc)
-            raise
-        # An engine that died may leave workers behind (mpirun's ranks): they share its process group.
-        _end_stragglers(proc.pid)
-    return rc, time.perf_counter() - start
-
-
-def _end_stragglers(group: int) -> None:
-    try:
-        os.killpg(group, signal.SIGKILL)
-    except (ProcessLookupError, PermissionError):
-        pass
-
-
-def _kill_group(proc: subprocess.Popen) -> None:
-    if proc.poll() is not None:
-        _end_stragglers(proc.pid)
-        return
-    for sig in (signal.SIGTERM, signal.SIGKILL):
-        try:
-            os.killpg(proc.pid, sig)
-        except ProcessLookupError:
-            return
-        try:
-            proc.wait(timeout=3)
-            return
-        except subprocess.TimeoutExpired:
-            continue
-
-
 def execute(req: RunRequest) -> Path:
+    """Run one scenario on one engine into req.out; returns the run directory.
+
+    SIGTERM and SIGHUP end it as Ctrl-C does: the engine is stopped, the run published as interrupted.
+    """
+    check_launch(req)
+    with signals_interrupt_the_run():
+        return _execute(req)
+
+
+def _execute(req: RunRequest) -> Path:
     """Run one scenario on one engine into req.out; returns the run directory."""
     from demcross.adapters import get_adapter
 
@@ -189,15 +158,10 @@ def execute(req: RunRequest) -> Path:
             setattr(profile, knob, value)
     profile.timeout_s = req.timeout_s
 
-    target = Path(req.out).resolve()
-    if target.exists() and not req.force:
-        raise InputError(f"--out {str(target)!r} already exists (use --force to replace it)")
-    try:
-        target.parent.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(f"--out {str(target)!r}: cannot create its parent folder: {exc.strerror}") from None
-    if not os.access(target.parent, os.W_OK):
-        raise InputError(f"--out {str(target)!r}: the folder {str(target.parent)!r} is not writable")
+    out = RunTarget.of(req.out)
+    out.check(req.force)
+    out.prepare_parent()
+    target = out.path
 
     specimen = build_specimen(req.scenario)
     scenario, limit = resolve_dt(req.scenario, specimen, req.allow_unstable)
@@ -219,11 +183,10 @@ def execute(req: RunRequest) -> Path:
 def _execute_locked(req, adapter, options, profile, target, specimen, scenario, limit, info, z0, t0) -> Path:
     from demcross.adapters.base import Job
 
-    with run_lock(target):
-        tmp = target.parent / f".{target.name}.partial-{os.getpid()}"
-        shutil.rmtree(tmp, ignore_errors=True)
-        (tmp / "inputs").mkdir(parents=True)
-        (tmp / "raw").mkdir()
+    out = RunTarget(target)
+    with out.lock():
+        run_dir = out.start()
+        tmp = run_dir.path
         job = Job(scenario=scenario, specimen=specimen, run_dir=tmp, profile=profile, platen_z0=z0, options=options)
         meta = {
             "demcross_version": __version__,
@@ -289,9 +252,10 @@ def _execute_locked(req, adapter, options, profile, target, specimen, scenario, 
             meta["summary"] = summarise(df)
         except EngineFailure as exc:
             status, failure = STATUS_ENGINE_FAILURE, exc
-        except KeyboardInterrupt:
-            status, failure = STATUS_INTERRUPTED, Interrupted("interrupted (Ctrl-C): the engine was stopped")
-        except (InputError, OSError):
+        except KeyboardInterrupt as exc:  # Ctrl-C, SIGTERM, SIGHUP
+            status, failure = STATUS_INTERRUPTED, Interrupted(
+                f"interrupted ({interruption_reason(exc)}): the engine was stopped")
+        except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)
             raise
         meta["status"] = status
@@ -300,10 +264,11 @@ def _execute_locked(req, adapter, options, profile, target, specimen, scenario, 
             log_lines.append(f"error: {failure}")
         meta.setdefault("timings_s", {"total": time.perf_counter() - t0})
         try:
-            (tmp / "log").write_text("\n".join(log_lines) + "\n")
-            write_json_atomic(tmp / "run.json", meta)
-            publish(tmp, target, req.force)
-        except OSError:
+            with signals_deferred():
+                run_dir.log.write_text("\n".join(log_lines) + "\n")
+                write_json_atomic(run_dir.run_json, meta)
+                out.publish(tmp, req.force)
+        except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)
             raise
     if failure is not None:
@@ -328,13 +293,11 @@ def rerun_request(run_dir: Path, out: Path, force: bool = False) -> RunRequest:
     """A request that repeats a finished run exactly, from its run.json and its own specimen files."""
     from .scenario import validate
 
-    run_dir = Path(run_dir)
-    meta_path = run_dir / "run.json"
-    if not meta_path.is_file():
-        raise InputError(f"{run_dir}: not a run directory (no run.json)")
-    meta = json.loads(meta_path.read_text())
+    source = RunDir.open(run_dir)
+    meta = source.read_meta()
+    meta_path = source.run_json
     data = meta["scenario"]
-    inputs = (run_dir / "inputs").resolve()
+    inputs = source.inputs.resolve()
     data["specimen"] = {
         "file": str(inputs / "particles.csv"),
         "bonds_file": str(inputs / "bonds.csv"),

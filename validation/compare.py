@@ -19,7 +19,6 @@ which its fidelity table explains, and is not flagged.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -27,7 +26,7 @@ import numpy as np
 import pandas as pd
 
 from demcross import dataset
-from demcross.errors import InputError
+from demcross.rundir import RunDir
 
 QUANTITIES = {
     "top_force_N": "top platen force F1 [N]",
@@ -70,10 +69,7 @@ def load_runs(paths) -> tuple[list[Run], list[dict]]:
     """Finished runs, and the ones that failed (engine failure or interrupted), for the report."""
     runs, failed = [], []
     for p in map(Path, paths):
-        meta_path = p / "run.json"
-        if not meta_path.is_file():
-            raise InputError(f"{p}: not a run directory (no run.json)")
-        meta = json.loads(meta_path.read_text())
+        meta = RunDir.open(p).read_meta()
         if meta.get("status") != "ok":
             failed.append({"path": str(p), "engine": meta["engine"]["name"], "scenario": meta["scenario"]["name"],
                            "status": meta.get("status"), "error": meta.get("error", "")})

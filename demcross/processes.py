@@ -1,0 +1,159 @@
+"""The engine's processes: started apart from demcross, watched, and never left running.
+
+- The engine leads a session of its own (mpirun and every rank it starts stay in it), so stopping
+  the session stops them all, and a terminal's Ctrl-C reaches demcross alone.
+- Ctrl-C, SIGTERM and SIGHUP stop the engine and end the run as `interrupted` (batch schedulers send
+  SIGTERM before they kill).
+- If demcross itself is killed (SIGKILL cannot be caught), the kernel's parent-death signal stops the
+  engine's first process and a guard process (demcross/guard.py) stops the rest of its session.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from contextlib import contextmanager
+from pathlib import Path
+
+from . import guard
+from .errors import EngineFailure
+
+PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
+_libc = ctypes.CDLL(None, use_errno=True)
+
+
+class Termination(KeyboardInterrupt):
+    """SIGTERM or SIGHUP, handled as Ctrl-C is: the run stops and is marked interrupted."""
+
+    def __init__(self, signum: int):
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+def interruption_reason(exc: KeyboardInterrupt) -> str:
+    return signal.Signals(exc.signum).name if isinstance(exc, Termination) else "Ctrl-C"
+
+
+class _Signals:
+    """While a run is being published, a signal waits until the run directory is in place."""
+
+    deferring = False
+    pending: int | None = None
+
+    def handle(self, signum, frame):
+        if self.deferring:
+            self.pending = self.pending or signum
+            return
+        raise Termination(signum) if signum != signal.SIGINT else KeyboardInterrupt()
+
+
+_signals = _Signals()
+_HANDLED = (signal.SIGTERM, signal.SIGHUP, signal.SIGINT)
+
+
+@contextmanager
+def signals_interrupt_the_run():
+    """SIGTERM and SIGHUP raise Termination (a KeyboardInterrupt) as SIGINT raises KeyboardInterrupt.
+
+    A signal that was ignored when demcross started (`nohup`, a background job's SIGINT) stays ignored.
+    Signal handlers belong to the main thread: elsewhere (a workflow's worker thread) nothing changes.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = {}
+    for sig in _HANDLED:
+        current = signal.getsignal(sig)
+        if current in (signal.SIG_DFL, signal.default_int_handler):
+            previous[sig] = current
+            signal.signal(sig, _signals.handle)
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+@contextmanager
+def signals_deferred():
+    """Hold Ctrl-C, SIGTERM and SIGHUP back over a few renames that must not be cut in two."""
+    if _signals.deferring:
+        yield
+        return
+    _signals.deferring, _signals.pending = True, None
+    try:
+        yield
+    finally:
+        _signals.deferring = False
+        pending, _signals.pending = _signals.pending, None
+    if pending is not None:
+        _signals.handle(pending, None)
+
+
+def _die_with_parent(parent: int) -> None:
+    """In the forked child, before exec: the kernel sends SIGTERM when demcross dies (kept across exec)."""
+    _libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+    if os.getppid() != parent:  # demcross died before the prctl took effect
+        os.kill(os.getpid(), signal.SIGKILL)
+
+
+def _start_guard(session: int) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-I", guard.__file__, str(session)], stdin=subprocess.PIPE,
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
+    )
+
+
+def _release_guard(watch: subprocess.Popen) -> None:
+    try:
+        watch.stdin.write(guard.RELEASE)
+        watch.stdin.close()
+    except OSError:
+        pass
+    watch.wait()
+
+
+def _exited(pid: int) -> bool:
+    """Has the engine's first process ended? It is left unreaped (a zombie), so its pid, which is
+    also its session's id, cannot be reused while its session is being stopped."""
+    return os.waitid(os.P_PID, pid, os.WEXITED | os.WNOHANG | os.WNOWAIT) is not None
+
+
+def run_child(argv, env_extra, cwd: Path, log_path: Path, timeout_s, progress=None) -> tuple[int, float]:
+    """Run the engine in its own session, output to log_path; returns (exit code, seconds).
+
+    Interruptions (Ctrl-C, SIGTERM, SIGHUP) and timeouts stop the whole session; so does an engine
+    that ends while workers of it (mpirun's ranks) still run.
+    """
+    env = dict(os.environ)
+    env.update(env_extra)
+    start = time.perf_counter()
+    parent = os.getpid()
+    with open(log_path, "wb") as log:
+        proc = subprocess.Popen(
+            argv, cwd=cwd, env=env, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+            start_new_session=True, preexec_fn=lambda: _die_with_parent(parent),
+        )
+        watch = None
+        try:
+            watch = _start_guard(proc.pid)
+            while not _exited(proc.pid):
+                time.sleep(0.25)
+                if progress:
+                    progress()
+                if timeout_s and time.perf_counter() - start > timeout_s:
+                    raise EngineFailure(
+                        f"engine did not finish within the timeout of {timeout_s:g} s and was killed"
+                    )
+        finally:
+            with signals_deferred():
+                guard.end_session(proc.pid)
+                proc.wait()
+                if watch is not None:
+                    _release_guard(watch)
+    return proc.returncode, time.perf_counter() - start
