@@ -56,11 +56,12 @@ def _wait_empty(session: int, seconds: float) -> bool:
         time.sleep(0.05)
 
 
-def end_session(session: int, grace_s: float = 3.0) -> None:
+def end_session(session: int, grace_s: float = 3.0, terminate_leader: bool = True) -> None:
     """SIGTERM to the session's leader (mpirun then stops its ranks and removes its session files),
     then SIGKILL to every process still in the session after grace_s."""
     if session in session_members(session):
-        _signal_all([session], signal.SIGTERM)
+        if terminate_leader:
+            _signal_all([session], signal.SIGTERM)
         if _wait_empty(session, grace_s):
             return
     for _ in range(50):  # a process may fork while we kill; a few rounds catch its children
@@ -84,7 +85,9 @@ def main(argv: list[str]) -> int:
             break
         received += chunk
     if received != RELEASE:
-        end_session(session)
+        # The kernel has sent the leader its parent-death SIGTERM already. A second one at once makes
+        # mpirun quit on the spot, leaving its ranks and its session files in /tmp behind.
+        end_session(session, terminate_leader=False)
     return 0
 
 

@@ -258,23 +258,30 @@ def _execute_locked(req, adapter, options, profile, target, specimen, scenario, 
         except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)
             raise
-        meta["status"] = status
-        if failure is not None:
-            meta["error"] = str(failure)
-            log_lines.append(f"error: {failure}")
-        meta.setdefault("timings_s", {"total": time.perf_counter() - t0})
-        try:
-            with signals_deferred():
-                run_dir.log.write_text("\n".join(log_lines) + "\n")
-                write_json_atomic(run_dir.run_json, meta)
-                out.publish(tmp, req.force)
-        except BaseException:
-            shutil.rmtree(tmp, ignore_errors=True)
-            raise
+        with signals_deferred():
+            _publish(out, run_dir, meta, status, failure, log_lines, t0, req.force)
     if failure is not None:
         failure.args = (f"{failure}\nrun directory (status {status}): {target}",)
         raise failure
     return target
+
+
+def _publish(out: RunTarget, run_dir: RunDir, meta: dict, status: str, failure, log_lines: list[str], t0: float,
+             force: bool) -> None:
+    """Mark the finished, failed or interrupted run in run.json and put it in place; on any error the
+    partial folder goes and nothing is published."""
+    meta["status"] = status
+    if failure is not None:
+        meta["error"] = str(failure)
+        log_lines.append(f"error: {failure}")
+    meta.setdefault("timings_s", {"total": time.perf_counter() - t0})
+    try:
+        run_dir.log.write_text("\n".join(log_lines) + "\n")
+        write_json_atomic(run_dir.run_json, meta)
+        out.publish(run_dir.path, force)
+    except BaseException:
+        shutil.rmtree(run_dir.path, ignore_errors=True)
+        raise
 
 
 def check_output_steps(df, scenario: Scenario, engine: str) -> None:
