@@ -87,7 +87,7 @@ def main(argv: list[str]) -> int:
     if received != RELEASE:
         # The kernel has sent the leader its parent-death SIGTERM already. A second one at once makes
         # mpirun quit on the spot, leaving its ranks and its session files in /tmp behind.
-        end_session(session, terminate_leader=False)
+        end_session(session, grace_s=10.0, terminate_leader=False)
     return 0
 
 

@@ -127,7 +127,10 @@ class RunTarget:
 
     @classmethod
     def of(cls, out) -> "RunTarget":
-        return cls(Path(out).resolve())
+        try:
+            return cls(Path(out).resolve())
+        except (RuntimeError, OSError):  # Python 3.11 raises RuntimeError for a symlink loop
+            raise InputError(f"--out {str(out)!r} is, or goes through, a symbolic link that loops; choose another --out") from None
 
     @property
     def lock_file(self) -> Path:
@@ -153,8 +156,8 @@ class RunTarget:
                     "demcross works in; choose a new folder")
         if not os.path.lexists(self.path):
             return None
-        if self.path.is_symlink():  # resolve() left it a link: a dangling or looping one
-            return f"{where} is a broken or looping symbolic link; choose another --out"
+        if self.path.is_symlink():  # resolve() followed every link it could: what is left loops
+            return f"{where} is a symbolic link that loops; choose another --out"
         if not self.path.is_dir():
             return (f"{where} is an existing file, not a run directory; --force replaces only a demcross "
                     "run directory: choose another --out")

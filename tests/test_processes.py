@@ -7,11 +7,13 @@ reference, LIGGGHTS with 2 MPI ranks and ESyS-Particle (mpirun, a master and wor
 from __future__ import annotations
 
 import fcntl
+import glob
 import math
 import os
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -82,6 +84,12 @@ def test_force_onto_a_file_is_refused_and_leaves_nothing_behind(tmp_path):
     assert "is an existing file" in proc.stderr and "--force" in proc.stderr
     assert existing.read_text() == "keep"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["existing.txt"]
+
+
+def test_an_out_through_a_symlink_loop_is_refused(tmp_path):
+    (tmp_path / "loop").symlink_to("loop")
+    proc = demcross("run", "smoke", "--out", tmp_path / "loop" / "run", "--force")
+    assert proc.returncode == 2 and "symbolic link that loops" in proc.stderr and "Traceback" not in proc.stderr
 
 
 def test_a_folder_whose_marker_was_forged_is_not_a_run(tmp_path):
@@ -289,10 +297,12 @@ def test_sigterm_stops_the_engine_and_marks_the_run_interrupted(tmp_path, engine
     out = tmp_path / "run"
     proc = start(out, engine, *extra)
     leader, members = engine_session(proc, out)
-    if extra:
+    if engine != "reference":
         assert len(members) >= 3, f"mpirun and its ranks: {members}"
+    mpi_session_files = glob.glob(f"{tempfile.gettempdir()}/ompi.*/pid.{leader}")
     proc.send_signal(signal.SIGTERM)
     assert_interrupted_and_clean(proc, out, leader, members, "SIGTERM")
+    assert [p for p in mpi_session_files if os.path.exists(p)] == [], "mpirun was stopped in order"
 
 
 @pytest.mark.engine("reference")
@@ -310,10 +320,13 @@ def test_sigkill_of_demcross_leaves_no_engine_and_the_next_run_goes_ahead(tmp_pa
     proc = start(out, engine, *extra)
     leader, members = engine_session(proc, out)
     groups = {int(f[2]) for p in members if (f := stat_fields(p))}
+    mpi_session_files = glob.glob(f"{tempfile.gettempdir()}/ompi.*/pid.{leader}")
     proc.kill()
     proc.communicate()
     assert wait_gone(leader, members) == [], "the engine (or a rank of it) outlived a SIGKILLed demcross"
     assert living(2, groups) == [], "nothing lives on in the engine's process groups either"
+    # mpirun stopped in order (one SIGTERM), not killed: it removed its session folder under /tmp
+    assert [p for p in mpi_session_files if os.path.exists(p)] == []
     assert lock_is_free(out)
     assert list(tmp_path.glob(".run.partial-*")), "a SIGKILLed run cannot remove its partial folder itself"
     sc = write_scenario(tmp_path / "sc", TWO, time={"steps": 2})
