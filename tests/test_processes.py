@@ -376,7 +376,7 @@ def test_the_guard_ends_a_session_when_its_parent_dies_and_not_when_released(tmp
 
     leader, watch = session_with_guard()
     watch.stdin.close()  # what the kernel does when demcross dies
-    assert watch.wait(timeout=10) == 0
+    assert watch.wait(timeout=30) == 0  # its grace for a leader that got no parent-death signal: 10 s
     leader.wait(timeout=10)
     assert in_session(leader.pid) == []
 
