@@ -2,13 +2,20 @@
 
 An engine runs as the leader of its own session, and everything it starts stays in that session:
 mpirun gives each rank a process group of its own, so a process group does not reach the ranks,
-but no process can leave its session except by starting a new one. The kernel's parent-death
-signal reaches only the engine's first process; this guard reaches the rest.
+but no process can leave its session except by starting a new one.
 
-demcross starts this file with a pipe as its standard input and keeps the pipe's only write end.
-When demcross ends the run itself it writes RELEASE and the guard exits; when demcross dies, the
-kernel closes the pipe, the guard reads end-of-file and ends the session. Standard library only,
-and run as a script (`python -I guard.py SESSION`), so it starts in milliseconds.
+demcross starts this file first, with a pipe as its standard input, and keeps the pipe's write end.
+The engine's process writes its own pid (= its session's id) into the pipe between fork and exec, so
+the guard knows the session even if demcross dies a moment after the fork. When demcross ends the
+run itself it writes RELEASE and the guard exits; when demcross dies, the kernel closes the pipe, the
+guard reads end-of-file without RELEASE and ends the session.
+
+Why not the kernel's parent-death signal (prctl PR_SET_PDEATHSIG, SIGTERM) on the engine as well:
+with it, mpirun often stopped at once when demcross was SIGKILLed, before its ranks, and left its
+session folder in /tmp (3 of 4 LIGGGHTS 2-rank and ESyS runs), as it does when it is killed outright.
+The guard sends the leader one SIGTERM, as a Ctrl-C of demcross does, and SIGKILL only after a grace.
+
+Standard library only, and run as a script (`python -I guard.py`), so it starts in milliseconds.
 """
 
 from __future__ import annotations
@@ -56,12 +63,11 @@ def _wait_empty(session: int, seconds: float) -> bool:
         time.sleep(0.05)
 
 
-def end_session(session: int, grace_s: float = 3.0, terminate_leader: bool = True) -> None:
-    """SIGTERM to the session's leader (mpirun then stops its ranks and removes its session files),
+def end_session(session: int, grace_s: float = 3.0) -> None:
+    """One SIGTERM to the session's leader (mpirun then stops its ranks and removes its session files),
     then SIGKILL to every process still in the session after grace_s."""
     if session in session_members(session):
-        if terminate_leader:
-            _signal_all([session], signal.SIGTERM)
+        _signal_all([session], signal.SIGTERM)
         if _wait_empty(session, grace_s):
             return
     for _ in range(50):  # a process may fork while we kill; a few rounds catch its children
@@ -72,8 +78,7 @@ def end_session(session: int, grace_s: float = 3.0, terminate_leader: bool = Tru
         _wait_empty(session, 0.1)
 
 
-def main(argv: list[str]) -> int:
-    session = int(argv[1])
+def main() -> int:
     # Only demcross's end (or its RELEASE) ends the guard: a terminal's Ctrl-C or hangup, or a
     # scheduler's SIGTERM to every process of a job, must not end it before it has done its work.
     for sig in (signal.SIGINT, signal.SIGHUP, signal.SIGTERM):
@@ -84,12 +89,11 @@ def main(argv: list[str]) -> int:
         if not chunk:
             break
         received += chunk
-    if received != RELEASE:
-        # The kernel has sent the leader its parent-death SIGTERM already. A second one at once makes
-        # mpirun quit on the spot, leaving its ranks and its session files in /tmp behind.
-        end_session(session, grace_s=10.0, terminate_leader=False)
+    session, _, rest = received.partition(b"\n")
+    if rest != RELEASE and session.isdigit():
+        end_session(int(session), grace_s=10.0)
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main(sys.argv))
+    sys.exit(main())

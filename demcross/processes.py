@@ -4,13 +4,12 @@
   the session stops them all, and a terminal's Ctrl-C reaches demcross alone.
 - Ctrl-C, SIGTERM and SIGHUP stop the engine and end the run as `interrupted` (batch schedulers send
   SIGTERM before they kill).
-- If demcross itself is killed (SIGKILL cannot be caught), the kernel's parent-death signal stops the
-  engine's first process and a guard process (demcross/guard.py) stops the rest of its session.
+- If demcross itself is killed (SIGKILL cannot be caught), a guard process (demcross/guard.py) that
+  notices its death stops the engine's session.
 """
 
 from __future__ import annotations
 
-import ctypes
 import os
 import signal
 import subprocess
@@ -22,10 +21,6 @@ from pathlib import Path
 
 from . import guard
 from .errors import EngineFailure
-
-PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
-_libc = ctypes.CDLL(None, use_errno=True)
-
 
 class Termination(KeyboardInterrupt):
     """SIGTERM or SIGHUP, handled as Ctrl-C is: the run stops and is marked interrupted."""
@@ -95,18 +90,17 @@ def signals_deferred():
         _signals.handle(pending, None)
 
 
-def _die_with_parent(parent: int) -> None:
-    """In the forked child, before exec: the kernel sends SIGTERM when demcross dies (kept across exec)."""
-    _libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
-    if os.getppid() != parent:  # demcross died before the prctl took effect
-        os.kill(os.getpid(), signal.SIGKILL)
-
-
-def _start_guard(session: int) -> subprocess.Popen:
+def _start_guard() -> subprocess.Popen:
     return subprocess.Popen(
-        [sys.executable, "-I", guard.__file__, str(session)], stdin=subprocess.PIPE,
+        [sys.executable, "-I", guard.__file__], stdin=subprocess.PIPE,
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
     )
+
+
+def _tell_guard(fd: int) -> None:
+    """In the forked engine, before exec: its pid, which is its session's id, to the guard. Written by
+    the child itself, so the guard learns it even if demcross dies right after the fork."""
+    os.write(fd, f"{os.getpid()}\n".encode())
 
 
 def _release_guard(watch: subprocess.Popen) -> None:
@@ -128,32 +122,33 @@ def run_child(argv, env_extra, cwd: Path, log_path: Path, timeout_s, progress=No
     """Run the engine in its own session, output to log_path; returns (exit code, seconds).
 
     Interruptions (Ctrl-C, SIGTERM, SIGHUP) and timeouts stop the whole session; so does an engine
-    that ends while workers of it (mpirun's ranks) still run.
+    that ends while workers of it (mpirun's ranks) still run; and so does the guard if demcross dies.
     """
     env = dict(os.environ)
     env.update(env_extra)
     start = time.perf_counter()
-    parent = os.getpid()
-    with open(log_path, "wb") as log:
-        proc = subprocess.Popen(
-            argv, cwd=cwd, env=env, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-            start_new_session=True, preexec_fn=lambda: _die_with_parent(parent),
-        )
-        watch = None
-        try:
-            watch = _start_guard(proc.pid)
-            while not _exited(proc.pid):
-                time.sleep(0.25)
-                if progress:
-                    progress()
-                if timeout_s and time.perf_counter() - start > timeout_s:
-                    raise EngineFailure(
-                        f"engine did not finish within the timeout of {timeout_s:g} s and was killed"
-                    )
-        finally:
-            with signals_deferred():
-                guard.end_session(proc.pid)
-                proc.wait()
-                if watch is not None:
-                    _release_guard(watch)
+    watch = _start_guard()
+    to_guard = watch.stdin.fileno()
+    try:
+        with open(log_path, "wb") as log:
+            proc = subprocess.Popen(
+                argv, cwd=cwd, env=env, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                start_new_session=True, preexec_fn=lambda: _tell_guard(to_guard),
+            )
+            try:
+                while not _exited(proc.pid):
+                    time.sleep(0.25)
+                    if progress:
+                        progress()
+                    if timeout_s and time.perf_counter() - start > timeout_s:
+                        raise EngineFailure(
+                            f"engine did not finish within the timeout of {timeout_s:g} s and was killed"
+                        )
+            finally:
+                with signals_deferred():
+                    guard.end_session(proc.pid)
+                    proc.wait()
+    finally:
+        with signals_deferred():
+            _release_guard(watch)
     return proc.returncode, time.perf_counter() - start

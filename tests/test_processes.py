@@ -357,8 +357,10 @@ def test_the_guard_ends_a_session_when_its_parent_dies_and_not_when_released(tmp
 
     def session_with_guard():
         leader = subprocess.Popen(["sh", "-c", "sleep 60 & sleep 60 & wait"], start_new_session=True)
-        watch = subprocess.Popen([sys.executable, "-I", guard.__file__, str(leader.pid)], stdin=subprocess.PIPE,
+        watch = subprocess.Popen([sys.executable, "-I", guard.__file__], stdin=subprocess.PIPE,
                                  start_new_session=True)
+        watch.stdin.write(f"{leader.pid}\n".encode())  # what the engine's process writes before its exec
+        watch.stdin.flush()
         deadline = time.time() + 10
         while len(in_session(leader.pid)) < 3 and time.time() < deadline:
             time.sleep(0.05)
@@ -376,7 +378,7 @@ def test_the_guard_ends_a_session_when_its_parent_dies_and_not_when_released(tmp
 
     leader, watch = session_with_guard()
     watch.stdin.close()  # what the kernel does when demcross dies
-    assert watch.wait(timeout=30) == 0  # its grace for a leader that got no parent-death signal: 10 s
+    assert watch.wait(timeout=30) == 0
     leader.wait(timeout=10)
     assert in_session(leader.pid) == []
 
