@@ -15,7 +15,8 @@ with it, mpirun often stopped at once when demcross was SIGKILLed, before its ra
 session folder in /tmp (3 of 4 LIGGGHTS 2-rank and ESyS runs), as it does when it is killed outright.
 The guard sends the leader one SIGTERM, as a Ctrl-C of demcross does, and SIGKILL only after a grace.
 
-Standard library only, and run as a script (`python -I guard.py`), so it starts in milliseconds.
+Standard library only, and run as a script (`python -I guard.py [--detach]`), so it starts in
+milliseconds.
 """
 
 from __future__ import annotations
@@ -79,6 +80,10 @@ def end_session(session: int, grace_s: float = 3.0) -> None:
 
 
 def main() -> int:
+    if "--detach" in sys.argv[1:] and os.fork():
+        # demcross waits for this first process only: the guard itself is then nobody's child of
+        # demcross, so demcross's children are the engine alone, as they were before the guard
+        os._exit(0)
     # Only demcross's end (or its RELEASE) ends the guard: a terminal's Ctrl-C or hangup, or a
     # scheduler's SIGTERM to every process of a job, must not end it before it has done its work.
     for sig in (signal.SIGINT, signal.SIGHUP, signal.SIGTERM):

@@ -22,6 +22,7 @@ from pathlib import Path
 from . import guard
 from .errors import EngineFailure
 
+
 class Termination(KeyboardInterrupt):
     """SIGTERM or SIGHUP, handled as Ctrl-C is: the run stops and is marked interrupted."""
 
@@ -91,16 +92,23 @@ def signals_deferred():
 
 
 def _start_guard() -> subprocess.Popen:
-    return subprocess.Popen(
-        [sys.executable, "-I", guard.__file__], stdin=subprocess.PIPE,
+    """The guard, started before the engine and detached (see guard.main); returns the Popen whose
+    stdin is the guard's pipe."""
+    watch = subprocess.Popen(
+        [sys.executable, "-I", guard.__file__, "--detach"], stdin=subprocess.PIPE,
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
     )
+    watch.wait()
+    return watch
 
 
 def _tell_guard(fd: int) -> None:
     """In the forked engine, before exec: its pid, which is its session's id, to the guard. Written by
     the child itself, so the guard learns it even if demcross dies right after the fork."""
-    os.write(fd, f"{os.getpid()}\n".encode())
+    try:
+        os.write(fd, f"{os.getpid()}\n".encode())
+    except OSError:  # the guard is gone (killed by hand): the engine still runs, unguarded
+        pass
 
 
 def _release_guard(watch: subprocess.Popen) -> None:
@@ -109,7 +117,6 @@ def _release_guard(watch: subprocess.Popen) -> None:
         watch.stdin.close()
     except OSError:
         pass
-    watch.wait()
 
 
 def _exited(pid: int) -> bool:
@@ -136,9 +143,11 @@ def run_child(argv, env_extra, cwd: Path, log_path: Path, timeout_s, progress=No
                 start_new_session=True, preexec_fn=lambda: _tell_guard(to_guard),
             )
             try:
+                polls = 0
                 while not _exited(proc.pid):
-                    time.sleep(0.25)
-                    if progress:
+                    time.sleep(0.05)
+                    polls += 1
+                    if progress and polls % 5 == 0:
                         progress()
                     if timeout_s and time.perf_counter() - start > timeout_s:
                         raise EngineFailure(
