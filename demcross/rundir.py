@@ -129,8 +129,11 @@ class RunTarget:
     def of(cls, out) -> "RunTarget":
         try:
             return cls(Path(out).resolve())
-        except (RuntimeError, OSError):  # Python 3.11 raises RuntimeError for a symlink loop
-            raise InputError(f"--out {str(out)!r} is, or goes through, a symbolic link that loops; choose another --out") from None
+        except RuntimeError:  # what Python 3.11 raises for a symlink loop
+            raise InputError(f"--out {str(out)!r} is, or goes through, a symbolic link that loops; "
+                             "choose another --out") from None
+        except OSError as exc:
+            raise InputError(f"--out {str(out)!r}: {exc.strerror or exc}") from None
 
     @property
     def lock_file(self) -> Path:
@@ -156,8 +159,8 @@ class RunTarget:
                     "demcross works in; choose a new folder")
         if not os.path.lexists(self.path):
             return None
-        if self.path.is_symlink():  # resolve() followed every link it could: what is left loops
-            return f"{where} is a symbolic link that loops; choose another --out"
+        if self.path.is_symlink():  # resolve() followed every link it could
+            return f"{where} is a symbolic link that cannot be followed; choose another --out"
         if not self.path.is_dir():
             return (f"{where} is an existing file, not a run directory; --force replaces only a demcross "
                     "run directory: choose another --out")
