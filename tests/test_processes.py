@@ -1,7 +1,7 @@
 """--force, the run lock, partial folders and the engine's processes under SIGTERM, SIGHUP and SIGKILL.
 
 Each reproduction of issue 12's "--force" and "Processes and leftovers" lists, on real engines: the
-reference, LIGGGHTS with 2 MPI ranks and ESyS-Particle (mpirun, a master and workers).
+reference, LIGGGHTS with 2 MPI ranks, ESyS-Particle (mpirun, a master and workers) and YADE (2 threads).
 """
 
 from __future__ import annotations
@@ -27,11 +27,12 @@ from test_faults import alive, children, long_run, status_of
 TWO = [{"x": 0.0, "y": 0.0, "z": 0.0, "r": 0.001}, {"x": 0.0021, "y": 0.0, "z": 0.0, "r": 0.001}]
 
 # (engine, extra arguments): the engines whose processes differ: one Python process, mpirun with ranks
-# that each lead a process group of their own, mpirun with a master and workers
+# that each lead a process group of their own, mpirun with a master and workers, one threaded process
 LAUNCHES = [
     pytest.param("reference", (), id="reference", marks=pytest.mark.engine("reference")),
     pytest.param("liggghts", ("--ranks", "2"), id="liggghts-2ranks", marks=pytest.mark.engine("liggghts")),
     pytest.param("esys", (), id="esys", marks=pytest.mark.engine("esys")),
+    pytest.param("yade", ("--threads", "2"), id="yade-2threads", marks=pytest.mark.engine("yade")),
 ]
 
 
@@ -297,7 +298,7 @@ def test_sigterm_stops_the_engine_and_marks_the_run_interrupted(tmp_path, engine
     out = tmp_path / "run"
     proc = start(out, engine, *extra)
     leader, members = engine_session(proc, out)
-    if engine != "reference":
+    if engine in ("liggghts", "esys"):
         assert len(members) >= 3, f"mpirun and its ranks: {members}"
     mpi_session_files = glob.glob(f"{tempfile.gettempdir()}/ompi.*/pid.{leader}")
     proc.send_signal(signal.SIGTERM)
