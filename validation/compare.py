@@ -22,7 +22,6 @@ report renders (validation/report.py) and `demcross compare --check` reads.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -34,6 +33,7 @@ from demcross.errors import InputError
 from demcross.snapshots import SNAPSHOT_DIR, snapshot_name
 
 from .milestones import MILESTONES, evaluate_run
+from demcross.rundir import RunDir
 
 QUANTITIES = {
     "top_force_N": "top platen force F1 [N]",
@@ -103,10 +103,7 @@ def load_runs(paths) -> tuple[list[Run], list[dict]]:
     """Finished runs, and the ones that failed (engine failure or interrupted), for the report."""
     runs, failed = [], []
     for p in map(Path, paths):
-        meta_path = p / "run.json"
-        if not meta_path.is_file():
-            raise InputError(f"{p}: not a run directory (no run.json)")
-        meta = _read_meta(meta_path)
+        meta = _read_meta(RunDir.open(p).run_json)
         if meta.get("status") != "ok":
             engine, emulates = engine_identity(meta)
             failed.append({"path": str(p), "engine": display_label(engine, emulates), "emulates": emulates,
