@@ -22,6 +22,7 @@ report renders (validation/report.py) and `demcross compare --check` reads.
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
