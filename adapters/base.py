@@ -251,6 +251,10 @@ class Adapter(ABC):
     #: like-for-like oracle that comparisons hold this engine to. demcross.adapters.emulation_overrides
     #: gives them as --set arguments.
     reference_emulation: ClassVar[dict[str, str] | None] = None
+    #: the load cases (demcross/loadcases/) whose parts this adapter has written; the others are refused
+    load_cases: ClassVar[tuple[str, ...]] = ("platens",)
+    #: how it does each part of those cases (side walls, grips): {part: (level, how)} for the fidelity table
+    load_case_fidelity: ClassVar[dict[str, tuple[str, str]]] = {}
 
     # ------------------------------------------------------------------ profile side
     @abstractmethod

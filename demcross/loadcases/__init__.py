@@ -27,10 +27,6 @@ CASES = {
     "confined": "demcross.loadcases.confined",
     "tension": "demcross.loadcases.tension",
 }
-# what an adapter runs when it declares nothing: today's crush
-DEFAULT_SUPPORTED = ("platens",)
-
-
 def case_module(case: str) -> ModuleType:
     if case not in CASES:
         raise InputError(f"loading.case = {case!r}: unknown load case; known: {', '.join(CASES)}")
@@ -38,7 +34,7 @@ def case_module(case: str) -> ModuleType:
 
 
 def supported_cases(adapter) -> tuple[str, ...]:
-    return tuple(getattr(adapter, "load_cases", DEFAULT_SUPPORTED))
+    return tuple(adapter.load_cases)
 
 
 def check(adapter, scenario, specimen) -> None:
@@ -65,7 +61,7 @@ def boundary(scenario, specimen):
 def fidelity_rows(adapter, scenario) -> list[dict]:
     """Rows of the run's fidelity table for the case's own parts (side walls, grips), as the adapter
     declares them in load_case_fidelity; a part it does not declare is unsupported (check refuses it)."""
-    declared = getattr(adapter, "load_case_fidelity", {})
+    declared = adapter.load_case_fidelity
     rows = []
     for part, law in case_module(scenario.loading.case).PARTS.items():
         level, how = declared.get(part, ("unsupported", f"the {adapter.name} adapter has no {part.replace('_', ' ')}"))
