@@ -264,8 +264,10 @@ class ScenarioResult:
             "pairwise": self.pairwise,
             "post": {q: {e.label: e.post[q] for e in self.engines if e.post.get(q)} for q in QUANTITIES},
             "flags": self.flags,
+            # no run times here: comparison.json is the agreement, equal for equal runs wherever they ran
+            # (the README's cluster self-test compares it byte for byte); times are in the report
             "records": {e.label: {"engine": e.engine, "emulates": e.emulates, "label": e.label, "oracle": e.oracle,
-                                  "runs": e.runs, "version": e.version, "timings_s": e.timings_s}
+                                  "runs": e.runs, "version": e.version}
                         for e in self.engines},
         }
 
