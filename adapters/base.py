@@ -31,6 +31,7 @@ from pydantic import BaseModel, ConfigDict, ValidationError
 
 from demcross.cluster import in_slurm_job
 from demcross.errors import EngineFailure, InputError
+from demcross.rundir import RunDir
 from demcross.scenario import Scenario
 from demcross.snapshots import SnapshotFrame
 from demcross.specimen import Specimen
@@ -171,11 +172,11 @@ class Job:
 
     @property
     def inputs(self) -> Path:
-        return self.run_dir / "inputs"
+        return RunDir(self.run_dir).inputs
 
     @property
     def raw(self) -> Path:
-        return self.run_dir / "raw"
+        return RunDir(self.run_dir).raw
 
     @property
     def dt(self) -> float:

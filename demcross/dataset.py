@@ -19,6 +19,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from .rundir import RunDir
+
 
 @dataclass(frozen=True)
 class Column:
@@ -112,18 +114,18 @@ def markdown_table() -> str:
 
 def write(df: pd.DataFrame, run_dir: Path) -> None:
     """dataset.parquet and dataset.csv, each written to a temporary name and renamed into place."""
-    for name, writer in (
-        ("dataset.parquet", lambda p: df.to_parquet(p, index=False)),
-        ("dataset.csv", lambda p: df.to_csv(p, index=False)),
+    run = RunDir(Path(run_dir))
+    for final, writer in (
+        (run.dataset_parquet, lambda p: df.to_parquet(p, index=False)),
+        (run.dataset_csv, lambda p: df.to_csv(p, index=False)),
     ):
-        final = Path(run_dir) / name
-        tmp = final.with_name(name + ".tmp")
+        tmp = final.with_name(final.name + ".tmp")
         writer(tmp)
         os.replace(tmp, final)
 
 
 def read(run_dir: Path) -> pd.DataFrame:
-    return pd.read_parquet(Path(run_dir) / "dataset.parquet")
+    return pd.read_parquet(RunDir(Path(run_dir)).dataset_parquet)
 
 
 def finite_or_blowup(df: pd.DataFrame) -> str | None:

@@ -24,3 +24,9 @@ class EngineFailure(DemcrossError):
 
 class Interrupted(DemcrossError):
     exit_code = EXIT_INTERRUPTED
+
+
+def os_error_text(exc: OSError) -> str:
+    """`No space left on device: 'runs/a/dataset.csv'`, never an empty `()` when the OS names no file."""
+    where = [str(f) for f in (exc.filename, getattr(exc, "filename2", None)) if f]
+    return (exc.strerror or str(exc) or type(exc).__name__) + (f": {', '.join(map(repr, where))}" if where else "")

@@ -17,6 +17,7 @@ from pathlib import Path
 
 from .cluster import SlurmSettings
 from .errors import EngineFailure, InputError, Interrupted
+from .rundir import RunDir
 
 WORKFLOWS = "demcross.workflows"
 
@@ -160,7 +161,7 @@ def clear_lost_runs(runs: list[tuple[Path, dict]]) -> None:
     """A run that was lost last time is run again: its stand-in run.json goes."""
     for run_dir, _ in runs:
         try:
-            lost = json.loads((run_dir / "run.json").read_text()).get("status") == LOST
+            lost = json.loads(RunDir(run_dir).run_json.read_text()).get("status") == LOST
         except (OSError, ValueError):
             continue
         if lost:
@@ -171,7 +172,7 @@ def mark_lost_runs(runs: list[tuple[Path, dict]], out: Path) -> list[Path]:
     """Give each run whose job ended without a run.json a stand-in one, so the report lists it as failed."""
     lost = []
     for run_dir, info in runs:
-        if (run_dir / "run.json").exists():
+        if RunDir(run_dir).run_json.exists():
             continue
         run_dir.mkdir(parents=True, exist_ok=True)
         job = slurm_job_of(out, run_dir)
@@ -179,10 +180,12 @@ def mark_lost_runs(runs: list[tuple[Path, dict]], out: Path) -> list[Path]:
                f"the run's job ended without a result (cancelled, failed or over its time limit); "
                f"Snakemake's log under {out / '.snakemake' / 'log'} says which")
         meta = {"status": LOST, "engine": {"name": info["engine"], "emulates": info["emulates"]},
-                "scenario": {"name": info["scenario"]}, "error": why}
-        tmp = run_dir / "run.json.tmp"
+                "scenario": {"name": info["scenario"]}, "specimen": {"hash": "none: the job was lost"},
+                "error": why}
+        final = RunDir(run_dir).run_json
+        tmp = final.with_name(final.name + ".tmp")
         tmp.write_text(json.dumps(meta, indent=2) + "\n")
-        tmp.replace(run_dir / "run.json")
+        tmp.replace(final)
         lost.append(run_dir)
     return lost
 

@@ -230,7 +230,7 @@ def _execute_locked(req, adapter, options, profile, target, specimen, scenario, 
             argv, env_extra = adapter.command(job)
             meta["command"] = argv
             meta["command_env"] = env_extra
-            rerun = job.inputs / "rerun.sh"
+            rerun = run_dir.rerun_script
             env_words = " ".join(f"{k}={shlex.quote(v)}" for k, v in env_extra.items())
             rerun.write_text(
                 "#!/bin/sh\n# Reruns this engine by hand: run from the run directory.\n"
@@ -246,9 +246,9 @@ def _execute_locked(req, adapter, options, profile, target, specimen, scenario, 
             t_setup = time.perf_counter() - t0
 
             with _progress(req, scenario, adapter, job) as tick:
-                rc, t_solve = run_child(argv, env_extra, tmp, job.raw / "engine.log", profile.timeout_s, tick)
+                rc, t_solve = run_child(argv, env_extra, tmp, run_dir.engine_log, profile.timeout_s, tick)
             meta["exit_code"] = rc
-            engine_text = (job.raw / "engine.log").read_text(errors="replace")
+            engine_text = run_dir.engine_log.read_text(errors="replace")
             log_lines.append(adapter.filter_log(engine_text))
             if rc != 0:
                 tail = "\n".join(adapter.filter_log(engine_text).strip().splitlines()[-15:])

@@ -9,7 +9,8 @@ from pathlib import Path
 import meshio
 import numpy as np
 
-SNAPSHOT_DIR = "snapshots"
+from .rundir import RunDir
+
 
 
 def snapshot_name(step: int) -> str:
@@ -43,7 +44,7 @@ def write_snapshot(run_dir: Path, step: int, positions, radii, initial_positions
     if broken_bonds is not None:
         data["broken_bonds"] = np.asarray(broken_bonds, dtype=np.int32)
     data.update(extra or {})
-    return write_particles_vtu(Path(run_dir) / SNAPSHOT_DIR / snapshot_name(step), positions, radii, data)
+    return write_particles_vtu(RunDir(Path(run_dir)).snapshots / snapshot_name(step), positions, radii, data)
 
 
 @dataclass(frozen=True)

@@ -22,19 +22,17 @@ report renders (validation/report.py) and `demcross compare --check` reads.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from demcross import dataset
 from demcross.errors import InputError
-from demcross.snapshots import SNAPSHOT_DIR, snapshot_name
+from demcross.snapshots import snapshot_name
 
 from .milestones import MILESTONES, evaluate_run
-from demcross.rundir import RunDir
+from demcross.rundir import RunDir, read_run, read_run_meta
 
 QUANTITIES = {
     "top_force_N": "top platen force F1 [N]",
@@ -104,37 +102,27 @@ def load_runs(paths) -> tuple[list[Run], list[dict]]:
     """Finished runs, and the ones that failed (engine failure or interrupted), for the report."""
     runs, failed = [], []
     for p in map(Path, paths):
-        meta = _read_meta(RunDir.open(p).run_json)
+        meta = read_run_meta(p)
+        _check_identity(meta, RunDir(p).run_json)
         if meta.get("status") != "ok":
             engine, emulates = engine_identity(meta)
             failed.append({"path": str(p), "engine": display_label(engine, emulates), "emulates": emulates,
                            "scenario": meta["scenario"]["name"], "status": meta.get("status"),
                            "error": meta.get("error", "")})
             continue
-        if not (p / "dataset.parquet").is_file():
-            raise InputError(f"{p}: status ok but no dataset.parquet")
-        runs.append(Run(p, meta, dataset.read(p)))
+        meta, df = read_run(p, need_dataset=True)
+        runs.append(Run(p, meta, df))
     return runs, failed
 
 
-def _read_meta(path: Path) -> dict:
-    """A run.json with what a comparison reads, or an InputError naming what is wrong."""
-    try:
-        meta = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InputError(f"{path}: not readable as JSON ({exc})") from None
-    if not isinstance(meta, dict):
-        raise InputError(f"{path}: {type(meta).__name__} where a run.json object was expected")
-    for key in ("engine", "scenario"):
-        if not isinstance(meta.get(key), dict):
-            raise InputError(f"{path}: {key} = {meta.get(key)!r}: must be an object")
+def _check_identity(meta: dict, path: Path) -> None:
+    """What a comparison reads beyond what every run reader checks (demcross.rundir.read_run)."""
     for key, value in (("engine.name", meta["engine"].get("name")), ("scenario.name", meta["scenario"].get("name"))):
         if not isinstance(value, str) or not value:
             raise InputError(f"{path}: {key} = {value!r}: must be a non-empty string")
     emulates = meta["engine"].get("emulates")
     if emulates is not None and (not isinstance(emulates, str) or not emulates):
         raise InputError(f"{path}: engine.emulates = {emulates!r}: must be an engine name or null")
-    return meta
 
 
 @dataclass
@@ -305,7 +293,7 @@ def _curve(g: Group, q: str) -> Curve:
 
 def _snapshots(run: Run) -> list[tuple[int, str]]:
     steps = run.meta["scenario"].get("output", {}).get("snapshots", [])
-    found = [(int(s), run.path / SNAPSHOT_DIR / snapshot_name(int(s))) for s in steps]
+    found = [(int(s), RunDir(run.path).snapshots / snapshot_name(int(s))) for s in steps]
     return [(s, str(p)) for s, p in found if p.is_file()]
 
 

@@ -16,7 +16,6 @@ they do not depend on an engine's force scale or on the specimen's size.
 
 from __future__ import annotations
 
-import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -24,6 +23,7 @@ import numpy as np
 import pandas as pd
 
 from demcross import dataset
+from demcross.rundir import RunDir
 
 CONTACT_FORCE_FRACTION = 0.01  # of the run's peak mean platen force, on both platens at once
 
@@ -126,7 +126,7 @@ def max_penetration_ratio(run_dir: Path, df: pd.DataFrame | None = None) -> floa
     """Deepest platen penetration / that sphere's radius over the run, where the engine reports it
     (the reference, as the dataset column PENETRATION_COLUMN); above 1 a platen passed a sphere's centre."""
     if df is None:
-        if not (Path(run_dir) / "dataset.parquet").is_file():
+        if not RunDir(Path(run_dir)).dataset_parquet.is_file():
             return None
         df = dataset.read(run_dir)
     if PENETRATION_COLUMN not in df.columns:
@@ -137,7 +137,7 @@ def max_penetration_ratio(run_dir: Path, df: pd.DataFrame | None = None) -> floa
 def evaluate_run(run_dir: Path) -> dict:
     """evaluate() on a finished run directory, with the bond count from run.json."""
     run_dir = Path(run_dir)
-    meta = json.loads((run_dir / "run.json").read_text())
+    meta = RunDir(run_dir).read_meta()
     df = dataset.read(run_dir)
     result = evaluate(df, meta.get("specimen", {}).get("bonds"))
     result["max_penetration_ratio"] = max_penetration_ratio(run_dir, df)
