@@ -96,8 +96,18 @@ def fitted_slope(strain: np.ndarray, stress: np.ndarray, peak_row: int, peak: fl
     return float(slope), int(rows.sum())
 
 
+def produced_properties(case: str, shape: str) -> tuple[str, ...]:
+    """The properties a load case on a shape measures; the others in run.json are None by construction."""
+    if case == "confined":
+        return ("constrained_modulus_Pa", "peak_stress_Pa", "strain_at_peak")
+    if shape == "disc" and case == "platens":
+        return ("tensile_strength_Pa", "peak_stress_Pa", "strain_at_peak")
+    return ("youngs_modulus_Pa", "peak_stress_Pa", "strain_at_peak")
+
+
 def properties(table: pd.DataFrame, df: pd.DataFrame, scenario, geometry) -> dict:
     case, shape = scenario.loading.case, geometry.shape
+    produced = produced_properties(case, shape)
     strain = table["axial_strain"].to_numpy(float)
     stress = table["axial_stress_Pa"].to_numpy(float)
     intact = df["bonds_intact"] if "bonds_intact" in df else None
@@ -111,7 +121,7 @@ def properties(table: pd.DataFrame, df: pd.DataFrame, scenario, geometry) -> dic
         if elastic is not None and stress[elastic] > 0:
             out["first_break_stress_Pa"] = float(stress[elastic])
             out["constrained_modulus_Pa"], out["fit_rows"] = fitted_slope(strain, stress, elastic, stress[elastic])
-    disc = shape == "disc" and case == "platens"
+    disc = "tensile_strength_Pa" in produced
     if disc:
         out["tensile_strength_Pa"] = None
     row = loading_branch_end(stress, intact)
@@ -120,7 +130,7 @@ def properties(table: pd.DataFrame, df: pd.DataFrame, scenario, geometry) -> dic
     peak = float(stress[row])
     out.update(peak_reached=True, peak_step=int(table["step"].iloc[row]), peak_stress_Pa=peak,
                strain_at_peak=float(strain[row]))
-    if case != "confined" and not disc:
+    if "youngs_modulus_Pa" in produced:
         out["youngs_modulus_Pa"], out["fit_rows"] = fitted_slope(strain, stress, row, peak)
     if disc:
         force = peak * geometry.cross_section_m2

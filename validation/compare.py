@@ -16,6 +16,11 @@ run.json says `"engine": {"name": "reference", "emulates": NAME}`. Both parts co
 oracle only. Its distance from the paper's law is reported as `law_deviation`, which its fidelity table
 explains, and is not flagged.
 
+Macro properties (run.json["response"], demcross/response.py): per engine, the ensemble mean and the
+min-max spread over its realisations of each property its load case produces, and the mean's difference
+from its oracle's mean. A realisation whose run ended before the peak has no value: it is counted, not
+averaged. The stress-strain curves (response.parquet) are banded like the force curves.
+
 `compare(runs, failed)` computes everything once into a `Comparison`, a plain data object that the
 report renders (validation/report.py) and `demcross compare --check` reads.
 """
@@ -23,13 +28,14 @@ report renders (validation/report.py) and `demcross compare --check` reads.
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from demcross import dataset
+from demcross.response import produced_properties
 from demcross.errors import InputError
 from demcross.snapshots import SNAPSHOT_DIR, snapshot_name
 
@@ -44,6 +50,7 @@ PRE_TOLERANCE = 0.01  # relative, forces; bonds must agree exactly before breaki
 POST_MARGIN = 0.05  # of the quantity's range over all runs
 POST_OUTSIDE_LIMIT = 0.2  # fraction of post-split steps
 REFERENCE = "reference"
+RESPONSE_FILE = "response.parquet"
 
 
 def engine_identity(meta: dict) -> tuple[str, str | None]:
@@ -72,6 +79,7 @@ class Run:
     path: Path
     meta: dict
     data: pd.DataFrame
+    response: pd.DataFrame | None = None  # response.parquet; None in run directories written before it
 
     @property
     def engine(self) -> str:
@@ -115,7 +123,8 @@ def load_runs(paths) -> tuple[list[Run], list[dict]]:
             continue
         if not (p / "dataset.parquet").is_file():
             raise InputError(f"{p}: status ok but no dataset.parquet")
-        runs.append(Run(p, meta, dataset.read(p)))
+        response = pd.read_parquet(p / RESPONSE_FILE) if (p / RESPONSE_FILE).is_file() else None
+        runs.append(Run(p, meta, dataset.read(p), response))
     return runs, failed
 
 
@@ -217,6 +226,33 @@ class Curve:
 
 
 @dataclass
+class StressStrain:
+    """One engine's stress-strain ensemble: the unperturbed run, and per step the min-max band of the
+    stress over realisations drawn at the realisations' mean strain."""
+
+    base_strain: list[float]
+    base_stress: list[float]
+    strain: list[float]
+    low: list[float]
+    high: list[float]
+    realisations: int
+
+
+@dataclass
+class MacroValue:
+    """One macro property of one engine over its realisations (None where no realisation has a value)."""
+
+    mean: float | None
+    low: float | None  # spread: min and max over the realisations with a value
+    high: float | None
+    values: list[float | None]  # per realisation, None where the run ended before the peak (or undefined)
+    peak_not_reached: int  # realisations whose run ended before the peak
+    oracle_mean: float | None = None
+    difference: float | None = None  # mean - the oracle's mean (None for an oracle itself)
+    relative_difference: float | None = None  # difference / |the oracle's mean|
+
+
+@dataclass
 class EngineResult:
     label: str
     engine: str
@@ -231,6 +267,8 @@ class EngineResult:
     curves: dict[str, Curve]
     snapshots: list[tuple[int, str]]  # (step, VTU path) of the unperturbed run
     milestones: dict | None = None
+    macro: dict[str, MacroValue] = field(default_factory=dict)  # property -> value, in macro_properties' order
+    stress_strain: StressStrain | None = None
 
 
 @dataclass
@@ -245,6 +283,9 @@ class ScenarioResult:
     steps: int
     law: dict
     elastic: dict | None  # where nothing breaks: platen travel, duration, largest force
+    case: str | None = None  # the load case and shape of run.json["response"] (None: runs without it)
+    shape: str | None = None
+    macro_properties: list[str] = field(default_factory=list)  # what the case produces (response.py)
 
     def engine(self, label: str) -> EngineResult:
         return next(e for e in self.engines if e.label == label)
@@ -266,6 +307,9 @@ class ScenarioResult:
             "pairwise": self.pairwise,
             "post": {q: {e.label: e.post[q] for e in self.engines if e.post.get(q)} for q in QUANTITIES},
             "flags": self.flags,
+            "macro": {"case": self.case, "shape": self.shape, "spread": "min-max over realisations",
+                      "properties": {p: {e.label: asdict(e.macro[p]) for e in self.engines if p in e.macro}
+                                     for p in self.macro_properties}},
             "records": {e.label: {"engine": e.engine, "emulates": e.emulates, "label": e.label, "oracle": e.oracle,
                                   "runs": e.runs, "version": e.version, "timings_s": e.timings_s}
                         for e in self.engines},
@@ -301,6 +345,46 @@ def _curve(g: Group, q: str) -> Curve:
     return Curve(step=[int(s) for s in table.index], base_step=[int(s) for s in base["step"]],
                  base=[float(v) for v in base[q].astype(float)], low=[float(v) for v in table.min(axis=1)],
                  high=[float(v) for v in table.max(axis=1)], realisations=int(table.shape[1]))
+
+
+def _finite(x) -> float | None:
+    return float(x) if x is not None and np.isfinite(x) else None
+
+
+def _macro_values(g: Group, produced: list[str]) -> dict[str, MacroValue]:
+    responses = [r.meta.get("response") or {} for r in g.runs]
+    out = {}
+    for p in produced:
+        values = [_finite(resp.get(p)) for resp in responses]
+        present = [v for v in values if v is not None]
+        out[p] = MacroValue(mean=float(np.mean(present)) if present else None,
+                            low=min(present) if present else None, high=max(present) if present else None,
+                            values=values, peak_not_reached=sum(not resp.get("peak_reached") for resp in responses))
+    return out
+
+
+def _held_to_oracle(macro: dict[str, MacroValue], oracle: dict[str, MacroValue]) -> None:
+    for p, v in macro.items():
+        o = oracle.get(p)
+        v.oracle_mean = o.mean if o else None
+        if v.mean is not None and v.oracle_mean is not None:
+            v.difference = v.mean - v.oracle_mean
+            v.relative_difference = v.difference / abs(v.oracle_mean) if v.oracle_mean else None
+
+
+def _stress_strain(g: Group) -> StressStrain | None:
+    responses = [r.response for r in g.runs]
+    if any(r is None for r in responses):
+        return None
+    stress = pd.concat({i: r.set_index("step")["axial_stress_Pa"].astype(float) for i, r in enumerate(responses)},
+                       axis=1)
+    strain = pd.concat({i: r.set_index("step")["axial_strain"].astype(float) for i, r in enumerate(responses)},
+                       axis=1)
+    base = g.base().response
+    return StressStrain(base_strain=[float(v) for v in base["axial_strain"]],
+                        base_stress=[float(v) for v in base["axial_stress_Pa"]],
+                        strain=[float(v) for v in strain.mean(axis=1)], low=[float(v) for v in stress.min(axis=1)],
+                        high=[float(v) for v in stress.max(axis=1)], realisations=int(stress.shape[1]))
 
 
 def _snapshots(run: Run) -> list[tuple[int, str]]:
@@ -387,6 +471,13 @@ def compare_scenario(groups: dict[str, Group], reference: str = REFERENCE) -> Sc
     scenario = ref_run.meta["scenario"]
     steps = int(scenario.get("time", {}).get("steps", int(ref_run.data["step"].iloc[-1])))
     with_milestones = narrative_applies(steps, split)
+    response = ref_run.meta.get("response") or {}
+    case, shape = response.get("case"), response.get("shape")
+    produced = list(produced_properties(case, shape)) if case else []
+    macro = {e: _macro_values(groups[e], produced) for e in labels}
+    for e in labels:
+        if oracle[e] != e:
+            _held_to_oracle(macro[e], macro[oracle[e]])
     engines = []
     for e in labels:
         g = groups[e]
@@ -397,11 +488,13 @@ def compare_scenario(groups: dict[str, Group], reference: str = REFERENCE) -> Sc
             label=e, engine=g.engine, emulates=g.emulates, oracle=oracle[e], runs=len(g.runs),
             version=str(g.base().meta["engine"].get("version") or ""), pre=pre[e], post=post[e],
             law_deviation=deviation[e], timings_s=_mean_timings(g), curves={q: _curve(g, q) for q in QUANTITIES},
-            snapshots=[] if g.emulates else _snapshots(g.base()), milestones=milestones))
+            snapshots=[] if g.emulates else _snapshots(g.base()), milestones=milestones, macro=macro[e],
+            stress_strain=_stress_strain(g)))
     return ScenarioResult(name=ref_run.scenario, description=scenario.get("description", ""), split_step=split,
                           reference=ref_label, engines=engines, pairwise=pairwise, flags=flags, steps=steps,
                           law=dict(scenario.get("law", {})),
-                          elastic=_elastic_facts(ref_run) if split is None else None)
+                          elastic=_elastic_facts(ref_run) if split is None else None,
+                          case=case, shape=shape, macro_properties=produced)
 
 
 def compare(runs: list[Run], failed: list[dict] = (), reference: str = REFERENCE,
