@@ -250,6 +250,8 @@ class MacroValue:
     oracle_mean: float | None = None
     difference: float | None = None  # mean - the oracle's mean (None for an oracle itself)
     relative_difference: float | None = None  # difference / |the oracle's mean|
+    law_deviation: float | None = None  # (mean - the paper's reference's mean) / |that|, where the oracle is
+    # another law (as EngineResult.law_deviation: explained by the fidelity table, not flagged)
 
 
 @dataclass
@@ -363,13 +365,22 @@ def _macro_values(g: Group, produced: list[str]) -> dict[str, MacroValue]:
     return out
 
 
+def _relative(a: float | None, b: float | None) -> float | None:
+    return (a - b) / abs(b) if a is not None and b else None
+
+
 def _held_to_oracle(macro: dict[str, MacroValue], oracle: dict[str, MacroValue]) -> None:
     for p, v in macro.items():
         o = oracle.get(p)
         v.oracle_mean = o.mean if o else None
         if v.mean is not None and v.oracle_mean is not None:
             v.difference = v.mean - v.oracle_mean
-            v.relative_difference = v.difference / abs(v.oracle_mean) if v.oracle_mean else None
+            v.relative_difference = _relative(v.mean, v.oracle_mean)
+
+
+def _deviating_from(macro: dict[str, MacroValue], reference: dict[str, MacroValue]) -> None:
+    for p, v in macro.items():
+        v.law_deviation = _relative(v.mean, reference[p].mean if p in reference else None)
 
 
 def _stress_strain(g: Group) -> StressStrain | None:
@@ -478,6 +489,8 @@ def compare_scenario(groups: dict[str, Group], reference: str = REFERENCE) -> Sc
     for e in labels:
         if oracle[e] != e:
             _held_to_oracle(macro[e], macro[oracle[e]])
+        if oracle[e] != ref_label:
+            _deviating_from(macro[e], macro[ref_label])
     engines = []
     for e in labels:
         g = groups[e]

@@ -101,6 +101,55 @@ def agreement_table(s: ScenarioResult) -> Table:
     return table(header, rows)
 
 
+MACRO_LABELS = {
+    "youngs_modulus_Pa": "Young's modulus [Pa]",
+    "constrained_modulus_Pa": "constrained modulus [Pa]",
+    "tensile_strength_Pa": "tensile strength 2F/(pi D t) [Pa]",
+    "peak_stress_Pa": "peak stress [Pa]",
+    "strain_at_peak": "strain at peak",
+}
+PEAK_NOT_REACHED = "peak not reached"
+
+
+def _null_text(v, runs: int) -> str:
+    if v.peak_not_reached == runs:
+        return f"null: {PEAK_NOT_REACHED}"
+    return "null"
+
+
+def _spread_text(v) -> str:
+    width = v.high - v.low
+    relative = f" ({fmt(100 * width / abs(v.mean))} % of the mean)" if v.mean else ""
+    return f"{fmt(width)}{relative}, {fmt(v.low)} to {fmt(v.high)}"
+
+
+def macro_table(s: ScenarioResult) -> Table:
+    """Each macro property the load case produces, per engine: ensemble mean, min-max spread, and the
+    mean's difference from the engine's oracle."""
+    rows = []
+    for p in s.macro_properties:
+        for e in s.engines:
+            v = e.macro[p]
+            counted = sum(x is not None for x in v.values)
+            realisations = f"{counted} of {e.runs}" if counted < e.runs else str(e.runs)
+            if v.peak_not_reached and counted:
+                realisations += f" ({v.peak_not_reached} {PEAK_NOT_REACHED})"
+            if v.mean is None:
+                value, spread = Cell(_null_text(v, e.runs), "unsupported"), "—"
+            else:
+                value, spread = v.mean, _spread_text(v) if counted > 1 else "—"
+            if e.oracle == e.label:
+                diff, rel = "(itself)", "—"
+            else:
+                diff, rel = v.difference, (fmt(100 * v.relative_difference) + " %"
+                                           if v.relative_difference is not None else "—")
+            law = (fmt(100 * v.law_deviation) + " %") if v.law_deviation is not None else "—"
+            rows.append([MACRO_LABELS.get(p, p), e.label, e.oracle if e.oracle != e.label else "(itself)",
+                         realisations, value, spread, diff, rel, law])
+    return table(["property", "engine", "compared with", "realisations", "mean", "spread: max − min, min to max",
+                  "mean − oracle's mean", "relative", f"law deviation: vs {s.reference}"], rows)
+
+
 def pairwise_table(s: ScenarioResult, quantity: str = "top_force_N") -> Table:
     pair = s.pairwise[quantity]
     return table([""] + s.labels, [[a] + [pair[a][b] for b in s.labels] for a in s.labels])
@@ -156,10 +205,41 @@ def _plt():
     return plt
 
 
+def plot_stress_strain(s: ScenarioResult, styles: dict[str, dict], ax) -> None:
+    """The macro response, every engine overlaid like figure 17: the unperturbed run, the min-max band of
+    the stress over realisations at each step (drawn at their mean strain), and the peak marked."""
+    for e in s.engines:
+        c = e.stress_strain
+        if c is None:
+            continue
+        style = styles[e.label]
+        if c.realisations > 1:
+            ax.fill_between(c.strain, c.low, c.high, color=style["color"], alpha=0.2, lw=0)
+        peak = e.macro.get("peak_stress_Pa")
+        reached = peak is not None and peak.mean is not None
+        ax.plot(c.base_strain, c.base_stress, **style,
+                label=f"{e.label} ({c.realisations} run{'s' if c.realisations > 1 else ''})"
+                      + ("" if reached else f", {PEAK_NOT_REACHED}"))
+        strain_at_peak = e.macro.get("strain_at_peak")
+        if reached and strain_at_peak is not None and strain_at_peak.mean is not None:
+            ax.scatter([strain_at_peak.mean], [peak.mean], marker="o", s=30, color=style["color"], zorder=5)
+    ax.set(xlabel="axial strain", ylabel="axial stress [Pa]",
+           title=f"stress-strain, {s.case} on a {s.shape} (dot: ensemble mean peak)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+
+
 def plot_curves(s: ScenarioResult, styles: dict[str, dict], target: Path) -> Path:
-    """Figures 16 and 17: intact bonds and both platen forces, every engine, ensemble bands."""
+    """Figures 16 and 17: intact bonds and both platen forces, every engine, ensemble bands; below them
+    the stress-strain curves where the runs have a macro response."""
     plt = _plt()
-    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
+    if any(e.stress_strain for e in s.engines):
+        fig, panels = plt.subplot_mosaic([["bonds", "top", "bottom"], ["response", "response", "."]],
+                                         figsize=(15, 8.4))
+        plot_stress_strain(s, styles, panels["response"])
+        axes = [panels["bonds"], panels["top"], panels["bottom"]]
+    else:
+        fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
     for ax, q in zip(axes, ("bonds_intact", "top_force_N", "bottom_force_N")):
         for e in s.engines:
             style = styles[e.label]
@@ -248,6 +328,7 @@ class ScenarioSection:
     pairwise: Table
     timings: Table
     milestones: tuple[Table, list] | None
+    macro: Table | None = None
     pictures: list[dict] = field(default_factory=list)  # one row per engine: label, [(step, png)]
 
 
@@ -291,7 +372,8 @@ def write_report(comparison: Comparison, out: Path, title: str = "demcross compa
         sections.append(ScenarioSection(
             result=s, curves_png=plot_curves(s, styles, figure(s.name, "curves")),
             agreement=agreement_table(s), pairwise=pairwise_table(s), timings=timings_table(s),
-            milestones=milestone_table(s), pictures=pictures))
+            milestones=milestone_table(s), macro=macro_table(s) if s.macro_properties else None,
+            pictures=pictures))
 
     context = dict(
         title=title, comparison=comparison, sections=sections, image=image,
