@@ -228,7 +228,7 @@ class Curve:
 @dataclass
 class StressStrain:
     """One engine's stress-strain ensemble: the unperturbed run, and per step the min-max band of the
-    stress over realisations drawn at the realisations' mean strain."""
+    stress over realisations drawn at the realisations' mean strain, and the unperturbed run's peak."""
 
     base_strain: list[float]
     base_stress: list[float]
@@ -236,6 +236,7 @@ class StressStrain:
     low: list[float]
     high: list[float]
     realisations: int
+    base_peak: tuple[float, float] | None = None  # (strain, stress); None where its run ended before the peak
 
 
 @dataclass
@@ -392,7 +393,10 @@ def _stress_strain(g: Group) -> StressStrain | None:
     strain = pd.concat({i: r.set_index("step")["axial_strain"].astype(float) for i, r in enumerate(responses)},
                        axis=1)
     base = g.base().response
-    return StressStrain(base_strain=[float(v) for v in base["axial_strain"]],
+    props = g.base().meta.get("response") or {}
+    peak = (_finite(props.get("strain_at_peak")), _finite(props.get("peak_stress_Pa")))
+    return StressStrain(base_peak=peak if None not in peak else None,
+                        base_strain=[float(v) for v in base["axial_strain"]],
                         base_stress=[float(v) for v in base["axial_stress_Pa"]],
                         strain=[float(v) for v in strain.mean(axis=1)], low=[float(v) for v in stress.min(axis=1)],
                         high=[float(v) for v in stress.max(axis=1)], realisations=int(stress.shape[1]))

@@ -207,7 +207,7 @@ def _plt():
 
 def plot_stress_strain(s: ScenarioResult, styles: dict[str, dict], ax) -> None:
     """The macro response, every engine overlaid like figure 17: the unperturbed run, the min-max band of
-    the stress over realisations at each step (drawn at their mean strain), and the peak marked."""
+    the stress over realisations at each step (drawn at their mean strain), and that run's peak marked."""
     for e in s.engines:
         c = e.stress_strain
         if c is None:
@@ -215,16 +215,13 @@ def plot_stress_strain(s: ScenarioResult, styles: dict[str, dict], ax) -> None:
         style = styles[e.label]
         if c.realisations > 1:
             ax.fill_between(c.strain, c.low, c.high, color=style["color"], alpha=0.2, lw=0)
-        peak = e.macro.get("peak_stress_Pa")
-        reached = peak is not None and peak.mean is not None
         ax.plot(c.base_strain, c.base_stress, **style,
                 label=f"{e.label} ({c.realisations} run{'s' if c.realisations > 1 else ''})"
-                      + ("" if reached else f", {PEAK_NOT_REACHED}"))
-        strain_at_peak = e.macro.get("strain_at_peak")
-        if reached and strain_at_peak is not None and strain_at_peak.mean is not None:
-            ax.scatter([strain_at_peak.mean], [peak.mean], marker="o", s=30, color=style["color"], zorder=5)
+                      + ("" if c.base_peak else f", {PEAK_NOT_REACHED}"))
+        if c.base_peak:
+            ax.scatter(*c.base_peak, marker="o", s=30, color=style["color"], zorder=5)
     ax.set(xlabel="axial strain", ylabel="axial stress [Pa]",
-           title=f"stress-strain, {s.case} on a {s.shape} (dot: ensemble mean peak)")
+           title=f"stress-strain, {s.case} on a {s.shape} (dot: the unperturbed run's peak)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
 
