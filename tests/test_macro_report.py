@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import re
-import shutil
 from pathlib import Path
 
 import numpy as np
@@ -20,7 +19,7 @@ from demcross.response import produced_properties
 from demcross.validation.compare import compare, load_runs
 from demcross.validation.report import PEAK_NOT_REACHED, fmt, write_report
 from helpers import demcross
-from test_report import _text
+from test_report import _relabel, _text
 
 PERTURBED = ("--set", "specimen.perturbation=1e-9", "--set", "specimen.seed=1", "--set", "output.snapshots=[]")
 SHORT_STEPS = 40  # ucs-smoke peaks at step 66
@@ -51,14 +50,6 @@ def runs(tmp_path_factory):
 
 def _response(run_dir: Path) -> dict:
     return json.loads((run_dir / "run.json").read_text())["response"]
-
-
-def _relabel(src: Path, dst: Path, **engine) -> Path:
-    shutil.copytree(src, dst)
-    meta = json.loads((dst / "run.json").read_text())
-    meta["engine"].update(engine)
-    (dst / "run.json").write_text(json.dumps(meta))
-    return dst
 
 
 def _documents(result, out: Path) -> tuple[str, str, dict]:
