@@ -162,9 +162,7 @@ def specimen(scenario, overrides, out, as_json):
         click.echo(f"wrote {w}")
 
 
-def _summary_text(run_dir: Path, rows: bool = False) -> str:
-    """run.json in lines; with `rows`, every tenth row of the dataset beside the response's columns, each
-    value with 6 significant digits (fixed decimals would show a kinetic energy of 1e-8 J as 0.0)."""
+def _summary_text(run_dir: Path) -> str:
     meta = json.loads((Path(run_dir) / "run.json").read_text())
     s = meta.get("summary", {})
     t = meta.get("timings_s", {})
@@ -190,19 +188,6 @@ def _summary_text(run_dir: Path, rows: bool = False) -> str:
         lines.append("time       " + ", ".join(f"{k} {v:.2f} s" for k, v in t.items()))
     if meta.get("error"):
         lines.append(f"error      {meta['error']}")
-    if rows and (Path(run_dir) / "dataset.parquet").is_file():
-        import pandas as pd
-
-        from . import dataset
-
-        df = dataset.read(run_dir)
-        response = Path(run_dir) / "response.parquet"
-        if response.is_file():
-            table = pd.read_parquet(response)
-            df = df.merge(table[[c for c in table if c not in df or c == "step"]], on="step", how="left")
-        shown = df.iloc[:: max(1, len(df) // 10)]
-        lines.append(shown.to_string(index=False, formatters={
-            c: (lambda v: "<NA>" if pd.isna(v) else f"{v:.6g}") for c in shown if shown[c].dtype.kind == "f"}))
     return "\n".join(lines)
 
 
@@ -214,7 +199,12 @@ def show(run_dir):
 
     if not (run_dir / "run.json").is_file():
         raise InputError(f"{run_dir}: not a run directory (no run.json)")
-    click.echo(_summary_text(run_dir, rows=True))
+    click.echo(_summary_text(run_dir))
+    if (run_dir / "dataset.parquet").is_file():
+        from . import dataset
+
+        df = dataset.read(run_dir)
+        click.echo(_rows_text(run_dir, df))
 
 
 @main.command()
@@ -355,6 +345,20 @@ def compare(run_dirs, out, title, specimen_scenario, missing, check):
             for f in failed:
                 click.echo(f"failed: {f['engine']} {f['scenario']} ({f['status']}): {f['path']}", err=True)
             sys.exit(1)
+
+
+def _rows_text(run_dir: Path, df) -> str:
+    """Every tenth row of the dataset beside the response's columns, each value with 6 significant
+    digits (fixed decimals showed a kinetic energy of 1e-8 J as 0.0)."""
+    import pandas as pd
+
+    response = Path(run_dir) / "response.parquet"
+    if response.is_file():
+        table = pd.read_parquet(response)
+        df = df.merge(table[[c for c in table if c not in df or c == "step"]], on="step", how="left")
+    shown = df.iloc[:: max(1, len(df) // 10)]
+    return shown.to_string(index=False, formatters={
+        c: (lambda v: "<NA>" if pd.isna(v) else f"{v:.6g}") for c in shown if shown[c].dtype.kind == "f"})
 
 
 if __name__ == "__main__":

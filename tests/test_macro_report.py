@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import re
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -156,3 +157,22 @@ def test_show_prints_every_column_with_its_value(runs):
     energy = float(df["kinetic_energy_J"].iloc[max(1, len(df) // 10)])  # the second row shown
     assert 0 < energy < 1e-6  # small enough that fixed decimals print 0.0
     assert f"{energy:.6g}" in shown.stdout
+
+
+def test_a_damaged_response_is_refused_naming_the_file_and_a_damaged_run_json_response_is_null(runs, tmp_path):
+    damaged = tmp_path / "damaged"
+    shutil.copytree(runs["ucs0"], damaged)
+    (damaged / "response.parquet").write_bytes(b"PAR1 not really")
+    proc = demcross("compare", runs["ucs0"], damaged, "--out", tmp_path / "cmp")
+    assert proc.returncode == 2, proc.stderr[-2000:]
+    assert "response.parquet: not readable as Parquet" in proc.stderr and "Traceback" not in proc.stderr
+
+    odd = _relabel(runs["ucs1"], tmp_path / "odd", name="odd")
+    meta = json.loads((odd / "run.json").read_text())
+    meta["response"].update(peak_stress_Pa="high", strain_at_peak=[1])
+    (odd / "run.json").write_text(json.dumps(meta))
+    loaded, _ = load_runs([runs["ucs0"], odd])
+    (s,) = compare(loaded).scenarios
+    assert s.engine("odd").macro["peak_stress_Pa"].values == [None]
+    assert s.engine("odd").macro["strain_at_peak"].mean is None
+    assert s.engine("odd").macro["peak_stress_Pa"].peak_not_reached == 0  # its run.json says it reached it

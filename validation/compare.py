@@ -123,9 +123,22 @@ def load_runs(paths) -> tuple[list[Run], list[dict]]:
             continue
         if not (p / "dataset.parquet").is_file():
             raise InputError(f"{p}: status ok but no dataset.parquet")
-        response = pd.read_parquet(p / RESPONSE_FILE) if (p / RESPONSE_FILE).is_file() else None
-        runs.append(Run(p, meta, dataset.read(p), response))
+        runs.append(Run(p, meta, dataset.read(p), _read_response(p)))
     return runs, failed
+
+
+def _read_response(run_dir: Path) -> pd.DataFrame | None:
+    path = run_dir / RESPONSE_FILE
+    if not path.is_file():
+        return None
+    try:
+        table = pd.read_parquet(path)
+    except Exception as exc:  # pyarrow raises several types for a damaged file
+        raise InputError(f"{path}: not readable as Parquet ({type(exc).__name__}: {exc})") from None
+    missing = {"step", "axial_strain", "axial_stress_Pa"} - set(table.columns)
+    if missing:
+        raise InputError(f"{path}: no column {', '.join(sorted(missing))}")
+    return table
 
 
 def _read_meta(path: Path) -> dict:
@@ -351,18 +364,26 @@ def _curve(g: Group, q: str) -> Curve:
 
 
 def _finite(x) -> float | None:
-    return float(x) if x is not None and np.isfinite(x) else None
+    """A run.json number, or None for null, NaN and anything that is not a number."""
+    if isinstance(x, bool) or not isinstance(x, (int, float)):
+        return None
+    return float(x) if np.isfinite(x) else None
+
+
+def _response_of(run: Run) -> dict:
+    response = run.meta.get("response")
+    return response if isinstance(response, dict) else {}
 
 
 def _macro_values(g: Group, produced: list[str]) -> dict[str, MacroValue]:
-    responses = [r.meta.get("response") or {} for r in g.runs]
+    responses = [_response_of(r) for r in g.runs]
     out = {}
     for p in produced:
         values = [_finite(resp.get(p)) for resp in responses]
         present = [v for v in values if v is not None]
         out[p] = MacroValue(mean=float(np.mean(present)) if present else None,
                             low=min(present) if present else None, high=max(present) if present else None,
-                            values=values, peak_not_reached=sum(not resp.get("peak_reached") for resp in responses))
+                            values=values, peak_not_reached=sum(resp.get("peak_reached") is False for resp in responses))
     return out
 
 
@@ -393,7 +414,7 @@ def _stress_strain(g: Group) -> StressStrain | None:
     strain = pd.concat({i: r.set_index("step")["axial_strain"].astype(float) for i, r in enumerate(responses)},
                        axis=1)
     base = g.base().response
-    props = g.base().meta.get("response") or {}
+    props = _response_of(g.base())
     peak = (_finite(props.get("strain_at_peak")), _finite(props.get("peak_stress_Pa")))
     return StressStrain(base_peak=peak if None not in peak else None,
                         base_strain=[float(v) for v in base["axial_strain"]],
@@ -486,9 +507,9 @@ def compare_scenario(groups: dict[str, Group], reference: str = REFERENCE) -> Sc
     scenario = ref_run.meta["scenario"]
     steps = int(scenario.get("time", {}).get("steps", int(ref_run.data["step"].iloc[-1])))
     with_milestones = narrative_applies(steps, split)
-    response = ref_run.meta.get("response") or {}
+    response = _response_of(ref_run)
     case, shape = response.get("case"), response.get("shape")
-    produced = list(produced_properties(case, shape)) if case else []
+    produced = list(produced_properties(case, shape)) if isinstance(case, str) else []
     macro = {e: _macro_values(groups[e], produced) for e in labels}
     for e in labels:
         if oracle[e] != e:
