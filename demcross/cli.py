@@ -282,7 +282,7 @@ def show(run_dir):
     click.echo(_summary_text(run_dir, meta))
     if RunDir(run_dir).dataset_parquet.is_file():
         df = read_run_dataset(run_dir)
-        click.echo(df.iloc[:: max(1, len(df) // 10)].to_string(index=False))
+        click.echo(_rows_text(run_dir, df))
 
 
 @main.command()
@@ -426,6 +426,20 @@ def compare(run_dirs, out, title, specimen_scenario, missing, check):
             for f in failed:
                 click.echo(f"failed: {f['engine']} {f['scenario']} ({f['status']}): {f['path']}", err=True)
             sys.exit(1)
+
+
+def _rows_text(run_dir: Path, df) -> str:
+    """Every tenth row of the dataset beside the response's columns, each value with 6 significant
+    digits (fixed decimals showed a kinetic energy of 1e-8 J as 0.0)."""
+    import pandas as pd
+
+    response = Path(run_dir) / "response.parquet"
+    if response.is_file():
+        table = pd.read_parquet(response)
+        df = df.merge(table[[c for c in table if c not in df or c == "step"]], on="step", how="left")
+    shown = df.iloc[:: max(1, len(df) // 10)]
+    return shown.to_string(index=False, formatters={
+        c: (lambda v: "<NA>" if pd.isna(v) else f"{v:.6g}") for c in shown if shown[c].dtype.kind == "f"})
 
 
 if __name__ == "__main__":

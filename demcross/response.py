@@ -42,6 +42,7 @@ import numpy as np
 import pandas as pd
 
 from .loadcases import case_module
+from .rundir import RunDir
 
 FIT_WINDOW = (0.10, 0.50)  # fractions of the peak stress between which the modulus is fitted
 PEAK_DROP = 0.10  # fall below the running maximum, with bonds broken, that ends the loading branch
@@ -96,8 +97,18 @@ def fitted_slope(strain: np.ndarray, stress: np.ndarray, peak_row: int, peak: fl
     return float(slope), int(rows.sum())
 
 
+def produced_properties(case: str, shape: str) -> tuple[str, ...]:
+    """The properties a load case on a shape measures; the others in run.json are None by construction."""
+    if case == "confined":
+        return ("constrained_modulus_Pa", "peak_stress_Pa", "strain_at_peak")
+    if shape == "disc" and case == "platens":
+        return ("tensile_strength_Pa", "peak_stress_Pa", "strain_at_peak")
+    return ("youngs_modulus_Pa", "peak_stress_Pa", "strain_at_peak")
+
+
 def properties(table: pd.DataFrame, df: pd.DataFrame, scenario, geometry) -> dict:
     case, shape = scenario.loading.case, geometry.shape
+    produced = produced_properties(case, shape)
     strain = table["axial_strain"].to_numpy(float)
     stress = table["axial_stress_Pa"].to_numpy(float)
     intact = df["bonds_intact"] if "bonds_intact" in df else None
@@ -111,7 +122,7 @@ def properties(table: pd.DataFrame, df: pd.DataFrame, scenario, geometry) -> dic
         if elastic is not None and stress[elastic] > 0:
             out["first_break_stress_Pa"] = float(stress[elastic])
             out["constrained_modulus_Pa"], out["fit_rows"] = fitted_slope(strain, stress, elastic, stress[elastic])
-    disc = shape == "disc" and case == "platens"
+    disc = "tensile_strength_Pa" in produced
     if disc:
         out["tensile_strength_Pa"] = None
     row = loading_branch_end(stress, intact)
@@ -120,7 +131,7 @@ def properties(table: pd.DataFrame, df: pd.DataFrame, scenario, geometry) -> dic
     peak = float(stress[row])
     out.update(peak_reached=True, peak_step=int(table["step"].iloc[row]), peak_stress_Pa=peak,
                strain_at_peak=float(strain[row]))
-    if case != "confined" and not disc:
+    if "youngs_modulus_Pa" in produced:
         out["youngs_modulus_Pa"], out["fit_rows"] = fitted_slope(strain, stress, row, peak)
     if disc:
         force = peak * geometry.cross_section_m2
@@ -143,10 +154,10 @@ def write(df: pd.DataFrame, scenario, specimen, run_dir: Path) -> dict:
     """response.parquet and response.csv (each renamed into place); returns run.json's "response"."""
     geometry = specimen_geometry(specimen)
     table = response_table(df, scenario, geometry)
-    for name, writer in (("response.parquet", lambda p: table.to_parquet(p, index=False)),
-                         ("response.csv", lambda p: table.to_csv(p, index=False, float_format="%.17g"))):
-        final = Path(run_dir) / name
-        tmp = final.with_name(name + ".tmp")
+    run = RunDir(Path(run_dir))
+    for final, writer in ((run.response_parquet, lambda p: table.to_parquet(p, index=False)),
+                          (run.response_csv, lambda p: table.to_csv(p, index=False, float_format="%.17g"))):
+        tmp = final.with_name(final.name + ".tmp")
         writer(tmp)
         os.replace(tmp, final)
     return properties(table, df, scenario, geometry)

@@ -66,6 +66,15 @@ class RunDir:
         return self.path / "dataset.csv"
 
     @property
+    def response_parquet(self) -> Path:
+        """The macro response (demcross/response.py), one row per dataset row."""
+        return self.path / "response.parquet"
+
+    @property
+    def response_csv(self) -> Path:
+        return self.path / "response.csv"
+
+    @property
     def run_json(self) -> Path:
         return self.path / "run.json"
 
