@@ -34,6 +34,14 @@ two-particle test in tests/test_yade.py that fails loudly if a YADE upgrade chan
   NewtonIntegrator lands each face exactly on the position demcross computed for the next step
   (inputs/platen_path.csv, from demcross.law.platen_travel). A sphere whose centre passes the face is
   still nearest to that face and is pushed out with r + depth, as the reference's plane does.
+* load cases (demcross/loadcases/, inputs/boundary.json): `confined`'s side walls are fixed boxes of the
+  platens' material and size whose faces are the walls' planes, so the wall law, the contact fix and the
+  push-out of a centre past the face are the platens'; series.csv then ends with side_force_N (minus
+  each wall body's force along its inward normal, mean of four). `tension`'s gripped spheres have every
+  DOF blocked (blockedDOFs 'xyzXYZ': NewtonIntegrator keeps state.vel and moves them by it), their
+  state.vel aimed each step at z0 +- s(t) of the next step (inputs/grip_path.csv, demcross.law's
+  platen travel); a grip's force is the sum of the forces on its spheres, and its spheres are left out
+  of the kinetic energy, as the reference does.
 * integrator: NewtonIntegrator (damping 0, gravity 0, rotations blocked) is a leapfrog; at step 0 the
   script takes half a kick back (v(-1/2) = v0 - dt/2*F0/m), which makes it velocity Verlet exactly,
   positions and all. Kinetic energy is reported at step boundaries from v(n) = v(n-1/2) + dt/2*F(n)/m,
@@ -60,6 +68,8 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from demcross import dataset
 from demcross.errors import EngineFailure, InputError
+from demcross.law import platen_speed, platen_travel
+from demcross.loadcases import boundary as load_case_boundary
 from demcross.scenario import Scenario
 from demcross.snapshots import SnapshotFrame
 
@@ -67,14 +77,27 @@ from .base import BINARY, Adapter, EngineInfo, FidelityItem, Job, Level, Profile
 from .drivers import copy_driver, finite_or_null, write_params
 
 SCRIPT = "crush.py"
+GRIP_PATH = "grip_path.csv"
 # what the driver writes to raw/series.csv: the dataset columns a platen crush has
 SERIES_COLUMNS = ["step", "time_s", "top_force_N", "bottom_force_N", "platen_gap_m", "bonds_intact",
                   "bonds_broken_tension", "bonds_broken_compression", "kinetic_energy_J"]
+SIDE_FORCE_COLUMN = "side_force_N"  # series.csv's last column when the load case has side walls
 # YADE's own start-up lines, on stdout and stderr, which cannot be switched off.
 BANNER = re.compile(
     r"^(Welcome to Yade .*|Using python version: .*|XMLRPC info provider on .*|TCP python prompt on .*"
     r"|Running script .*)$"
 )
+
+
+def write_grip_path(job: Job, count: int) -> None:
+    """inputs/grip_path.csv: each grip's travel s(t) away from the centre and its speed at steps 0..count-1,
+    the platens' travel law (demcross.law) that the reference's grips follow."""
+    ld = job.scenario.loading
+    t = np.arange(count) * job.dt
+    motion = (ld.motion, ld.acceleration, ld.velocity)
+    pd.DataFrame({"step": np.arange(count), "travel_m": platen_travel(t, *motion),
+                  "speed_m_s": platen_speed(t, *motion)}).to_csv(job.inputs / GRIP_PATH, index=False,
+                                                                  float_format="%.17g")
 
 
 class YadeOptions(BaseModel):
@@ -91,6 +114,16 @@ class YadeAdapter(Adapter):
     name = "yade"
     supports = {"ranks": False, "threads": True}
     Options = YadeOptions
+    load_cases = ("platens", "confined", "tension")
+    load_case_fidelity = {
+        "side_walls": ("exact", "four fixed boxes of the platens' material whose faces are the walls' planes: "
+                                "k_w*pi*r^2*penetration from true contact by the contact fix, pushing only, a centre "
+                                "past the face pushed back out (with contact_fix = 'none' a new wall contact starts "
+                                "from its first penetration, as the wall_law row says)"),
+        "grips": ("exact", "gripped spheres with every DOF blocked (blockedDOFs 'xyzXYZ'), state.vel aimed each step "
+                           "at z0 +- s(t) of the next step (inputs/grip_path.csv); each grip's force is the sum of "
+                           "the forces on its spheres"),
+    }
 
     def default_profile(self) -> Profile:
         return Profile(binary="yade", version_argv=(BINARY, "--version"), version_pattern=r"Yade version:\s*(\S+)")
@@ -159,6 +192,9 @@ class YadeAdapter(Adapter):
 
     def check(self, job: Job) -> list[str]:
         law = job.scenario.law
+        if not job.options.platens and job.scenario.loading.case == "tension":
+            raise InputError("engines.yade.platens = false with loading.case = 'tension': that case has no platens "
+                             "(its grips load the specimen); leave engines.yade.platens at true")
         if job.options.contact_fix == "none" and law.repulsion_stiffness != law.bond_stiffness:
             raise InputError(
                 f"engines.yade.contact_fix = 'none' needs law.repulsion_stiffness = law.bond_stiffness "
@@ -175,6 +211,10 @@ class YadeAdapter(Adapter):
         steps = sc.time.steps
         # One more face than steps: the integrator's last move (never recorded) still needs a target.
         job.write_platen_path(job.inputs / "platen_path.csv", steps + 2)
+        case = load_case_boundary(sc, sp)
+        case.write(job.inputs)
+        if case.grip is not None:
+            write_grip_path(job, steps + 2)
         lo = (sp.positions - sp.radii[:, None]).min(axis=0)
         hi = (sp.positions + sp.radii[:, None]).max(axis=0)
         size = float(max(np.max(hi - lo), 2 * sp.radii.max()))
@@ -191,10 +231,11 @@ class YadeAdapter(Adapter):
             "break_tension": finite_or_null(sc.law.break_distance("tension")),
             "break_compression": finite_or_null(sc.law.break_distance("compression")),
             "contact_fix": job.options.contact_fix == "exact",
-            "platens": bool(job.options.platens),
+            "platens": bool(job.options.platens and case.platens),
             "platen_half_width": 50.0 * size,
             "platen_half_thickness": size,
             "platen_centre_xy": [float(centre[0]), float(centre[1])],
+            "specimen_centre_z": float(centre[2]),  # side walls are centred on the specimen
             # the reference solver's blow-up criterion: a sphere ten specimen sizes from its start
             "escape_distance": 10.0 * (float(np.ptp(sp.positions, axis=0).max()) + 2 * float(sp.radii.max())),
         }
@@ -211,11 +252,13 @@ class YadeAdapter(Adapter):
 
     # ------------------------------------------------------------------ outputs
     def read_outputs(self, job: Job) -> Results:
-        df = read_raw_table("yade", job.raw / "series.csv", SERIES_COLUMNS, job.scenario.output_steps())
+        walls = bool(load_case_boundary(job.scenario, job.specimen).side_walls)
+        columns = SERIES_COLUMNS + [SIDE_FORCE_COLUMN] if walls else SERIES_COLUMNS
+        df = read_raw_table("yade", job.raw / "series.csv", columns, job.scenario.output_steps())
         if not job.options.platens:
             df["top_force_N"] = 0.0
             df["bottom_force_N"] = 0.0
-        table = dataset.table(self.name, **{c: df[c] for c in SERIES_COLUMNS})
+        table = dataset.table(self.name, **{c: df[c] for c in columns})
         timings = {}
         info = job.raw / "yade_info.json"
         if info.is_file():

@@ -2,8 +2,8 @@
 
 A static file: the adapter (adapters/yade.py) copies it unchanged into the run's inputs/, with
 demcross's law (law.py, from demcross/law.py) and driver_files.py beside it, and everything it runs
-comes from data files there: params.json (numbers and flags), particles.csv, bonds.csv and
-platen_path.csv. Rerun by hand from the run directory: sh inputs/rerun.sh (yade -n -x inputs/crush.py).
+comes from data files there: params.json (numbers and flags), particles.csv, bonds.csv,
+platen_path.csv, and the load case's boundary.json (with grips.csv and grip_path.csv for grips). Rerun by hand from the run directory: sh inputs/rerun.sh (yade -n -x inputs/crush.py).
 
 How JCFpm becomes the paper's law (adapters/yade.py explains each point and tests/test_yade.py pins it):
   every body is "on a joint", so kn = jointNormalStiffness * pi*min(r1,r2)^2 and ks = 0;
@@ -12,6 +12,8 @@ How JCFpm becomes the paper's law (adapters/yade.py explains each point and test
   with tan(phi) = -1 and FsMax = kn*d_cmax fires at l0 - l > d_cmax;
   the contact fix gives every pair without an intact bond the law's repulsion (or wall) stiffness from
   true contact (law.contact_area, law.wall_area).
+Load cases (boundary.json): side walls are fixed boxes like the platens, so the same wall law and contact
+fix hold; gripped spheres have every DOF blocked and are aimed by state.vel at z0 +- s(t) each step.
 
 Under `yade -x` this file runs as __main__ with YADE's names imported, and main() runs the crush.
 Imported as a module (tests/test_drivers.py, on Debian's python3 without YADE), only the pure parts
@@ -39,6 +41,8 @@ from driver_files import read_params, read_rows, write_csv, write_json, write_pr
 NULL_IS_INFINITE = ("break_tension", "break_compression")
 SERIES_HEADER = ["step", "time_s", "top_force_N", "bottom_force_N", "platen_gap_m", "bonds_intact",
                  "bonds_broken_tension", "bonds_broken_compression", "kinetic_energy_J"]
+# the last column of series.csv when the load case has side walls (confined)
+SIDE_FORCE_HEADER = "side_force_N"
 SNAPSHOT_HEADER = ["x", "y", "z", "vx", "vy", "vz", "broken_bonds"]
 # tan(-45 deg), exactly: JCFpm's shear criterion with Fs = 0 becomes l0 - l > FsMax/kn.
 TAN_COMPRESSION_BREAK = -1.0
@@ -59,6 +63,49 @@ def read_inputs(folder):
     platen_path = [(float(p["bottom_z"]), float(p["top_z"]))
                    for p in read_rows(os.path.join(folder, "platen_path.csv"))]
     return params, spheres, bonds, platen_path
+
+
+def read_boundary(folder):
+    """The load case's boundary.json (demcross.loadcases.base.Boundary), with, when there are grips, each
+    sphere's grip (+1 top, -1 bottom, 0 free, grips.csv) and the grips' travel and speed at every step
+    (grip_path.csv, from demcross.law.platen_travel). A run directory without boundary.json is a crush
+    between platens."""
+    path = os.path.join(folder, "boundary.json")
+    if not os.path.isfile(path):
+        return {"platens": True, "side_walls": [], "grips": None}, None, None
+    boundary = read_params(path)
+    if not boundary.get("grips"):
+        return boundary, None, None
+    grip = [int(row["grip"]) for row in read_rows(os.path.join(folder, boundary["grips"]["file"]))]
+    grip_path = [(float(row["travel_m"]), float(row["speed_m_s"]))
+                 for row in read_rows(os.path.join(folder, "grip_path.csv"))]
+    return boundary, grip, grip_path
+
+
+def side_wall_box(wall, half_width, half_thickness, centre):
+    """(centre, half extents) of the fixed box whose working face is the side wall's plane: thick and
+    wide like a platen, on the outer side of the plane (inward = +1: the wall at the low face)."""
+    axis, inward = wall["axis"], wall["inward"]
+    box_centre = [centre[0], centre[1], centre[2]]
+    box_centre[axis] = wall["position_m"] - inward * half_thickness
+    extents = [half_width, half_width, half_width]
+    extents[axis] = half_thickness
+    return tuple(box_centre), tuple(extents)
+
+
+def side_force(wall_forces, walls):
+    """The mean push of the side walls, compression positive: the spheres push a wall outward, against
+    its inward normal. wall_forces: the force vector on each wall's body. NaN without side walls."""
+    if not walls:
+        return float("nan")
+    pushes = [-w["inward"] * f[w["axis"]] for f, w in zip(wall_forces, walls)]
+    return sum(pushes) / len(pushes)
+
+
+def grip_faces(boundary, travel):
+    """(bottom, top) faces of the grips after the given travel: each moves it away from the centre."""
+    grips = boundary["grips"]
+    return grips["bottom_z0"] - travel, grips["top_z0"] + travel
 
 
 def joint_stiffnesses(bond_stiffness, wall_stiffness):
@@ -127,8 +174,9 @@ def platen_boxes(platen_faces, half_width, half_thickness, centre_xy):
             for face, sign in ((bottom, -1.0), (top, 1.0))]
 
 
-def write_series(folder, rows):
-    write_csv(os.path.join(folder, "series.csv"), SERIES_HEADER, rows)
+def write_series(folder, rows, side_walls=False):
+    header = SERIES_HEADER + [SIDE_FORCE_HEADER] if side_walls else SERIES_HEADER
+    write_csv(os.path.join(folder, "series.csv"), header, rows)
 
 
 def write_snapshot(folder, step, positions, velocities, broken_per_particle):
@@ -142,7 +190,7 @@ def write_snapshot(folder, step, positions, velocities, broken_per_particle):
 class Crush:
     """One run in YADE: bodies, bonds, engines, and the per-step hook between forces and move."""
 
-    def __init__(self, yade, params, spheres, bonds, platen_path):
+    def __init__(self, yade, params, spheres, bonds, platen_path, boundary=None, grip=None, grip_path=None):
         self.y = yade
         self.O = yade.O
         self.p = params
@@ -154,6 +202,10 @@ class Crush:
         self.snapshots = set(params["snapshots"])
         self.contact_fix = params["contact_fix"]
         self.platens = params["platens"]
+        self.boundary = boundary or {"platens": True, "side_walls": [], "grips": None}
+        self.walls = list(self.boundary.get("side_walls") or [])
+        self.grip = grip  # per sphere +1 top, -1 bottom, 0 free; None without grips
+        self.grip_path = grip_path  # (travel, speed) at steps 0..steps+1
         self.half_thickness = params["platen_half_thickness"]
         self.escape_distance = params["escape_distance"]
         self.broken_tension = 0
@@ -211,9 +263,29 @@ class Crush:
         if self.platens:
             for centre, extents in platen_boxes(self.platen_path[0], self.p["platen_half_width"],
                                                 self.half_thickness, self.p["platen_centre_xy"]):
-                b = y.utils.box(centre, extents, fixed=True, material=self.platen_mat)
-                self._on_joint(b)
-                self.platen_ids.append(O.bodies.append(b))
+                self.platen_ids.append(self._fixed_box(centre, extents))
+        # Side walls: fixed boxes of the platens' material, never moved; the contact fix gives each
+        # contact k_w*pi*r^2 from true contact, and a centre past the face is pushed back out.
+        centre = self.p["platen_centre_xy"] + [self.p["specimen_centre_z"]]
+        self.wall_ids = [self._fixed_box(*side_wall_box(w, self.p["platen_half_width"], self.half_thickness, centre))
+                         for w in self.walls]
+        self.top_grip, self.bottom_grip, self.free = [], [], list(range(self.n_spheres))
+        if self.grip is not None:
+            self.top_grip = [k for k, g in enumerate(self.grip) if g == 1]
+            self.bottom_grip = [k for k, g in enumerate(self.grip) if g == -1]
+            self.free = [k for k, g in enumerate(self.grip) if g == 0]
+            self.grip_z0 = [(k, 1.0, self.start[k][2]) for k in self.top_grip] + \
+                           [(k, -1.0, self.start[k][2]) for k in self.bottom_grip]
+            for k, _, _ in self.grip_z0:
+                # every DOF blocked: the integrator leaves state.vel as set, and moves the sphere by it
+                self.sphere_states[k].blockedDOFs = "xyzXYZ"
+            for k in self.top_grip + self.bottom_grip:  # a gripped sphere's motion is not kinetic energy
+                self.half_mass[k] = 0.0
+
+    def _fixed_box(self, centre, extents):
+        b = self.y.utils.box(centre, extents, fixed=True, material=self.platen_mat)
+        self._on_joint(b)
+        return self.O.bodies.append(b)
 
     def _engines(self):
         y, O = self.y, self.O
@@ -347,6 +419,8 @@ class Crush:
 
     def platen_faces(self):
         O = self.O
+        if self.grip is not None:
+            return grip_faces(self.boundary, self.grip_path[min(O.iter, len(self.grip_path) - 1)][0])
         if not self.platens:
             return self.platen_path[min(O.iter, len(self.platen_path) - 1)]
         zb = O.bodies[self.platen_ids[0]].state.pos[2] + self.half_thickness
@@ -387,13 +461,24 @@ class Crush:
                 self.blew_up("the kinetic energy is not finite")
             if self.blow_up:
                 return
-            top = O.forces.f(self.platen_ids[1])[2] if self.platens else 0.0
-            bottom = -O.forces.f(self.platen_ids[0])[2] if self.platens else 0.0
+            if self.grip is not None:
+                # the force of the specimen on each grip: what acts on its spheres (their own bonds cancel)
+                top = sum(O.forces.f(k)[2] for k in self.top_grip)
+                bottom = -sum(O.forces.f(k)[2] for k in self.bottom_grip)
+                speed = self.grip_path[step][1]
+                for k in self.top_grip:
+                    velocities[k] = self.y.Vector3(0.0, 0.0, speed)
+                for k in self.bottom_grip:
+                    velocities[k] = self.y.Vector3(0.0, 0.0, -speed)
+            else:
+                top = O.forces.f(self.platen_ids[1])[2] if self.platens else 0.0
+                bottom = -O.forces.f(self.platen_ids[0])[2] if self.platens else 0.0
+            side = (side_force([O.forces.f(b) for b in self.wall_ids], self.walls),) if self.walls else ()
             zb, zt = self.platen_faces()
             if series_step:
                 intact = self.n_bonds - self.broken_tension - self.broken_compression
                 self.series.append((step, step * dt, top, bottom, zt - zb, intact, self.broken_tension,
-                                    self.broken_compression, kinetic))
+                                    self.broken_compression, kinetic) + side)
             if step in self.snapshots:
                 positions = [O.bodies[k].state.pos for k in range(self.n_spheres)]
                 write_snapshot(RAW, step, positions, velocities,
@@ -404,6 +489,13 @@ class Crush:
             next_zb, next_zt = self.platen_path[step + 1]
             O.bodies[self.platen_ids[0]].state.vel = (0.0, 0.0, (next_zb - zb) / dt)
             O.bodies[self.platen_ids[1]].state.vel = (0.0, 0.0, (next_zt - zt) / dt)
+        if self.grip is not None and step < len(self.grip_path) - 1:
+            # aim each gripped sphere at z0 +- s(t) of the next step, x and y kept
+            travel = self.grip_path[step + 1][0]
+            states = self.sphere_states
+            for k, sign, z0 in self.grip_z0:
+                st = states[k]
+                st.vel = (0.0, 0.0, (z0 + sign * travel - st.pos[2]) / dt)
         if step % self.progress_every == 0:
             write_progress(os.path.join(RAW, "progress"), step)
 
@@ -429,8 +521,9 @@ class YadeNames:
 def main():
     wall_clock_start = time.perf_counter()
     params, spheres, bonds, platen_path = read_inputs(INPUTS)
+    boundary, grip, grip_path = read_boundary(INPUTS)
     yade = YadeNames()
-    crush = Crush(yade, params, spheres, bonds, platen_path)
+    crush = Crush(yade, params, spheres, bonds, platen_path, boundary, grip, grip_path)
     # PyRunner commands are evaluated in YADE's __main__ namespace.
     import __main__
 
@@ -440,7 +533,7 @@ def main():
     solve_start, solve_cpu_start = time.perf_counter(), time.process_time()
     O.run(crush.steps + 1, True)  # steps 0..STEPS: the last move is never recorded
     solve_s, solve_cpu_s = time.perf_counter() - solve_start, time.process_time() - solve_cpu_start
-    write_series(RAW, crush.series)
+    write_series(RAW, crush.series, bool(crush.walls))
     if crush.blow_up:
         print(crush.blow_up[0], file=sys.stderr)
         sys.exit(3)

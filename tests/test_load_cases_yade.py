@@ -1,0 +1,145 @@
+"""YADE's part of the `confined` (side walls) and `tension` (grips) load cases, against the reference.
+
+Side walls are fixed boxes like the platens (adapters/yade.py load_case_fidelity), grips are spheres with
+every DOF blocked and their velocity aimed at z0 +- s(t). Both are claimed exact: a few spheres, the
+simple-cubic lattice closed forms of tests/test_load_cases.py and the `*-smoke` presets must give the
+reference's numbers to round-off (before the first break, where round-off cannot yet change which bond
+breaks when).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from demcross.law import sphere_mass
+from helpers import run_ok, write_scenario
+from test_load_cases import K, R, lattice_modulus, sc_scenario
+
+pytestmark = pytest.mark.engine("yade")
+
+FORCES = ["top_force_N", "bottom_force_N", "platen_gap_m", "kinetic_energy_J"]
+ROUND_OFF = 1e-12  # relative to the column's largest value; measured 1e-14 and below
+
+
+def both(path, tmp_path):
+    return run_ok(path, "yade", tmp_path / "yade"), run_ok(path, "reference", tmp_path / "reference")
+
+
+def response(run_dir):
+    return json.loads((run_dir / "run.json").read_text())["response"]
+
+
+def first_break_row(df) -> int:
+    intact = df["bonds_intact"].to_numpy()
+    fewer = np.flatnonzero(intact < intact[0])
+    return int(fewer[0]) if len(fewer) else len(df)
+
+
+def assert_round_off(y, r, columns, rows=None):
+    rows = len(r) if rows is None else rows
+    assert y["step"].tolist() == r["step"].tolist()
+    for c in columns:
+        a, b = y[c].to_numpy(float)[:rows], r[c].to_numpy(float)[:rows]
+        scale = float(np.max(np.abs(b))) if rows else 0.0
+        assert scale > 0, f"{c} is all zero on the reference: the comparison would prove nothing"
+        np.testing.assert_allclose(a, b, rtol=0, atol=ROUND_OFF * scale, err_msg=c)
+
+
+# ----------------------------------------------------------------------------- a few spheres
+
+
+def test_a_sphere_bouncing_between_the_side_walls_matches_the_reference_and_the_wall_law(tmp_path):
+    """One sphere moving at 1 cm/s toward x_low and a little toward y_high: a linear spring impact on each
+    wall, peak force v sqrt(m k_w pi r^2), a quarter of it in the mean of four."""
+    v, density = 0.01, 1000.0
+    particles = [{"x": 0.0, "y": 0.0, "z": 0.0, "r": R, "vx": -v, "vy": 0.0, "vz": 0.0}]
+    path = write_scenario(tmp_path, particles, specimen={"bond_tolerance": 1e-6},
+                          law={"wall_stiffness": K, "density": density},
+                          loading={"case": "confined", "platen_gap": 0.01, "acceleration": 1e-6},
+                          time={"dt": "auto", "safety": 0.01, "steps": 800}, output={"every": 1})
+    y, r = both(path, tmp_path)
+    assert_round_off(y, r, ["side_force_N", "kinetic_energy_J"])
+    m = float(sphere_mass(R, density))
+    assert float(y["side_force_N"].max()) == pytest.approx(v * math.sqrt(m * K * math.pi * R * R) / 4, rel=1e-4)
+    assert float(y["top_force_N"].abs().max()) == 0.0
+
+
+def test_a_bonded_column_between_grips_matches_the_reference_through_its_break(tmp_path):
+    """Four spheres in a column, the end ones gripped: the two free ones are pulled apart by three bonds
+    until bonds break; every row (forces, gap, energy, counts) is the reference's to round-off."""
+    particles = [{"x": 0.0, "y": 0.0, "z": 2 * R * k, "r": R} for k in range(4)]
+    path = sc_scenario(tmp_path, particles=particles, case="tension", steps=1500, every=5, acceleration=1e-3)
+    y, r = both(path, tmp_path)
+    assert int(r["bonds_intact"].iloc[-1]) < 3, "the scenario must break a bond"
+    assert y["bonds_intact"].tolist() == r["bonds_intact"].tolist()
+    assert y["bonds_broken_tension"].tolist() == r["bonds_broken_tension"].tolist()
+    assert_round_off(y, r, FORCES)
+    assert y["side_force_N"].isna().all()
+    assert float(y["top_force_N"].min()) < 0 and float(y["bottom_force_N"].min()) < 0  # pulled: negative
+
+
+# ----------------------------------------------------------------------------- the lattice in closed form
+
+
+def test_simple_cubic_lattice_confined_has_the_platen_modulus_and_silent_side_walls(tmp_path):
+    n = 4
+    path = sc_scenario(tmp_path, n=n, case="confined", steps=4400, every=20)
+    df = run_ok(path, "yade", tmp_path / "run")
+    props = response(tmp_path / "run")
+    assert props["constrained_modulus_Pa"] == pytest.approx(n / (n + 1) * K * math.pi * R / 2, rel=1e-4)
+    assert props["strain_at_peak"] == pytest.approx((n + 1) * 1e-4 / (2 * n * R), rel=0.01)
+    # no Poisson coupling in this lattice: the walls touch the outer spheres and feel nothing
+    assert df["side_force_N"].notna().all() and float(df["side_force_N"].abs().max()) == 0.0
+    table = pd.read_parquet(tmp_path / "run" / "response.parquet")
+    assert (table["lateral_stress_Pa"] == 0).all()
+
+
+def test_simple_cubic_lattice_in_tension_breaks_a_whole_layer_in_one_step(tmp_path):
+    n, d_t, columns = 4, 1e-4, 4
+    # the break comes near step 3354 at the accuracy rule's dt (2.3 ms): run a little past it
+    path = sc_scenario(tmp_path, n=n, case="tension", steps=3600, every=1)
+    df = run_ok(path, "yade", tmp_path / "run")
+    props = response(tmp_path / "run")
+    table = pd.read_parquet(tmp_path / "run" / "response.parquet")
+    broken = df["bonds_broken_tension"].to_numpy()
+    first = int(np.flatnonzero(broken > 0)[0])
+    assert broken[first] % columns == 0 and 0 < broken[first] <= (n - 1) * columns
+    assert int(df["bonds_intact"].iloc[-1]) >= n * 4  # the horizontal bonds hold
+    strain = table["axial_strain"].to_numpy()
+    closed_form = (n - 1) * d_t / (2 * n * R)
+    assert abs(strain[first] - closed_form) <= 1e-3 * closed_form + (strain[first] - strain[first - 1])
+    assert props["youngs_modulus_Pa"] == pytest.approx(lattice_modulus(n, n - 1), rel=1e-4)
+    assert df["top_force_N"].iloc[first - 1] < 0 and df["bottom_force_N"].iloc[first - 1] < 0
+
+
+# ----------------------------------------------------------------------------- the presets
+
+
+@pytest.mark.parametrize("preset, modulus", [("confined-smoke", "constrained_modulus_Pa"),
+                                             ("tension-smoke", "youngs_modulus_Pa")])
+def test_smoke_presets_match_the_reference_to_round_off_before_the_first_break(tmp_path, preset, modulus):
+    y, r = both(preset, tmp_path)
+    rows = first_break_row(r)
+    assert 10 < rows < len(r), "the preset must break bonds, after some rows"
+    assert first_break_row(y) == rows
+    assert_round_off(y, r, FORCES + (["side_force_N"] if preset == "confined-smoke" else []), rows)
+    props_y, props_r = response(tmp_path / "yade"), response(tmp_path / "reference")
+    assert props_y[modulus] == pytest.approx(props_r[modulus], rel=1e-9)
+    if preset == "confined-smoke":
+        assert r["side_force_N"].iloc[:rows].max() > 0  # the walls do push before the first break
+
+
+def test_the_driver_writes_the_side_force_column_the_adapter_reads():
+    import ast
+
+    from demcross.adapters.base import TEMPLATES
+    from demcross.adapters.yade import SIDE_FORCE_COLUMN
+
+    tree = ast.parse((TEMPLATES / "yade" / "crush.py").read_text())
+    value = next(n.value for n in tree.body if isinstance(n, ast.Assign) and n.targets[0].id == "SIDE_FORCE_HEADER")
+    assert ast.literal_eval(value) == SIDE_FORCE_COLUMN
