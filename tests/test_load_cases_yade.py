@@ -53,20 +53,23 @@ def assert_round_off(y, r, columns, rows=None):
 # ----------------------------------------------------------------------------- a few spheres
 
 
-def test_a_sphere_bouncing_between_the_side_walls_matches_the_reference_and_the_wall_law(tmp_path):
-    """One sphere moving at 1 cm/s toward x_low and a little toward y_high: a linear spring impact on each
-    wall, peak force v sqrt(m k_w pi r^2), a quarter of it in the mean of four."""
+def test_a_sphere_pushing_an_x_and_a_y_wall_at_once_matches_the_reference_and_the_wall_law(tmp_path):
+    """One sphere touching all four walls, moving at (-v, v/2): two independent linear springs of the same
+    frequency, so the x_low and y_high pushes peak together and the side force (mean of four) peaks at
+    (v + v/2) sqrt(m k_w pi r^2) / 4; the walls keep its energy."""
     v, density = 0.01, 1000.0
-    particles = [{"x": 0.0, "y": 0.0, "z": 0.0, "r": R, "vx": -v, "vy": 0.0, "vz": 0.0}]
-    path = write_scenario(tmp_path, particles, specimen={"bond_tolerance": 1e-6},
-                          law={"wall_stiffness": K, "density": density},
-                          loading={"case": "confined", "platen_gap": 0.01, "acceleration": 1e-6},
-                          time={"dt": "auto", "safety": 0.01, "steps": 800}, output={"every": 1})
-    y, r = both(path, tmp_path)
+    sphere = {"x": 0.0, "y": 0.0, "z": 0.0, "r": R, "vx": -v, "vy": 0.5 * v, "vz": 0.0}
+    sections = {"specimen": {"bond_tolerance": 1e-6}, "law": {"wall_stiffness": K, "density": density},
+                "loading": {"case": "confined", "platen_gap": 0.01, "acceleration": 1e-6},  # platens far off
+                "time": {"dt": "auto", "safety": 0.01, "steps": 800}, "output": {"every": 1}}
+    y, r = both(write_scenario(tmp_path, [sphere], **sections), tmp_path)
     assert_round_off(y, r, ["side_force_N", "kinetic_energy_J"])
-    m = float(sphere_mass(R, density))
-    assert float(y["side_force_N"].max()) == pytest.approx(v * math.sqrt(m * K * math.pi * R * R) / 4, rel=1e-4)
+    stiffness = K * math.pi * R * R
+    peak = 1.5 * v * math.sqrt(float(sphere_mass(R, density)) * stiffness) / 4
+    assert float(y["side_force_N"].max()) == pytest.approx(peak, rel=1e-4)
     assert float(y["top_force_N"].abs().max()) == 0.0
+    ke = y["kinetic_energy_J"].to_numpy(float)
+    assert ke.min() < 0.5 * ke[0] and ke[len(ke) // 2:].max() == pytest.approx(ke[0], rel=1e-3)
 
 
 def test_a_bonded_column_between_grips_matches_the_reference_through_its_break(tmp_path):
@@ -143,3 +146,13 @@ def test_the_driver_writes_the_side_force_column_the_adapter_reads():
     tree = ast.parse((TEMPLATES / "yade" / "crush.py").read_text())
     value = next(n.value for n in tree.body if isinstance(n, ast.Assign) and n.targets[0].id == "SIDE_FORCE_HEADER")
     assert ast.literal_eval(value) == SIDE_FORCE_COLUMN
+
+
+def test_tension_without_platens_option_is_refused_naming_the_field(tmp_path):
+    from helpers import demcross
+
+    path = sc_scenario(tmp_path, case="tension", engines={"yade": {"platens": False}})
+    proc = demcross("run", path, "--engine", "yade", "--out", tmp_path / "run", "--quiet")
+    assert proc.returncode == 2, proc.stderr
+    assert "engines.yade.platens = false" in proc.stderr and "tension" in proc.stderr
+    assert "Traceback" not in proc.stderr and not (tmp_path / "run").exists()
