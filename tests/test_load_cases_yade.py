@@ -156,3 +156,45 @@ def test_tension_without_platens_option_is_refused_naming_the_field(tmp_path):
     assert proc.returncode == 2, proc.stderr
     assert "engines.yade.platens = false" in proc.stderr and "tension" in proc.stderr
     assert "Traceback" not in proc.stderr and not (tmp_path / "run").exists()
+
+
+PURE_PARTS = r'''
+import math, sys
+sys.path.insert(0, sys.argv[1])
+import crush
+assert "yade" not in sys.modules
+walls = [{"axis": 0, "position_m": -0.1, "inward": 1}, {"axis": 1, "position_m": 0.2, "inward": -1}]
+(c, e) = crush.side_wall_box(walls[0], 5.0, 0.5, (0.0, 1.0, 2.0))
+assert c == (-0.6, 1.0, 2.0) and e == (0.5, 5.0, 5.0), (c, e)
+(c, e) = crush.side_wall_box(walls[1], 5.0, 0.5, (0.0, 1.0, 2.0))
+assert c == (0.0, 0.7, 2.0) and e == (5.0, 0.5, 5.0), (c, e)
+# spheres push the low wall toward -x and the high wall toward +y: both compression, positive
+assert crush.side_force([(-3.0, 9.0, 9.0), (9.0, 1.0, 9.0)], walls) == 2.0
+assert math.isnan(crush.side_force([], []))
+boundary, grip, path = crush.read_boundary(sys.argv[1])
+assert grip == [1, 0, -1] and path == [(0.0, 0.0), (0.25, 0.5)], (grip, path)
+assert crush.grip_faces(boundary, 0.25) == (-0.25, 1.25)
+boundary, grip, path = crush.read_boundary(sys.argv[2])  # no boundary.json: a crush between platens
+assert boundary["platens"] and boundary["side_walls"] == [] and grip is None and path is None
+print("ok")
+'''
+
+
+def test_the_drivers_pure_load_case_parts_under_debians_python(tmp_path):
+    import subprocess
+    from pathlib import Path
+
+    from demcross.adapters.drivers import copy_driver
+    from demcross.loadcases.base import Boundary
+
+    python = Path("/usr/bin/python3")
+    if not python.is_file():
+        pytest.skip("Debian's /usr/bin/python3 (the engines' interpreter) is not on this machine")
+    inputs, bare = tmp_path / "inputs", tmp_path / "bare"
+    inputs.mkdir(), bare.mkdir()
+    copy_driver(inputs, "yade/crush.py", "crush.py")
+    Boundary("tension", platens=False, grip=np.array([1, 0, -1]), grip_faces_z0=(0.0, 1.0)).write(inputs)
+    (inputs / "grip_path.csv").write_text("step,travel_m,speed_m_s\n0,0,0\n1,0.25,0.5\n")
+    proc = subprocess.run([str(python), "-c", PURE_PARTS, str(inputs), str(bare)], capture_output=True, text=True,
+                          timeout=60, cwd=tmp_path)
+    assert proc.returncode == 0 and proc.stdout.strip() == "ok", proc.stdout + proc.stderr
