@@ -245,7 +245,7 @@ def test_simple_cubic_lattice_modulus_under_platens_and_confined(tmp_path, case)
 
 def test_simple_cubic_lattice_in_tension_breaks_whole_layers_at_the_closed_form_strain(tmp_path):
     n, d_t = 4, 1e-4
-    df, table, props = run_response(tmp_path, n=n, case="tension", steps=3300, every=1)
+    df, table, props = run_response(tmp_path, n=n, case="tension", steps=3600, every=1)
     columns = 4
     broken = df["bonds_broken_tension"].to_numpy()
     first = int(np.flatnonzero(broken > 0)[0])
