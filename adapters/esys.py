@@ -63,6 +63,8 @@ from pydantic import BaseModel, ConfigDict, Field
 from demcross import dataset
 from demcross.errors import EngineFailure, InputError
 from demcross.law import contact_area, platen_travel, sphere_mass, wall_area
+from demcross.loadcases import boundary as load_case_boundary
+from demcross.loadcases.base import BOTTOM_GRIP, TOP_GRIP
 from demcross.scenario import Scenario
 from demcross.snapshots import SnapshotFrame
 from demcross.specimen import Specimen, rest_lengths
@@ -76,6 +78,10 @@ SCRIPT = "crush.py"
 ESYS_PI = 3.141592654
 # Tags are 32-bit ints and class c uses bits c and c+1.
 MAX_CLASSES = 30
+# Under `tension` a gripped sphere's tag also carries its grip's bit (above every class bit), so that
+# moveTaggedParticlesBy, setParticleNonDynamic (exact tag match) and the tagged savers find the grips.
+TOP_GRIP_BIT, BOTTOM_GRIP_BIT = 1 << 29, 1 << 30
+MAX_CLASSES_WITH_GRIPS = 28
 # A bond whose l0 differs from its initial distance by more than this (relative) is pre-stretched.
 REST_LENGTH_TOLERANCE = 1e-9
 # Chosen from the measured trade-off in docs/esys.md (paper specimen crushed, ESyS worker CPU time against
@@ -272,6 +278,17 @@ class EsysAdapter(Adapter):
     Options = EsysOptions
     # ESyS-Particle's own law (tension-only, binned by radius class) and its symplectic Euler, in the
     # reference: the like-for-like oracle the comparisons hold this engine to
+    load_cases = ("platens", "confined", "tension")
+    load_case_fidelity = {
+        "side_walls": ("approximated", "four more ESyS walls (createWall, fixed) with NRotElasticWallPrms per wall and "
+                       "radius class, exactly as the platens: 3.141592654*r*K*penetration with one K per class, so "
+                       "binned like the wall_law row (exact for one radius); getWallForce per wall. Against the "
+                       "reference emulating ESyS's law: round-off (docs/esys.md)"),
+        "grips": ("exact", "the gripped spheres are made non-dynamic (measured: the integrator then leaves them "
+                  "where they are, whatever their velocity) and moveTaggedParticlesBy puts them at s(t) before "
+                  "every step; the reaction is a TaggedParticleVectorFieldSaverPrms SUM of the forces on each "
+                  "grip's spheres, which ESyS writes with 6 significant digits (docs/esys.md)"),
+    }
     reference_emulation = {"engines.reference.emulate": '"esys"',
                            "engines.reference.integrator": '"symplectic-euler"'}
 
@@ -375,6 +392,10 @@ class EsysAdapter(Adapter):
                 f"law.break_compression = {sc.law.break_compression}: ESyS-Particle bonds never break in "
                 "compression; compressed bonds keep pushing with the bond stiffness and hold in tension"
             )
+        if sc.loading.case == "tension" and job.options.bins > MAX_CLASSES_WITH_GRIPS:
+            raise InputError(f"engines.esys.bins = {job.options.bins}: with loading.case = 'tension' at most "
+                             f"{MAX_CLASSES_WITH_GRIPS} (ESyS's 32-bit particle tags hold the radius classes and "
+                             "the two grips' bits)")
         model = esys_model(sp, sc, job.options)
         approach = self.reapproach(job, model)
         if approach is not None and approach <= 0:
@@ -436,11 +457,29 @@ class EsysAdapter(Adapter):
         model = esys_model(sp, sc, o)
         verlet, grid, wall_travel = self.neighbour_settings(job, model)
         steps = sc.time.steps
+        case = load_case_boundary(sc, sp)
+        case.write(job.inputs)  # boundary.json (side walls; grips) and grips.csv, read by the driver
+        tags = model.class_tag[model.particle_class].astype(np.int64)
+        grips = None
+        grip_travel = 0.0
+        if case.grip is not None:
+            tags = tags | np.where(case.grip == TOP_GRIP, TOP_GRIP_BIT, 0) | np.where(case.grip == BOTTOM_GRIP,
+                                                                                       BOTTOM_GRIP_BIT, 0)
+            grips = {"top_bit": TOP_GRIP_BIT, "bottom_bit": BOTTOM_GRIP_BIT,
+                     "top_tags": sorted(int(t) for t in np.unique(tags[case.grip == TOP_GRIP])),
+                     "bottom_tags": sorted(int(t) for t in np.unique(tags[case.grip == BOTTOM_GRIP]))}
+            # the grips' faces at steps 0..steps+1, apart by the platens' travel law (call m: step m-1)
+            ld = sc.loading
+            travel = platen_travel(np.arange(steps + 2) * job.dt, ld.motion, ld.acceleration, ld.velocity)
+            bottom0, top0 = case.grip_faces_z0
+            pd.DataFrame({"step": np.arange(steps + 2), "bottom_z": bottom0 - travel, "top_z": top0 + travel}).to_csv(
+                job.inputs / "grip_path.csv", index=False, float_format="%.17g")
+            grip_travel = float(np.max(np.abs(travel)))
 
         particles = pd.DataFrame({
             "id": np.arange(sp.n), "x": sp.positions[:, 0], "y": sp.positions[:, 1], "z": sp.positions[:, 2],
             "r": sp.radii, "mass": sphere_mass(sp.radii, sc.law.density),
-            "tag": model.class_tag[model.particle_class],
+            "tag": tags,
         })
         if sp.velocities is not None:
             for k, axis in enumerate("xyz"):
@@ -458,8 +497,10 @@ class EsysAdapter(Adapter):
         # ESyS drops a sphere that leaves its domain: room for spheres squeezed out sideways (along z the
         # walls bound them); a wider domain only adds empty neighbour cells
         margin = 2.0 * float(np.max(hi - lo)) + 2.0 * grid
-        dmin = [float(lo[0] - margin), float(lo[1] - margin), float(min(lo[2], z0_bottom) - 2.0 * grid)]
-        dmax = [float(hi[0] + margin), float(hi[1] + margin), float(max(hi[2], z0_top) + 2.0 * grid)]
+        dmin = [float(lo[0] - margin), float(lo[1] - margin),
+                float(min(lo[2], z0_bottom) - 2.0 * grid - grip_travel - (margin if grips else 0.0))]
+        dmax = [float(hi[0] + margin), float(hi[1] + margin),
+                float(max(hi[2], z0_top) + 2.0 * grid + grip_travel + (margin if grips else 0.0))]
 
         # The binning rule's result as data (esys_model): one entry per radius class and per bond group.
         classes = [{"tag": int(model.class_tag[c]), "exact_mask": int(model.class_exact_mask[c]),
@@ -480,7 +521,8 @@ class EsysAdapter(Adapter):
             "verlet_distance": float(verlet),
             "domain_min": dmin,
             "domain_max": dmax,
-            "platens": bool(o.platens),
+            "platens": bool(o.platens and case.platens),
+            "grips": grips,
             "wall_travel_before_rebuild": float(wall_travel),
             "sink_break_pairs": bool(o.break_fix),
             "classes": classes,
@@ -520,14 +562,25 @@ class EsysAdapter(Adapter):
         total = len(sp.bonds)
         time_s = np.asarray(steps, dtype=float) * job.dt
         gap = (forces["top_wall_z"] - forces["bottom_wall_z"]).to_numpy(float)
-        if not job.options.platens:
+        top_force = -forces["top_wall_fz"].to_numpy(float)
+        bottom_force = forces["bottom_wall_fz"].to_numpy(float)
+        side_force = None
+        case = sc.loading.case
+        if case == "confined":
+            side = _read_table(job.raw / "side_wall_forces.csv", ["step", "x_low", "x_high", "y_low", "y_high"], steps)
+            side_force = side[["x_low", "x_high", "y_low", "y_high"]].to_numpy(float).mean(axis=1)
+        if case == "tension":
+            # the specimen's force on each grip's spheres, along z (compression positive: up on the top grip)
+            top_force = _read_savers(job, "grip_force_top", steps, columns=3)[:, 2]
+            bottom_force = -_read_savers(job, "grip_force_bottom", steps, columns=3)[:, 2]
+        elif not job.options.platens:
             gap = job.platen_z0[1] - job.platen_z0[0] - 2.0 * platen_travel(
                 time_s, sc.loading.motion, sc.loading.acceleration, sc.loading.velocity)
         table = dataset.table(
             self.name, step=steps, time_s=time_s,
             # getWallForce gives the force the wall applies to the spheres: up from the bottom wall
-            top_force_N=-forces["top_wall_fz"].to_numpy(float),
-            bottom_force_N=forces["bottom_wall_fz"].to_numpy(float),
+            top_force_N=top_force, bottom_force_N=bottom_force,
+            **({} if side_force is None else {"side_force_N": side_force}),
             platen_gap_m=gap, bonds_intact=intact, bonds_broken_tension=total - intact,
             # bonds_broken_compression stays null: ESyS bonds cannot break in compression
             kinetic_energy_J=energy,
@@ -574,21 +627,25 @@ def _read_table(path, columns: list[str], steps: list[int]) -> pd.DataFrame:
     return read_raw_table("esys", path, columns, steps)
 
 
-def _read_column(path) -> np.ndarray:
+def _read_column(path, columns: int = 1) -> np.ndarray:
     if not path.is_file():
         raise EngineFailure(f"esys wrote no raw/{path.name}")
     try:
-        return np.atleast_1d(np.loadtxt(path, dtype=float))
+        values = np.loadtxt(path, dtype=float, ndmin=2 if columns > 1 else 1)
+        if columns > 1 and values.shape[1] != columns:
+            raise ValueError(f"{values.shape[1]} columns, expected {columns}")
+        return values
     except ValueError as exc:
         raise EngineFailure(f"esys: raw/{path.name} is malformed: {exc}") from None
 
 
-def _read_savers(job: Job, stem: str, steps: list[int]) -> np.ndarray:
-    """One value per output step from a SUM saver (every `every` steps) and its companion for the last step."""
+def _read_savers(job: Job, stem: str, steps: list[int], columns: int = 1) -> np.ndarray:
+    """One value (or vector) per output step from a SUM saver (every `every` steps) and its companion for
+    the last step."""
     path = job.raw / f"{stem}.dat"
-    values = list(_read_column(path))
+    values = list(_read_column(path, columns))
     if steps[-1] % job.scenario.output.every:
-        values += list(_read_column(job.raw / f"{stem}_last.dat"))
+        values += list(_read_column(job.raw / f"{stem}_last.dat", columns))
     if len(values) != len(steps):
         raise EngineFailure(f"esys: raw/{path.name} (and its _last file) has {len(values)} rows, expected {len(steps)}")
     return np.asarray(values, dtype=float)

@@ -12,7 +12,11 @@ The law as ESyS can express it (adapters/esys.py says how and how closely):
     ratio per bond group, groups = radius class of the smaller sphere x rest-length bin;
   repulsion: NRotElasticPrms (scaling off, F = K*overlap), one group per radius class of the
     smaller sphere, selected by particle tags; an exclusion per bond group keeps it off bonded pairs;
-  platens: walls with NRotElasticWallPrms (ESyS applies pi*r*K), one group per wall and radius class.
+  platens: walls with NRotElasticWallPrms (ESyS applies pi*r*K), one group per wall and radius class;
+  side walls (confined, boundary.json): four more fixed walls, grouped alike;
+  grips (tension): the gripped spheres are non-dynamic (the integrator leaves them where they are) and
+    moveTaggedParticlesBy puts them, before each step, at the grip's height for that step; their tags
+    carry a grip bit, and a tagged force saver sums the specimen's force on each grip.
 Every value comes from demcross's binning, never computed here.
 
 Run by esysparticle, this file is __main__ and main() runs the crush on the master. Imported as a
@@ -20,6 +24,7 @@ module (tests/test_drivers.py, on Debian's python3 without ESyS), only the pure 
 are used: reading the parameters, the saver and wall schedules, the writers.
 """
 
+import json
 import os
 import sys
 import time
@@ -48,7 +53,7 @@ from driver_files import infinite_if_null, read_params, read_rows, write_csv, wr
 FORCES_HEADER = ["step", "top_wall_fz", "bottom_wall_fz", "top_wall_z", "bottom_wall_z"]
 SNAPSHOT_HEADER = ["id", "x", "y", "z", "vx", "vy", "vz"]
 # Savers append to existing files: a rerun starts from empty ones.
-APPENDING_SAVERS = ("bonds_intact_", "kinetic_energy")
+APPENDING_SAVERS = ("bonds_intact_", "kinetic_energy", "grip_force_")
 # Truncating a file took 4-8 ms on the project's machine: progress is written at most twice a second.
 PROGRESS_INTERVAL_S = 0.5
 
@@ -69,6 +74,53 @@ def read_inputs(folder):
     platen_path = [(float(p["bottom_z"]), float(p["top_z"]))
                    for p in read_rows(os.path.join(folder, "platen_path.csv"))]
     return params, particles, bonds, platen_path
+
+
+def read_boundary(folder):
+    """boundary.json (demcross/loadcases/base.py): the side walls; with grips, grip_path.csv (the grips'
+    faces at each step) and the distinct particle tags of each grip (params.json)."""
+    with open(os.path.join(folder, "boundary.json")) as f:
+        boundary = json.load(f)
+    path = None
+    if boundary.get("grips"):
+        path = [(float(p["bottom_z"]), float(p["top_z"])) for p in read_rows(os.path.join(folder, "grip_path.csv"))]
+    return boundary, path
+
+
+def side_wall_geometry(wall):
+    """(position, inward normal) of a side wall of boundary.json: a plane normal to x or y."""
+    posn, normal = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
+    posn[wall["axis"]] = wall["position_m"]
+    normal[wall["axis"]] = float(wall["inward"])
+    return tuple(posn), tuple(normal)
+
+
+def side_wall_groups(params, walls):
+    """NRotElasticWallPrms arguments and tag selection per side wall and radius class, as the platens'."""
+    return [(dict(name="%s_wall_%d" % (w["name"], c), wallName=w["name"], normalK=cls["wall_k"]),
+             (cls["tag"], cls["exact_mask"]))
+            for c, cls in enumerate(params["classes"]) for w in walls]
+
+
+def side_wall_push(wall, force):
+    """A side wall's force on the spheres (getWallForce) as compression positive."""
+    return wall["inward"] * force[wall["axis"]]
+
+
+def grip_force_savers(grips, steps, every, raw=RAW):
+    """TaggedParticleVectorFieldSaverPrms arguments: the summed force on each grip's spheres. Saver step
+    T holds the forces of call T, computed at step T-1's positions: dataset step n is saver step n+1."""
+    last = steps + 1
+    out = []
+    for name in ("top", "bottom"):
+        bit = grips["%s_bit" % name]
+        out.append(dict(fieldName="force", fileName=os.path.join(raw, "grip_force_%s.dat" % name),
+                        fileFormat="SUM", beginTimeStep=1, endTimeStep=last, timeStepIncr=every, tag=bit, mask=bit))
+        if steps % every:
+            out.append(dict(fieldName="force", fileName=os.path.join(raw, "grip_force_%s_last.dat" % name),
+                            fileFormat="SUM", beginTimeStep=last, endTimeStep=last, timeStepIncr=1, tag=bit,
+                            mask=bit))
+    return out
 
 
 def repulsion_groups(params):
@@ -142,15 +194,17 @@ def bond_count_savers(n_groups, steps, every, snapshots, raw=RAW):
     return out
 
 
-def kinetic_energy_savers(steps, every, raw=RAW):
+def kinetic_energy_savers(steps, every, raw=RAW, free_mask=None):
     """ParticleScalarFieldSaverPrms arguments for the kinetic energy after call n (= step n; the saver's
     own step 0 is the initial state). The SUM saver writes 6 significant digits; gathering the
-    particle table instead cost 10x more per output step."""
+    particle table instead cost 10x more per output step. free_mask (grips): only the spheres with
+    none of these tag bits (TaggedParticleScalarFieldSaverPrms)."""
+    tagged = {} if free_mask is None else dict(tag=0, mask=free_mask)
     out = [dict(fieldName="e_kin", fileName=os.path.join(raw, "kinetic_energy.dat"), fileFormat="SUM",
-                beginTimeStep=0, endTimeStep=steps, timeStepIncr=every)]
+                beginTimeStep=0, endTimeStep=steps, timeStepIncr=every, **tagged)]
     if steps % every:
         out.append(dict(fieldName="e_kin", fileName=os.path.join(raw, "kinetic_energy_last.dat"), fileFormat="SUM",
-                        beginTimeStep=steps, endTimeStep=steps, timeStepIncr=1))
+                        beginTimeStep=steps, endTimeStep=steps, timeStepIncr=1, **tagged))
     return out
 
 
@@ -217,7 +271,7 @@ def say(text):
 # ----------------------------------------------------------------------------- the engine side
 
 
-def build(esys, params, particles, bonds, platen_path):
+def build(esys, params, particles, bonds, platen_path, boundary):
     """The ESyS simulation with its particles, bonds, interaction groups, walls and savers."""
     lsm, Vec3 = esys.lsm, esys.lsm.util.Vec3
     workers = params["workers"]
@@ -251,11 +305,26 @@ def build(esys, params, particles, bonds, platen_path):
         sim.createWall(name="top", posn=Vec3(0.0, 0.0, platen_path[0][1]), normal=Vec3(0.0, 0.0, -1.0))
         for prms, tags in wall_groups(params):
             sim.createInteractionGroupTagged(lsm.NRotElasticWallPrms(**prms), *tags)
+    walls = boundary["side_walls"]
+    for wall in walls:
+        posn, normal = side_wall_geometry(wall)
+        sim.createWall(name=wall["name"], posn=Vec3(*posn), normal=Vec3(*normal))
+    for prms, tags in side_wall_groups(params, walls):
+        sim.createInteractionGroupTagged(lsm.NRotElasticWallPrms(**prms), *tags)
+    grips = params["grips"]
+    if grips:
+        # measured (docs/esys.md): a non-dynamic sphere stays where it is through runTimeStep, whatever
+        # its velocity, and moveTaggedParticlesBy (exact tag match) moves it by exactly the displacement
+        for tag in grips["top_tags"] + grips["bottom_tags"]:
+            sim.setParticleNonDynamic(tag)
+        for saver in grip_force_savers(grips, params["steps"], params["every"]):
+            sim.createFieldSaver(lsm.TaggedParticleVectorFieldSaverPrms(**saver))
 
     for saver in bond_count_savers(len(params["bond_groups"]), params["steps"], params["every"], params["snapshots"]):
         sim.createFieldSaver(lsm.InteractionScalarFieldSaverPrms(**saver))
-    for saver in kinetic_energy_savers(params["steps"], params["every"]):
-        sim.createFieldSaver(lsm.ParticleScalarFieldSaverPrms(**saver))
+    free_mask = (grips["top_bit"] | grips["bottom_bit"]) if grips else None
+    for saver in kinetic_energy_savers(params["steps"], params["every"], free_mask=free_mask):
+        sim.createFieldSaver((lsm.TaggedParticleScalarFieldSaverPrms if grips else lsm.ParticleScalarFieldSaverPrms)(**saver))
     return sim
 
 
@@ -272,9 +341,15 @@ def main():
     import esys.lsm.util
 
     params, particles, bonds, platen_path = read_inputs(INPUTS)
+    boundary, grip_path = read_boundary(INPUTS)
     for name in stale_saver_files(os.listdir(RAW)):
         os.remove(os.path.join(RAW, name))
-    sim = build(esys, params, particles, bonds, platen_path)
+    sim = build(esys, params, particles, bonds, platen_path, boundary)
+    side_walls, grips = boundary["side_walls"], params["grips"]
+    side_forces = []
+    # the grips follow their path as the walls do theirs (call m: step m-1's heights); moving particles
+    # makes ESyS rebuild its neighbour table, so no forced rebuild is needed for them
+    grip_schedule = WallSchedule(grip_path, float("inf")) if grips else None
     Vec3 = esys.lsm.util.Vec3
 
     steps, snapshots, platens = params["steps"], params["snapshots"], params["platens"]
@@ -295,6 +370,12 @@ def main():
             if call >= 2:
                 sim.moveWallBy("bottom", Vec3(0.0, 0.0, bottom_move))
                 sim.moveWallBy("top", Vec3(0.0, 0.0, top_move))
+        if grips and call >= 2:
+            bottom_move, top_move = grip_schedule.moves(call)
+            for tag in grips["bottom_tags"]:
+                sim.moveTaggedParticlesBy(tag, Vec3(0.0, 0.0, bottom_move))
+            for tag in grips["top_tags"]:
+                sim.moveTaggedParticlesBy(tag, Vec3(0.0, 0.0, top_move))
         if walls.rebuild_due():
             # Moving no particle (tag 0 is no particle's) still makes ESyS rebuild its neighbour table.
             sim.moveTaggedParticlesBy(0, Vec3(0.0, 0.0, 0.0))
@@ -305,8 +386,12 @@ def main():
             if platens:
                 top, bottom = sim.getWallForce("top"), sim.getWallForce("bottom")
                 forces.append((step, top[2], bottom[2], wall_z[1], wall_z[0]))
+            elif grips:
+                forces.append((step, 0.0, 0.0, grip_schedule.wall_z[1], grip_schedule.wall_z[0]))
             else:
                 forces.append((step, 0.0, 0.0, wall_z[1], wall_z[0]))
+            if side_walls:
+                side_forces.append((step,) + tuple(side_wall_push(w, sim.getWallForce(w["name"])) for w in side_walls))
         if call in snapshots:
             snapshot(sim, call)
         if time.perf_counter() - last_progress > PROGRESS_INTERVAL_S:
@@ -315,6 +400,8 @@ def main():
     solve_s = time.perf_counter() - solve_start
 
     write_csv(os.path.join(RAW, "platen_forces.csv"), FORCES_HEADER, forces)
+    if side_walls:
+        write_csv(os.path.join(RAW, "side_wall_forces.csv"), ["step"] + [w["name"] for w in side_walls], side_forces)
     write_json(os.path.join(RAW, "esys_info.json"), {
         "esys_setup_s": setup_s, "esys_solve_s": solve_s, "esys_worker_cpu_s": worker_cpu_seconds(),
         "esys_calls": n_calls, "particles_at_end": sim.getNumParticles(), "particles_at_start": len(particles)})
