@@ -137,8 +137,10 @@ def test_gripped_spheres_move_exactly_with_their_grips(tmp_path):
     for col in ("top_force_N", "bottom_force_N"):
         assert rel(esys[col], emulated[col]) < SAVER_DIGITS, col
     assert float(esys["top_force_N"].iloc[-1]) < 0 and float(esys["bottom_force_N"].iloc[-1]) < 0
-    # only the free sphere's kinetic energy counts
-    assert rel(esys["kinetic_energy_J"], emulated["kinetic_energy_J"]) < SAVER_DIGITS
+    # only the free sphere's kinetic energy counts, and by symmetry it stays at rest; the grips' would be
+    grips_ke = float(sphere_mass(R, 1000.0)) * (a * steps * dt) ** 2
+    assert float(esys["kinetic_energy_J"].abs().max()) < 1e-9 * grips_ke
+    assert float(emulated["kinetic_energy_J"].abs().max()) < 1e-9 * grips_ke
     fidelity = json.loads((tmp_path / "esys" / "run.json").read_text())["fidelity"]
     (row,) = [r for r in fidelity if r["part"] == "grips"]
     assert row["level"] == "exact"

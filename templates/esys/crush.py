@@ -376,6 +376,9 @@ def main():
                 sim.moveTaggedParticlesBy(tag, Vec3(0.0, 0.0, bottom_move))
             for tag in grips["top_tags"]:
                 sim.moveTaggedParticlesBy(tag, Vec3(0.0, 0.0, top_move))
+            # the free spheres are at step call-1 since the last call, the grips only now
+            if call - 1 in snapshots and call > 1:
+                snapshot(sim, call - 1)
         if walls.rebuild_due():
             # Moving no particle (tag 0 is no particle's) still makes ESyS rebuild its neighbour table.
             sim.moveTaggedParticlesBy(0, Vec3(0.0, 0.0, 0.0))
@@ -392,7 +395,7 @@ def main():
                 forces.append((step, 0.0, 0.0, wall_z[1], wall_z[0]))
             if side_walls:
                 side_forces.append((step,) + tuple(side_wall_push(w, sim.getWallForce(w["name"])) for w in side_walls))
-        if call in snapshots:
+        if call in snapshots and not grips:
             snapshot(sim, call)
         if time.perf_counter() - last_progress > PROGRESS_INTERVAL_S:
             last_progress = time.perf_counter()
