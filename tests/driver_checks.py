@@ -207,11 +207,38 @@ def esys_snapshot_rows_in_id_order(crush, inputs):
     assert crush.SNAPSHOT_HEADER == ["id", "x", "y", "z", "vx", "vy", "vz"]
 
 
+def esys_side_walls_and_grips_from_boundary(crush, inputs):
+    boundary, grip_path = crush.read_boundary(inputs)
+    assert boundary["side_walls"] == [] and boundary["grips"] is None and grip_path is None  # a platens run
+    params = crush.read_inputs(inputs)[0]
+    assert params["grips"] is None
+    wall = {"name": "x_high", "axis": 0, "position_m": 0.008, "inward": -1}
+    assert crush.side_wall_geometry(wall) == ((0.008, 0.0, 0.0), (-1.0, 0.0, 0.0))
+    assert crush.side_wall_geometry(dict(wall, axis=1, inward=1)) == ((0.0, 0.008, 0.0), (0.0, 1.0, 0.0))
+    assert crush.side_wall_push(wall, (-2.5, 1.0, 3.0)) == 2.5, "compression positive: the wall pushes inward"
+    groups = crush.side_wall_groups(params, [wall])
+    assert [(g["name"], g["wallName"], g["normalK"]) for g, _ in groups] == [
+        ("x_high_wall_%d" % c, "x_high", cls["wall_k"]) for c, cls in enumerate(params["classes"])]
+    assert groups[1][1] == (params["classes"][1]["tag"], params["classes"][1]["exact_mask"])
+    grips = {"top_bit": 1 << 29, "bottom_bit": 1 << 30}
+    savers = crush.grip_force_savers(grips, 7, 3, raw="raw")
+    # dataset step n is saver step n + 1 (the forces of call n + 1)
+    assert [(s["fileName"], s["beginTimeStep"], s["endTimeStep"], s["timeStepIncr"], s["tag"], s["mask"])
+            for s in savers] == [("raw/grip_force_top.dat", 1, 8, 3, 1 << 29, 1 << 29),
+                                 ("raw/grip_force_top_last.dat", 8, 8, 1, 1 << 29, 1 << 29),
+                                 ("raw/grip_force_bottom.dat", 1, 8, 3, 1 << 30, 1 << 30),
+                                 ("raw/grip_force_bottom_last.dat", 8, 8, 1, 1 << 30, 1 << 30)]
+    free = crush.kinetic_energy_savers(6, 3, raw="raw", free_mask=3 << 29)
+    assert [(s["tag"], s["mask"]) for s in free] == [(0, 3 << 29)]
+    assert crush.stale_saver_files(["grip_force_top.dat"]) == ["grip_force_top.dat"]
+
+
 CHECKS = {
     "yade": [yade_imports_without_yade, yade_reads_params_and_specimen, yade_stiffness_tables_are_the_laws,
              yade_parameter_mapping, yade_break_kind_and_output_rules, yade_writers_keep_every_bit],
     "esys": [esys_imports_without_esys, esys_reads_params_classes_and_groups, esys_null_break_ratio_is_infinite,
-             esys_interaction_groups_from_params, esys_saver_schedule, esys_walls_follow_the_path_and_rebuild, esys_snapshot_rows_in_id_order],
+             esys_interaction_groups_from_params, esys_saver_schedule, esys_walls_follow_the_path_and_rebuild, esys_snapshot_rows_in_id_order,
+             esys_side_walls_and_grips_from_boundary],
 }
 
 
