@@ -33,6 +33,10 @@ How each part of the law is expressed (what is approximate is measured in docs/e
   The script moves each wall before each step to the height demcross computed for it
   (demcross.law.platen_travel), and forces a neighbour rebuild when the walls have moved far enough that
   a sphere could meet one without being listed near it (ESyS does not rebuild for moving walls).
+* load cases (demcross/loadcases/, inputs/boundary.json): `confined` adds four fixed walls grouped per
+  radius class as the platens; under `tension` each gripped sphere's tag carries its grip's bit, the
+  grips are non-dynamic (measured: ESyS never integrates them) and moveTaggedParticlesBy moves them to
+  each step's height (inputs/grip_path.csv); a tagged force saver gives each grip's reaction.
 * what ESyS cannot do: break a bond in compression (unsupported: compressed bonds keep pushing with
   the bond stiffness and never break; `check` warns), and it applies a bond's force once more in the
   step its extension passes the break, removing it at the start of the next step.
