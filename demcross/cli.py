@@ -524,6 +524,25 @@ def smoke(out, engines, realisations, profile, **slurm):
 
 
 @main.command()
+@click.argument("calibration", type=click.Path(path_type=Path))
+@click.option("--out", type=click.Path(path_type=Path), required=True,
+              help="folder for calibration.json/.csv, calibrated/, report.html and the runs (reused when rerun)")
+@click.option("--engine", default="reference", show_default=True, help="the engine every candidate runs on")
+@click.option("--cores", type=int, default=2, show_default=True, help="engine runs at once (local profile)")
+@_slurm_options
+def calibrate(calibration, out, engine, cores, profile, **slurm):
+    """Micro-parameters from macro targets (docs/calibration.md); exit 0 met, 4 not met within the budget."""
+    from .calibrate import calibrate as run_calibration
+
+    result, status = run_calibration(calibration, out, engine=engine, cores=cores, profile=profile,
+                                     slurm=_slurm_settings(slurm))
+    values = ", ".join(f"{k} = {v:.6g}" for k, v in result["parameters"].items())
+    click.echo(f"{'met' if result['met'] else 'NOT met'} in {result['runs']} runs: {values}; "
+               f"report: {(Path(out) / 'report.html').resolve()}")
+    sys.exit(status)
+
+
+@main.command()
 @click.argument("run_dirs", nargs=-1, required=True, type=click.Path(path_type=Path))
 @click.option("--out", type=click.Path(path_type=Path), required=True, help="folder for report.html, summary.md")
 @click.option("--title", default="demcross comparison")

@@ -96,6 +96,16 @@ def fitted_slope(strain: np.ndarray, stress: np.ndarray, peak_row: int, peak: fl
     return float(slope), int(rows.sum())
 
 
+def produced_properties(case: str, shape: str) -> tuple[str, ...]:
+    """The properties `properties` gives a value for under this load case and shape (None only when the run
+    ends before its peak or a fit has too few rows): what `demcross calibrate` may take as a target."""
+    if case == "confined":
+        return ("constrained_modulus_Pa", "first_break_stress_Pa", "peak_stress_Pa", "strain_at_peak")
+    if shape == "disc" and case == "platens":
+        return ("tensile_strength_Pa", "peak_stress_Pa", "strain_at_peak")
+    return ("youngs_modulus_Pa", "peak_stress_Pa", "strain_at_peak")
+
+
 def properties(table: pd.DataFrame, df: pd.DataFrame, scenario, geometry) -> dict:
     case, shape = scenario.loading.case, geometry.shape
     strain = table["axial_strain"].to_numpy(float)

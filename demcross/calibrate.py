@@ -1,0 +1,642 @@
+"""`demcross calibrate CALIBRATION.toml --out DIR`: micro-parameters from macro targets (issue 15).
+
+    [[experiment]]                       # one or more lab tests matched at once
+    scenario = "ucs-smoke"               # a preset or a scenario TOML
+    targets = { youngs_modulus_Pa = 2.4, peak_stress_Pa = 0.095 }
+    [parameters]                         # dotted scenario fields, [lo, hi]; one value for every experiment
+    "law.bond_stiffness" = [3e3, 3e4]
+    "law.break_tension" = [1e-4, 1e-3]
+    [method]
+    name = "scaling"                     # or "grid"
+    realisations = 1                     # runs per candidate and experiment; targets are met in the mean
+    budget = 12                          # engine runs at most
+    tolerance = 0.02                     # relative, on every target
+
+A target must be a property the experiment's load case and shape produce (demcross.response.
+produced_properties). Candidates run as Snakemake batches (workflows/calibrate_candidates.smk): one
+`demcross run` per candidate x experiment x realisation, under DIR/runs, reused when the same command runs
+again.
+
+The law's scaling (the relation the scaling method stands on, and the convention both methods keep).
+Every force of the law is linear in a stiffness: bonds k, repulsion k_r, walls k_w (demcross/law.py), and
+there is no damping or gravity. Scale all three by c and write tau = t sqrt(c): m x'' = c F(x) becomes
+m d^2x/dtau^2 = F(x), the unscaled equation, provided the platens follow the same path in tau, i.e.
+velocity x sqrt(c) (acceleration x c), and the integrator takes the same steps in tau, dt / sqrt(c). Velocity
+Verlet keeps this exactly: v dt, a dt^2 and the break tests on lengths are unchanged, so every position
+at every step is the same, every force is c times the original, and the stress-strain curve is the
+original's stress x c at the same strains (tests/test_calibrate.py: bit-identical for c = 4). So E, the
+peak stress, the tensile strength are proportional to k and the strains do not depend on k. A candidate's
+k therefore always comes with k_r, k_w, the platen rate and dt scaled from the scenario as written
+(`stiffness_overrides`): the scenario's loading is kept the same in dimensionless time.
+
+method = "scaling": k from one run, strength from a 1-D iteration on the break distances.
+  - A run at (k_i, s_i) gives E_i; k_{i+1} = k_i E_target / E_i makes E exact (no run needed: the
+    rescaled candidate's curve is the run's curve times k_{i+1}/k_i).
+  - The break distances are the starting ones times one factor s. The ratio of each other target to E
+    (peak stress / E: a strain) does not depend on k and grows with s; a secant (Illinois regula falsi once
+    bracketed) on log(ratio / ratio_target) against log s finds the s, one run per step.
+  Without a modulus target k is rescaled on the stress targets instead, and s is not searched.
+method = "grid": geometric points on every parameter's [lo, hi], as many per axis as the budget allows.
+"""
+
+from __future__ import annotations
+
+import base64
+import csv
+import hashlib
+import io
+import json
+import math
+import os
+import re
+import sys
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError, field_validator
+
+from .errors import DemcrossError, InputError
+from .response import produced_properties
+from .scenario import Scenario, _read_toml, apply_overrides, format_validation_error, load_scenario, resolve_paths
+
+EXIT_NOT_MET = 4  # the search ended (budget spent, or no better point) without meeting the tolerance
+STIFFNESS = "law.bond_stiffness"
+BREAKS = ("law.break_tension", "law.break_compression")
+MODULUS_TARGETS = ("youngs_modulus_Pa", "constrained_modulus_Pa")
+# How each property scales with the stiffness factor c (law's scaling above): Pa quantities x c, strains x 1.
+STIFFNESS_POWER = {"youngs_modulus_Pa": 1, "constrained_modulus_Pa": 1, "peak_stress_Pa": 1,
+                   "tensile_strength_Pa": 1, "first_break_stress_Pa": 1, "strain_at_peak": 0}
+
+Float = Annotated[float, Strict()]
+Int = Annotated[int, Strict()]
+Str = Annotated[str, Strict()]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
+class ExperimentSpec(_Strict):
+    scenario: Str = Field(..., min_length=1, description="a preset name or a scenario TOML file")
+    targets: dict[str, Float] = Field(..., min_length=1, description="macro property -> measured value")
+
+
+class MethodSpec(_Strict):
+    name: Literal["scaling", "grid"]
+    realisations: Int = Field(1, ge=1, le=100)
+    budget: Int = Field(..., ge=1, le=100000, description="engine runs at most")
+    tolerance: Float = Field(0.02, gt=0, lt=1, description="relative, on every target")
+
+    @field_validator("name", mode="before")
+    @classmethod
+    def _known(cls, v):
+        if v == "grainlearning":
+            raise ValueError("the Bayesian method (GrainLearning) is not available yet; use 'scaling' or 'grid'")
+        return v
+
+
+class CalibrationSpec(_Strict):
+    experiment: list[ExperimentSpec] = Field(..., min_length=1)
+    parameters: dict[str, tuple[Float, Float]] = Field(..., min_length=1)
+    method: MethodSpec
+
+
+@dataclass
+class Experiment:
+    name: str  # the folder under DIR/runs
+    source: str  # what `demcross run` is given: the preset name or the absolute path of the TOML
+    raw: dict  # the scenario's TOML as read, its specimen paths made absolute
+    scenario: Scenario
+    targets: dict[str, float]
+
+
+@dataclass
+class Plan:
+    experiments: list[Experiment]
+    parameters: dict[str, tuple[float, float]]
+    method: MethodSpec
+    engine: str
+
+
+# ----------------------------------------------------------------------------- input
+
+
+def scenario_field(dotted: str):
+    """The pydantic field a dotted name points at, or None: a numeric leaf of Scenario."""
+    model, info = Scenario, None
+    for part in dotted.split("."):
+        if not (isinstance(model, type) and issubclass(model, BaseModel)) or part not in model.model_fields:
+            return None
+        info = model.model_fields[part]
+        model = info.annotation
+    if isinstance(model, type) and issubclass(model, BaseModel):
+        return None
+    return info if "float" in repr(info.annotation) else None
+
+
+def minimum_budget(method: str, n_parameters: int, runs_per_candidate: int) -> int:
+    """Scaling: the starting run and one corrected run; grid: two points on every axis."""
+    return runs_per_candidate * (2 if method == "scaling" else 2 ** n_parameters)
+
+
+def experiment_name(index: int, source: str) -> str:
+    stem = Path(source).stem if source.endswith(".toml") else source
+    return f"e{index}-" + re.sub(r"[^A-Za-z0-9_.-]", "_", stem)[:40]
+
+
+def load_plan(path: Path, engine: str = "reference") -> Plan:
+    label = str(path)
+    try:
+        raw = tomllib.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise InputError(f"{label}: no such file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"{label}: cannot read it: {exc}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"{label}: not valid TOML: {exc}") from None
+    try:
+        spec = CalibrationSpec.model_validate(raw)
+    except ValidationError as exc:
+        raise InputError(format_validation_error(label, exc)) from None
+    from .adapters import engine_names
+
+    if engine not in engine_names():
+        raise InputError(f"--engine {engine!r}: unknown engine; known: {', '.join(engine_names())}")
+    for name, (lo, hi) in spec.parameters.items():
+        where = f"{label}: parameters.{name}"
+        if scenario_field(name) is None:
+            raise InputError(f"{where}: not a numeric scenario field (e.g. law.bond_stiffness, law.break_tension)")
+        if not (lo > 0 and hi > 0):
+            raise InputError(f"{where} = [{lo!r}, {hi!r}]: bounds must be > 0")
+        if lo > hi:
+            raise InputError(f"{where} = [{lo!r}, {hi!r}]: bounds are inverted (lo > hi)")
+    method = spec.method
+    if method.name == "scaling":
+        other = [n for n in spec.parameters if n != STIFFNESS and n not in BREAKS]
+        if other:
+            raise InputError(f"{label}: parameters.{other[0]}: the scaling method varies only {STIFFNESS} and "
+                             f"{', '.join(BREAKS)}; use method.name = 'grid' for other fields")
+        if STIFFNESS not in spec.parameters:
+            raise InputError(f"{label}: parameters: the scaling method needs {STIFFNESS} (its E is one run "
+                             "and a rescale of k)")
+    experiments = []
+    for i, exp in enumerate(spec.experiment):
+        where = f"{label}: experiment[{i}]"
+        data, base, _ = _read_toml(exp.scenario)
+        source = exp.scenario if not Path(exp.scenario).is_file() else str(Path(exp.scenario).resolve())
+        sc = load_scenario(source)
+        produced = produced_properties(sc.loading.case, sc.specimen.shape)
+        for target, value in exp.targets.items():
+            if target not in produced:
+                raise InputError(f"{where}.targets.{target} = {value!r}: the scenario {exp.scenario!r} "
+                                 f"(loading.case = {sc.loading.case!r} on a {sc.specimen.shape}) does not produce "
+                                 f"it; it gives {', '.join(produced)}")
+            if not value > 0:
+                raise InputError(f"{where}.targets.{target} = {value!r}: a target must be > 0")
+        for name, bounds in spec.parameters.items():
+            for value in bounds:  # the scenario's own checks on each bound (with its scaled companions)
+                try:
+                    load_scenario(source, stiffness_overrides(sc, {name: value}))
+                except InputError as exc:
+                    raise InputError(f"{label}: parameters.{name} = {list(bounds)}: the bound {value!r} is refused "
+                                     f"by experiment[{i}]'s scenario: {exc}") from None
+        if method.name == "scaling" and sc.time.dt == "auto":
+            raise InputError(f"{where}: scenario {exp.scenario!r} has time.dt = 'auto': the scaling method needs "
+                             "a numeric dt (it scales it by sqrt(k0/k), which keeps the run the same in "
+                             "dimensionless time)")
+        experiments.append(Experiment(experiment_name(i, exp.scenario), source, resolve_paths(data, base), sc,
+                                      dict(exp.targets)))
+    runs_per_candidate = len(experiments) * method.realisations
+    least = minimum_budget(method.name, len(spec.parameters), runs_per_candidate)
+    if method.budget < least:
+        raise InputError(f"{label}: method.budget = {method.budget}: below the {method.name} method's minimum of "
+                         f"{least} runs here ({runs_per_candidate} per candidate: {len(experiments)} experiment(s) "
+                         f"x {method.realisations} realisation(s))")
+    return Plan(experiments, {k: (float(lo), float(hi)) for k, (lo, hi) in spec.parameters.items()}, method, engine)
+
+
+# ----------------------------------------------------------------------------- candidates
+
+
+def stiffness_overrides(sc: Scenario, values: dict[str, float]) -> list[str]:
+    """The --set overrides of a candidate on one scenario. A bond stiffness k comes with the law's scaling
+    (module docstring): k_r and k_w times c = k / k0, the platen velocity times sqrt(c) (acceleration
+    times c) and dt over sqrt(c), from the scenario as written."""
+    sets = {name: value for name, value in values.items()}
+    if STIFFNESS in values:
+        c = values[STIFFNESS] / sc.law.bond_stiffness
+        sets["law.repulsion_stiffness"] = sc.law.repulsion_stiffness * c
+        sets["law.wall_stiffness"] = sc.law.wall_stiffness * c
+        if sc.loading.motion == "velocity":
+            sets["loading.velocity"] = sc.loading.velocity * math.sqrt(c)
+        else:
+            sets["loading.acceleration"] = sc.loading.acceleration * c
+        if sc.time.dt != "auto":
+            sets["time.dt"] = float(sc.time.dt) / math.sqrt(c)
+    return [f"{k}={float(v)!r}" for k, v in sets.items()]
+
+
+@dataclass
+class Candidate:
+    values: dict[str, float]  # the varied parameters
+    tag: str = ""
+    stage: str = ""
+    scaled_from: str | None = None  # a rescaled candidate: the tag of the run it is the image of
+    factor: float = 1.0  # its stiffness factor k / k(run)
+    results: dict[str, dict] = field(default_factory=dict)  # experiment -> {"runs": [...], "mean": {...}}
+
+    def overrides(self, exp: Experiment) -> list[str]:
+        return stiffness_overrides(exp.scenario, self.values)
+
+
+def candidate_tag(values: dict[str, float], plan: Plan) -> str:
+    key = json.dumps({"engine": plan.engine, "values": values,
+                      "sets": {e.name: stiffness_overrides(e.scenario, values) for e in plan.experiments}},
+                     sort_keys=True)
+    return "c" + hashlib.sha256(key.encode()).hexdigest()[:12]
+
+
+class Runner:
+    """Runs batches of candidates as Snakemake workflows and reads their results back."""
+
+    def __init__(self, plan: Plan, out: Path, cores: int, profile: str | None, slurm=None):
+        self.plan, self.out, self.cores, self.profile, self.slurm = plan, out, cores, profile, slurm
+        self.known: dict[str, Candidate] = {}
+        self.runs_used = 0
+
+    def runs_per_candidate(self) -> int:
+        return len(self.plan.experiments) * self.plan.method.realisations
+
+    def run(self, batch: list[Candidate]) -> list[Candidate]:
+        from .reproduce import run_workflow
+
+        for c in batch:
+            c.tag = candidate_tag(c.values, self.plan)
+        fresh = [c for c in batch if c.tag not in self.known]
+        for c in fresh:
+            self.known[c.tag] = c
+        if fresh:
+            config = {
+                "experiments": {e.name: e.source for e in self.plan.experiments},
+                "candidates": {t: {e.name: c.overrides(e) for e in self.plan.experiments}
+                               for t, c in self.known.items() if c.scaled_from is None},
+                "runs": {t: {"engine": self.plan.engine, "emulates": None, "overrides": {}}
+                         for t, c in self.known.items() if c.scaled_from is None},
+                "presets": [e.name for e in self.plan.experiments],
+                "realisations": self.plan.method.realisations,
+            }
+            try:
+                run_workflow("calibrate_candidates.smk", self.out, config, cores=self.cores, profile=self.profile,
+                             slurm=self.slurm)
+            except DemcrossError as exc:  # lost jobs have stand-ins by now: they are failed candidates
+                print(f"demcross: {exc}", file=sys.stderr)
+            self.runs_used += len(fresh) * self.runs_per_candidate()
+            for c in fresh:
+                self.read(c)
+        return [self.known[c.tag] for c in batch]
+
+    def read(self, c: Candidate) -> None:
+        for e in self.plan.experiments:
+            runs = []
+            for real in range(self.plan.method.realisations):
+                run_dir = self.out / "runs" / e.name / c.tag / f"r{real}"
+                try:
+                    meta = json.loads((run_dir / "run.json").read_text())
+                except (OSError, ValueError):
+                    meta = {"status": "missing"}
+                runs.append({"dir": str(run_dir.relative_to(self.out)), "status": meta.get("status"),
+                             "response": meta.get("response") or {}})
+            c.results[e.name] = {"runs": runs, "mean": mean_response(runs, e.targets)}
+
+    def rescaled(self, source: Candidate, k: float) -> Candidate:
+        """The exact image of a finished candidate at another k (the law's scaling): no run."""
+        factor = k / source.values[STIFFNESS]
+        c = Candidate({**source.values, STIFFNESS: k}, stage="rescale", scaled_from=source.tag, factor=factor)
+        c.tag = candidate_tag(c.values, self.plan)
+        for name, res in source.results.items():
+            mean = {p: (None if v is None else v * factor ** STIFFNESS_POWER[p]) for p, v in res["mean"].items()}
+            c.results[name] = {"runs": res["runs"], "mean": mean}
+        self.known.setdefault(c.tag, c)
+        return c
+
+
+def mean_response(runs: list[dict], targets: dict[str, float]) -> dict[str, float | None]:
+    """The ensemble mean of each target property; None when any realisation failed or lacks it."""
+    out = {}
+    for prop in targets:
+        values = [r["response"].get(prop) if r["status"] == "ok" else None for r in runs]
+        out[prop] = None if any(v is None for v in values) else sum(values) / len(values)
+    return out
+
+
+def misfits(c: Candidate, plan: Plan) -> dict[str, dict[str, float]]:
+    out = {}
+    for e in plan.experiments:
+        mean = c.results.get(e.name, {}).get("mean", {})
+        out[e.name] = {p: (math.inf if mean.get(p) is None else abs(mean[p] - t) / abs(t)) for p, t in e.targets.items()}
+    return out
+
+
+def worst_misfit(c: Candidate, plan: Plan) -> float:
+    return max(m for per in misfits(c, plan).values() for m in per.values())
+
+
+def failed_experiments(c: Candidate, plan: Plan) -> list[str]:
+    return [e.name for e in plan.experiments
+            if any(r["status"] != "ok" for r in c.results[e.name]["runs"])
+            or any(v is None for v in c.results[e.name]["mean"].values())]
+
+
+# ----------------------------------------------------------------------------- methods
+
+
+def geometric_mean(lo: float, hi: float) -> float:
+    return math.sqrt(lo * hi)
+
+
+def clip(x: float, lo: float, hi: float) -> float:
+    return min(max(x, lo), hi)
+
+
+def log_ratio_targets(c: Candidate, plan: Plan, names) -> list[float]:
+    """log(value / target) of the named target properties over every experiment (None if one is missing)."""
+    out = []
+    for e in plan.experiments:
+        for p, t in e.targets.items():
+            if p in names:
+                v = c.results[e.name]["mean"][p]
+                if v is None or v <= 0:
+                    return None
+                out.append(math.log(v / t))
+    return out
+
+
+def search_scaling(plan: Plan, runner: Runner, tolerance: float) -> list[Candidate]:
+    bounds = plan.parameters
+    k_lo, k_hi = bounds[STIFFNESS]
+    start_breaks = {n: (geometric_mean(*bounds[n]) if n in bounds else None) for n in BREAKS}
+    varied = [n for n in BREAKS if n in bounds]
+    # the common factor s on the break distances stays inside every break's bounds
+    s_lo = max([bounds[n][0] / start_breaks[n] for n in varied], default=1.0)
+    s_hi = min([bounds[n][1] / start_breaks[n] for n in varied], default=1.0)
+    targets = {p for e in plan.experiments for p in e.targets}
+    modulus = [p for p in targets if p in MODULUS_TARGETS]
+    stiffness_on = modulus or [p for p in targets if STIFFNESS_POWER[p] == 1]
+    shape_on = [p for p in targets if p not in stiffness_on] if varied else []
+
+    def values(k: float, s: float) -> dict[str, float]:
+        return {STIFFNESS: k, **{n: start_breaks[n] * s for n in varied}}
+
+    history: list[Candidate] = []
+    tried: list[tuple[float, float]] = []  # (log s, f(s)) of the finished runs
+    k, s, stage = geometric_mean(k_lo, k_hi), 1.0, "start"
+    illinois_side = 0
+    while runner.runs_used + runner.runs_per_candidate() <= plan.method.budget:
+        if candidate_tag(values(k, s), plan) in runner.known:  # no new point to try
+            break
+        (ran,) = runner.run([Candidate(values(k, s), stage=stage)])
+        history.append(ran)
+        failed = failed_experiments(ran, plan)
+        if failed:
+            if stage == "start":
+                raise InputError(f"experiment {failed[0]!r} fails on the {plan.engine} engine at the starting point "
+                                 f"{ran.values} (runs under {runner.out / 'runs' / failed[0] / ran.tag})")
+            # a failed step: halve it in log s toward the last good point, the search goes on
+            s = math.exp((math.log(s) + tried[-1][0]) / 2) if tried else s
+            stage = "retry"
+            continue
+        ratios = log_ratio_targets(ran, plan, stiffness_on)
+        k_new = clip(k * math.exp(-sum(ratios) / len(ratios)), k_lo, k_hi)
+        scaled = runner.rescaled(ran, k_new)
+        history.append(scaled)
+        if worst_misfit(scaled, plan) <= tolerance or not shape_on:
+            break
+        f = sum(log_ratio_targets(scaled, plan, shape_on)) / len(shape_on)
+        tried.append((math.log(s), f))
+        k = k_new
+        s_next = next_factor(tried, illinois_side)
+        if s_next is None:
+            break
+        log_s, illinois_side = s_next
+        s_new = clip(math.exp(log_s), s_lo, s_hi)
+        if abs(math.log(s_new) - math.log(s)) < 1e-12:  # pinned at a bound
+            break
+        s, stage = s_new, "strength"
+    return history
+
+
+def next_factor(tried: list[tuple[float, float]], side: int) -> tuple[float, int] | None:
+    """Next log s on f(log s) = 0, f increasing: first a step assuming f ~ log s (strength proportional to the
+    break distance), then the secant, and regula falsi with the Illinois correction once bracketed."""
+    x, f = tried[-1]
+    if len(tried) == 1:
+        return x - f, 0
+    below = [(xi, fi) for xi, fi in tried if fi < 0]
+    above = [(xi, fi) for xi, fi in tried if fi > 0]
+    if below and above:
+        (xa, fa), (xb, fb) = max(below, key=lambda t: t[1]), min(above, key=lambda t: t[1])
+        # Illinois: halve the weight of an end that has stayed twice in a row
+        new_side = 1 if f > 0 else -1
+        if new_side == side:
+            if side > 0:
+                fa = fa / 2
+            else:
+                fb = fb / 2
+        return xa - fa * (xb - xa) / (fb - fa), new_side
+    (x0, f0) = tried[-2]
+    if f == f0 or x == x0:
+        return x - f, 0
+    slope = (f - f0) / (x - x0)
+    if slope <= 0:  # not monotone here (noise): fall back on the proportional step
+        slope = 1.0
+    return x - f / slope, 0
+
+
+def search_grid(plan: Plan, runner: Runner) -> list[Candidate]:
+    names = list(plan.parameters)
+    per_axis = int(math.floor((plan.method.budget / runner.runs_per_candidate()) ** (1 / len(names)) + 1e-9))
+    axes = []
+    for n in names:
+        lo, hi = plan.parameters[n]
+        axes.append([lo * (hi / lo) ** (i / (per_axis - 1)) for i in range(per_axis)] if lo != hi else [lo])
+    points = [{}]
+    for n, axis in zip(names, axes):
+        points = [{**p, n: v} for p in points for v in axis]
+    batch = runner.run([Candidate(p, stage="grid") for p in points])
+    first = batch[0]
+    failed = failed_experiments(first, plan) if len(batch) and all(failed_experiments(c, plan) for c in batch) else []
+    if failed:
+        raise InputError(f"experiment {failed[0]!r} fails on the {plan.engine} engine at every grid point "
+                         f"(e.g. runs under {runner.out / 'runs' / failed[0] / first.tag})")
+    return batch
+
+
+# ----------------------------------------------------------------------------- outputs
+
+
+def toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return repr(v)
+    if isinstance(v, str):
+        return json.dumps(v)  # a TOML basic string: JSON's escapes are TOML's
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
+    raise TypeError(f"no TOML form for {type(v).__name__}")
+
+
+def toml_text(data: dict, prefix: str = "") -> str:
+    """A scenario's data as TOML (its tables are plain dicts of scalars, lists and sub-tables)."""
+    lines = [f"{k} = {toml_value(v)}" for k, v in data.items() if not isinstance(v, dict)]
+    for k, v in data.items():
+        if isinstance(v, dict):
+            name = f"{prefix}{k}"
+            scalars = {a: b for a, b in v.items() if not isinstance(b, dict)}
+            if scalars or not v:
+                lines += ["", f"[{name}]", toml_text(scalars).rstrip("\n")] if scalars else ["", f"[{name}]"]
+            subtables = {a: b for a, b in v.items() if isinstance(b, dict)}
+            if subtables:
+                lines.append(toml_text(subtables, prefix=f"{name}.").rstrip("\n"))
+    return "\n".join(line for line in lines) + "\n"
+
+
+def write_atomic(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def write_outputs(plan: Plan, runner: Runner, history: list[Candidate], out: Path, best: Candidate,
+                  met: bool) -> dict:
+    per_misfit = misfits(best, plan)
+    result = {
+        "method": plan.method.name,
+        "engine": plan.engine,
+        "parameters": dict(best.values),
+        "targets": {e.name: {p: {"target": t, "achieved": best.results[e.name]["mean"][p],
+                                 "relative_misfit": per_misfit[e.name][p] if math.isfinite(per_misfit[e.name][p])
+                                 else None} for p, t in e.targets.items()} for e in plan.experiments},
+        "met": met,
+        "tolerance": plan.method.tolerance,
+        "runs": runner.runs_used,
+        "budget": plan.method.budget,
+        "best_candidate": best.tag,
+        "scaled_from": best.scaled_from,
+        "experiments": {e.name: e.source for e in plan.experiments},
+    }
+    write_atomic(out / "calibration.json", json.dumps(result, indent=2) + "\n")
+    calibrated = out / "calibrated"
+    calibrated.mkdir(exist_ok=True)
+    for e in plan.experiments:
+        data = apply_overrides(e.raw, best.overrides(e))
+        data["description"] = (f"{data.get('description', '')} | calibrated by demcross calibrate "
+                               f"({plan.method.name}, {plan.engine}): " +
+                               ", ".join(f"{k} = {v:.6g}" for k, v in best.values.items())).lstrip(" |")
+        write_atomic(calibrated / f"{e.name}.toml", toml_text(data))
+    names = list(plan.parameters)
+    props = sorted({p for e in plan.experiments for p in e.targets})
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    w.writerow(["order", "candidate", "stage", "scaled_from", *names, "experiment", "runs", "statuses",
+                *props, "worst_misfit"])
+    for i, c in enumerate(history):
+        worst = worst_misfit(c, plan)
+        for e in plan.experiments:
+            res = c.results[e.name]
+            w.writerow([i, c.tag, c.stage, c.scaled_from or "", *(repr(c.values.get(n)) for n in names), e.name,
+                        " ".join(r["dir"] for r in res["runs"]), " ".join(str(r["status"]) for r in res["runs"]),
+                        *("" if res["mean"].get(p) is None else repr(res["mean"][p]) for p in props),
+                        repr(worst) if math.isfinite(worst) else "inf"])
+    write_atomic(out / "calibration.csv", buf.getvalue())
+    write_atomic(out / "report.html", report_html(plan, history, best, result, out))
+    return result
+
+
+def report_html(plan: Plan, history: list[Candidate], best: Candidate, result: dict, out: Path) -> str:
+    import html
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import pandas as pd
+
+    fig, axes = plt.subplots(1, 1 + len(plan.experiments), figsize=(4.2 * (1 + len(plan.experiments)), 3.4))
+    worst = [worst_misfit(c, plan) for c in history]
+    axes[0].semilogy(range(len(worst)), [w if math.isfinite(w) else float("nan") for w in worst], "o-")
+    axes[0].axhline(plan.method.tolerance, color="grey", ls="--", label="tolerance")
+    axes[0].set(xlabel="candidate (order)", ylabel="worst relative misfit", title="convergence")
+    axes[0].legend()
+    source = best if best.scaled_from is None else next(
+        (c for c in history if c.tag == best.scaled_from), best)
+    for ax, e in zip(axes[1:], plan.experiments):
+        for r in source.results[e.name]["runs"]:
+            path = out / r["dir"] / "response.csv"
+            if r["status"] == "ok" and path.exists():
+                t = pd.read_csv(path)
+                ax.plot(t["axial_strain"], t["axial_stress_Pa"] * best.factor, lw=1)
+        mean = best.results[e.name]["mean"]
+        for p, target in e.targets.items():
+            if p == "peak_stress_Pa" and mean.get("strain_at_peak") is not None:
+                ax.plot([mean["strain_at_peak"]], [target], "k*", ms=10, label="target peak")
+            elif p == "peak_stress_Pa":
+                ax.axhline(target, color="k", ls=":", label="target peak")
+            elif p == "tensile_strength_Pa":  # the curve is F/(D t); the strength 2 F/(pi D t)
+                ax.axhline(target * math.pi / 2, color="k", ls=":", label="target tensile strength, as F/(D t)")
+            elif p in MODULUS_TARGETS:
+                eps = max((mean.get("strain_at_peak") or 0.05) * 0.5, 1e-9)
+                ax.plot([0, eps], [0, target * eps], "k--", label=f"target {p}")
+        ax.set(xlabel="axial strain", ylabel="axial stress (Pa)", title=f"{e.name} (calibrated)")
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    png = io.BytesIO()
+    fig.savefig(png, format="png", dpi=80)
+    plt.close(fig)
+    rows = "".join(
+        f"<tr><td>{i}</td><td>{c.tag}</td><td>{c.stage}</td>"
+        + "".join(f"<td>{c.values.get(n, float('nan')):.5g}</td>" for n in plan.parameters)
+        + f"<td>{w:.3g}</td></tr>" for i, (c, w) in enumerate(zip(history, worst)))
+    head = "".join(f"<th>{html.escape(n)}</th>" for n in plan.parameters)
+    targets = "".join(
+        f"<tr><td>{html.escape(e)}</td><td>{html.escape(p)}</td><td>{v['target']:.5g}</td>"
+        f"<td>{'' if v['achieved'] is None else format(v['achieved'], '.5g')}</td>"
+        f"<td>{'' if v['relative_misfit'] is None else format(v['relative_misfit'], '.3g')}</td></tr>"
+        for e, per in result["targets"].items() for p, v in per.items())
+    note = (f"The calibrated candidate is candidate {best.scaled_from}'s run rescaled exactly to "
+            f"k = {best.values[STIFFNESS]:.6g} (the law's scaling; its curves are that run's stress x "
+            f"{best.factor:.6g})." if best.scaled_from else "")
+    return (f"<!doctype html><meta charset=utf-8><title>demcross calibrate</title>"
+            f"<h1>demcross calibrate: {plan.method.name} on {html.escape(plan.engine)}</h1>"
+            f"<p>met: <b>{result['met']}</b> (tolerance {plan.method.tolerance:g}), {result['runs']} engine runs "
+            f"of a budget of {plan.method.budget}. {note}</p>"
+            f"<table border=1><tr><th>experiment</th><th>target</th><th>value</th><th>achieved</th>"
+            f"<th>relative misfit</th></tr>{targets}</table>"
+            f"<img src='data:image/png;base64,{base64.b64encode(png.getvalue()).decode()}'>"
+            f"<h2>Candidates</h2><table border=1><tr><th>#</th><th>candidate</th><th>stage</th>{head}"
+            f"<th>worst misfit</th></tr>{rows}</table>")
+
+
+# ----------------------------------------------------------------------------- entry point
+
+
+def calibrate(path: Path, out: Path, engine: str = "reference", cores: int = 2, profile: str | None = None,
+              slurm=None) -> tuple[dict, int]:
+    """Run the calibration; returns calibration.json's content and the exit status (0 met, EXIT_NOT_MET)."""
+    plan = load_plan(Path(path), engine)
+    out = Path(out).resolve()
+    out.mkdir(parents=True, exist_ok=True)
+    runner = Runner(plan, out, cores, profile, slurm)
+    tol = plan.method.tolerance
+    history = search_scaling(plan, runner, tol) if plan.method.name == "scaling" else search_grid(plan, runner)
+    best = min(history, key=lambda c: worst_misfit(c, plan))
+    if not math.isfinite(worst_misfit(best, plan)):
+        raise InputError(f"{path}: no candidate gave every target (every run failed or ended before its peak); "
+                         f"see {out / 'runs'}")
+    met = worst_misfit(best, plan) <= tol
+    result = write_outputs(plan, runner, history, out, best, met)
+    return result, (0 if met else EXIT_NOT_MET)

@@ -1,0 +1,189 @@
+"""`demcross calibrate` (demcross/calibrate.py): the law's scaling on a real run, a round trip on the
+reference engine, and bad input (exit 2 naming the field and the value)."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from demcross.calibrate import EXIT_NOT_MET, STIFFNESS_POWER, calibrate, load_plan, stiffness_overrides
+from demcross.errors import InputError
+from demcross.response import produced_properties
+from demcross.scenario import load_scenario
+from helpers import demcross
+
+KNOWN = {"law.bond_stiffness": 1000.0, "law.break_tension": 3e-4, "law.break_compression": 3e-4}
+
+
+def measured(run_dir: Path) -> dict:
+    return json.loads((run_dir / "run.json").read_text())["response"]
+
+
+def run_ok(scenario, out: Path, sets: list[str]) -> dict:
+    proc = demcross("run", scenario, "--engine", "reference", "--out", out, "--quiet",
+                    *(a for s in sets for a in ("--set", s)))
+    assert proc.returncode == 0, proc.stderr
+    return measured(out)
+
+
+def write_calibration(path: Path, experiments: list[tuple[str, dict]], parameters: dict, method: dict) -> Path:
+    lines = []
+    for scenario, targets in experiments:
+        lines += ["[[experiment]]", f"scenario = {json.dumps(scenario)}",
+                  "targets = { " + ", ".join(f"{k} = {v!r}" for k, v in targets.items()) + " }"]
+    lines += ["[parameters]"] + [f'"{k}" = [{lo!r}, {hi!r}]' for k, (lo, hi) in parameters.items()]
+    lines += ["[method]"] + [f"{k} = {json.dumps(v)}" for k, v in method.items()]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def test_scaling_identity_on_the_reference(tmp_path):
+    """k x 4 (bond, repulsion and wall together), platen velocity x 2, dt / 2: the same run in dimensionless
+    time, so the stress-strain curve is the original's stress x 4 at the same strains, to round-off."""
+    sc = load_scenario("ucs-smoke")
+    scaled = stiffness_overrides(sc, {"law.bond_stiffness": 4 * sc.law.bond_stiffness})
+    assert sorted(scaled) == sorted(["law.bond_stiffness=4000.0", "law.repulsion_stiffness=4000.0",
+                                     "law.wall_stiffness=4000.0", "loading.velocity=0.008", "time.dt=0.001"])
+    base = run_ok("ucs-smoke", tmp_path / "k1", ["output.snapshots=[]"])
+    four = run_ok("ucs-smoke", tmp_path / "k4", ["output.snapshots=[]", *scaled])
+    a, b = (pd.read_csv(tmp_path / d / "response.csv") for d in ("k1", "k4"))
+    assert len(a) == len(b) == 201
+    np.testing.assert_allclose(b["axial_strain"], a["axial_strain"], rtol=1e-12, atol=0)
+    scale = np.abs(a["axial_stress_Pa"]).max()
+    assert scale > 0
+    np.testing.assert_allclose(b["axial_stress_Pa"], 4 * a["axial_stress_Pa"], rtol=0, atol=1e-12 * 4 * scale)
+    assert four["youngs_modulus_Pa"] == pytest.approx(4 * base["youngs_modulus_Pa"], rel=1e-12)
+    assert four["peak_stress_Pa"] == pytest.approx(4 * base["peak_stress_Pa"], rel=1e-12)
+    assert four["strain_at_peak"] == pytest.approx(base["strain_at_peak"], rel=1e-12)
+    # the targets a calibration may take are exactly the properties the run gives a value for
+    given = {p for p in STIFFNESS_POWER if base.get(p) is not None}
+    assert given == set(produced_properties(base["case"], base["shape"]))
+
+
+def test_round_trip_scaling_recovers_k(tmp_path):
+    """Measure ucs-smoke's E and brazilian-smoke's tensile strength at known parameters, calibrate from them
+    as targets with a starting range around other values: k within 5 % (in fact to round-off) in 4 runs."""
+    sets = [f"{k}={v!r}" for k, v in KNOWN.items()] + ["output.snapshots=[]"]
+    ucs = run_ok("ucs-smoke", tmp_path / "known-ucs", sets)
+    disc = run_ok("brazilian-smoke", tmp_path / "known-disc", sets)
+    assert set(produced_properties(disc["case"], disc["shape"])) == {p for p in STIFFNESS_POWER if disc.get(p)}
+    toml = write_calibration(
+        tmp_path / "cal.toml",
+        [("ucs-smoke", {"youngs_modulus_Pa": ucs["youngs_modulus_Pa"]}),
+         ("brazilian-smoke", {"tensile_strength_Pa": disc["tensile_strength_Pa"]})],
+        {"law.bond_stiffness": (200.0, 2e4), "law.break_tension": (5e-5, 1e-3), "law.break_compression": (5e-5, 1e-3)},
+        {"name": "scaling", "realisations": 1, "budget": 12, "tolerance": 0.02})
+    out = tmp_path / "cal"
+    started = time.monotonic()
+    result, status = calibrate(toml, out, cores=2)
+    print(f"round trip: {result['runs']} runs, {time.monotonic() - started:.1f} s")
+    assert status == 0 and result["met"]
+    assert result["runs"] == 4  # the starting run, then one strength step (each: 2 experiments)
+    k = result["parameters"]["law.bond_stiffness"]
+    assert abs(k / KNOWN["law.bond_stiffness"] - 1) < 0.05
+    for per in result["targets"].values():
+        for v in per.values():
+            assert v["relative_misfit"] <= 0.02
+    saved = json.loads((out / "calibration.json").read_text())
+    assert saved["parameters"] == result["parameters"] and saved["runs"] == 4
+    table = pd.read_csv(out / "calibration.csv")
+    assert set(table["experiment"]) == {"e0-ucs-smoke", "e1-brazilian-smoke"}
+    assert (out / "report.html").stat().st_size < 300_000
+    # the calibrated scenario, run as written, gives the target E: the rescale is exact
+    calibrated = out / "calibrated" / "e0-ucs-smoke.toml"
+    sc = load_scenario(calibrated)
+    assert sc.law.bond_stiffness == k
+    again = run_ok(calibrated, tmp_path / "check", [])
+    assert again["youngs_modulus_Pa"] == pytest.approx(ucs["youngs_modulus_Pa"], rel=1e-9)
+
+
+def test_experiment_failing_at_the_start_is_exit_2(tmp_path):
+    # break distances of 1 mm: ucs-smoke's 400 steps end before its peak, so E is not measured
+    toml = write_calibration(tmp_path / "c.toml", [("ucs-smoke", {"youngs_modulus_Pa": 2.0})],
+                             {"law.bond_stiffness": (500.0, 2000.0), "law.break_tension": (1e-3, 1e-3),
+                              "law.break_compression": (1e-3, 1e-3)}, {"name": "scaling", "budget": 4})
+    proc = demcross("calibrate", toml, "--out", tmp_path / "out")
+    assert proc.returncode == 2, proc.stderr
+    assert "e0-ucs-smoke" in proc.stderr and "starting point" in proc.stderr
+    assert "Traceback" not in proc.stderr
+
+
+def test_not_met_within_the_bounds_is_its_own_exit_status(tmp_path):
+    # E = 2.37 Pa needs k = 1000; the bounds stop k at 2000
+    toml = write_calibration(tmp_path / "c.toml", [("ucs-smoke", {"youngs_modulus_Pa": 2.372917786383056})],
+                             {"law.bond_stiffness": (2000.0, 4000.0)}, {"name": "scaling", "budget": 2})
+    proc = demcross("calibrate", toml, "--out", tmp_path / "out")
+    assert proc.returncode == EXIT_NOT_MET == 4, proc.stderr
+    result = json.loads((tmp_path / "out" / "calibration.json").read_text())
+    assert result["met"] is False and result["parameters"]["law.bond_stiffness"] == 2000.0
+    assert result["targets"]["e0-ucs-smoke"]["youngs_modulus_Pa"]["relative_misfit"] == pytest.approx(1.0)
+
+
+GOOD = {"experiments": [("ucs-smoke", {"youngs_modulus_Pa": 2.0})],
+        "parameters": {"law.bond_stiffness": (500.0, 2000.0)},
+        "method": {"name": "scaling", "budget": 4}}
+
+
+def bad(tmp_path, **change) -> str:
+    spec = {**GOOD, **change}
+    toml = write_calibration(tmp_path / "bad.toml", spec["experiments"], spec["parameters"], spec["method"])
+    with pytest.raises(InputError) as err:
+        load_plan(toml)
+    return str(err.value)
+
+
+def test_good_input_is_accepted(tmp_path):
+    plan = load_plan(write_calibration(tmp_path / "ok.toml", GOOD["experiments"], GOOD["parameters"], GOOD["method"]))
+    assert plan.method.realisations == 1 and plan.experiments[0].name == "e0-ucs-smoke"
+
+
+@pytest.mark.parametrize("parameters, expected", [
+    ({"law.bond_stifness": (1.0, 2.0)}, "parameters.law.bond_stifness: not a numeric scenario field"),
+    ({"specimen.shape": (1.0, 2.0)}, "parameters.specimen.shape: not a numeric scenario field"),
+    ({"law": (1.0, 2.0)}, "parameters.law: not a numeric scenario field"),
+    ({"law.bond_stiffness": (2000.0, 500.0)}, "parameters.law.bond_stiffness = [2000.0, 500.0]: bounds are inverted"),
+    ({"law.bond_stiffness": (0.0, 500.0)}, "parameters.law.bond_stiffness = [0.0, 500.0]: bounds must be > 0"),
+    ({"law.bond_stiffness": (-5.0, 500.0)}, "= [-5.0, 500.0]: bounds must be > 0"),
+    ({"law.bond_stiffness": (500.0, 2000.0), "law.density": (1.0, 2.0)},
+     "parameters.law.density: the scaling method varies only"),
+])
+def test_bad_parameters(tmp_path, parameters, expected):
+    assert expected in bad(tmp_path, parameters=parameters)
+
+
+def test_target_the_load_case_does_not_produce(tmp_path):
+    msg = bad(tmp_path, experiments=[("smoke", {"tensile_strength_Pa": 4.0})])
+    assert "experiment[0].targets.tensile_strength_Pa = 4.0" in msg and "on a box" in msg
+    msg = bad(tmp_path, experiments=[("brazilian-smoke", {"youngs_modulus_Pa": 2.0})])
+    assert "targets.youngs_modulus_Pa = 2.0" in msg and "on a disc" in msg
+    assert "targets.made_up = 1.0" in bad(tmp_path, experiments=[("ucs-smoke", {"made_up": 1.0})])
+
+
+def test_bad_method(tmp_path):
+    assert "method.budget = 1: below the scaling method's minimum of 2" in bad(
+        tmp_path, method={"name": "scaling", "budget": 1})
+    assert "below the grid method's minimum of 4" in bad(
+        tmp_path, method={"name": "grid", "budget": 3},
+        parameters={"law.bond_stiffness": (500.0, 2000.0), "law.break_tension": (1e-4, 1e-3)})
+    assert "method.name = 'annealing'" in bad(tmp_path, method={"name": "annealing", "budget": 4})
+    assert "GrainLearning" in bad(tmp_path, method={"name": "grainlearning", "budget": 4})
+    assert "method.tolerance = 2.0" in bad(tmp_path, method={"name": "grid", "budget": 4, "tolerance": 2.0})
+    assert "method.realisations = 'three'" in bad(tmp_path, method={"name": "grid", "budget": 4,
+                                                                      "realisations": "three"})
+
+
+def test_bad_file_and_engine_on_the_command_line(tmp_path):
+    (tmp_path / "x.toml").write_text("[[experiment]\n")
+    proc = demcross("calibrate", tmp_path / "x.toml", "--out", tmp_path / "o")
+    assert proc.returncode == 2 and "not valid TOML" in proc.stderr and "Traceback" not in proc.stderr
+    good = write_calibration(tmp_path / "ok.toml", GOOD["experiments"], GOOD["parameters"], GOOD["method"])
+    proc = demcross("calibrate", good, "--out", tmp_path / "o", "--engine", "nope")
+    assert proc.returncode == 2 and "--engine 'nope'" in proc.stderr
+    proc = demcross("calibrate", tmp_path / "missing.toml", "--out", tmp_path / "o")
+    assert proc.returncode == 2 and "no such file" in proc.stderr
+    assert not (tmp_path / "o" / "runs").exists()
