@@ -187,3 +187,16 @@ def test_bad_file_and_engine_on_the_command_line(tmp_path):
     proc = demcross("calibrate", tmp_path / "missing.toml", "--out", tmp_path / "o")
     assert proc.returncode == 2 and "no such file" in proc.stderr
     assert not (tmp_path / "o" / "runs").exists()
+
+
+def test_a_failed_candidate_is_recorded_and_the_search_goes_on(tmp_path):
+    # dt = 0.2 s is above ucs-smoke's stability limit: that candidate's run is refused (exit 2 of demcross run)
+    toml = write_calibration(tmp_path / "c.toml", [("ucs-smoke", {"youngs_modulus_Pa": 2.372917786383056})],
+                             {"time.dt": (0.002, 0.2)}, {"name": "grid", "budget": 2})
+    result, status = calibrate(toml, tmp_path / "out")
+    assert status == 0 and result["parameters"] == {"time.dt": 0.002} and result["runs"] == 2
+    table = pd.read_csv(tmp_path / "out" / "calibration.csv")
+    assert list(table["statuses"]) == ["ok", "invalid-input"]
+    assert list(table["worst_misfit"])[1] == float("inf")
+    refused = Path(tmp_path / "out" / table["runs"][1]).with_suffix(".stderr").read_text()
+    assert "stability limit" in refused
