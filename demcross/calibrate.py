@@ -59,7 +59,8 @@ from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError, fiel
 
 from .errors import DemcrossError, InputError
 from .response import produced_properties
-from .scenario import Scenario, _read_toml, apply_overrides, format_validation_error, load_scenario, resolve_paths
+from .scenario import (Scenario, _read_toml, apply_overrides, format_validation_error, load_scenario, preset_names,
+                       resolve_paths)
 
 EXIT_NOT_MET = 4  # the search ended (budget spent, or no better point) without meeting the tolerance
 STIFFNESS = "law.bond_stiffness"
@@ -184,9 +185,14 @@ def load_plan(path: Path, engine: str = "reference") -> Plan:
     experiments = []
     for i, exp in enumerate(spec.experiment):
         where = f"{label}: experiment[{i}]"
-        data, base, _ = _read_toml(exp.scenario)
-        source = exp.scenario if not Path(exp.scenario).is_file() else str(Path(exp.scenario).resolve())
-        sc = load_scenario(source)
+        # a file relative to the calibration's folder, else a preset
+        as_file = Path(path).resolve().parent / exp.scenario
+        source = str(as_file) if as_file.is_file() or exp.scenario not in preset_names() else exp.scenario
+        try:
+            data, base, _ = _read_toml(source)
+            sc = load_scenario(source)
+        except InputError as exc:
+            raise InputError(f"{where}.scenario = {exp.scenario!r}: {exc}") from None
         produced = produced_properties(sc.loading.case, sc.specimen.shape)
         for target, value in exp.targets.items():
             if target not in produced:
@@ -308,7 +314,8 @@ class Runner:
                     meta = {"status": "missing"}
                 runs.append({"dir": str(run_dir.relative_to(self.out)), "status": meta.get("status"),
                              "response": meta.get("response") or {}})
-            c.results[e.name] = {"runs": runs, "mean": mean_response(runs, e.targets)}
+            c.results[e.name] = {"runs": runs, "mean": mean_response(runs, e.targets),
+                                 "spread": spread_response(runs, e.targets)}
 
     def rescaled(self, source: Candidate, k: float) -> Candidate:
         """The exact image of a finished candidate at another k (the law's scaling): no run."""
@@ -316,18 +323,33 @@ class Runner:
         c = Candidate({**source.values, STIFFNESS: k}, stage="rescale", scaled_from=source.tag, factor=factor)
         c.tag = candidate_tag(c.values, self.plan)
         for name, res in source.results.items():
-            mean = {p: (None if v is None else v * factor ** STIFFNESS_POWER[p]) for p, v in res["mean"].items()}
-            c.results[name] = {"runs": res["runs"], "mean": mean}
+            scaled = {part: {p: (None if v is None else v * factor ** STIFFNESS_POWER[p]) for p, v in res[part].items()}
+                      for part in ("mean", "spread")}
+            c.results[name] = {"runs": res["runs"], **scaled}
         self.known.setdefault(c.tag, c)
         return c
 
 
 def mean_response(runs: list[dict], targets: dict[str, float]) -> dict[str, float | None]:
     """The ensemble mean of each target property; None when any realisation failed or lacks it."""
+    return {p: (None if v is None else v[0]) for p, v in ensemble(runs, targets).items()}
+
+
+def spread_response(runs: list[dict], targets: dict[str, float]) -> dict[str, float | None]:
+    """The ensemble's sample standard deviation of each target property; None with one realisation."""
+    return {p: (None if v is None else v[1]) for p, v in ensemble(runs, targets).items()}
+
+
+def ensemble(runs: list[dict], targets: dict[str, float]) -> dict[str, tuple[float, float | None] | None]:
     out = {}
     for prop in targets:
         values = [r["response"].get(prop) if r["status"] == "ok" else None for r in runs]
-        out[prop] = None if any(v is None for v in values) else sum(values) / len(values)
+        if any(v is None for v in values):
+            out[prop] = None
+            continue
+        mean = sum(values) / len(values)
+        spread = math.sqrt(sum((v - mean) ** 2 for v in values) / (len(values) - 1)) if len(values) > 1 else None
+        out[prop] = (mean, spread)
     return out
 
 
@@ -519,6 +541,7 @@ def write_outputs(plan: Plan, runner: Runner, history: list[Candidate], out: Pat
         "engine": plan.engine,
         "parameters": dict(best.values),
         "targets": {e.name: {p: {"target": t, "achieved": best.results[e.name]["mean"][p],
+                                 "spread": best.results[e.name]["spread"][p],
                                  "relative_misfit": per_misfit[e.name][p] if math.isfinite(per_misfit[e.name][p])
                                  else None} for p, t in e.targets.items()} for e in plan.experiments},
         "met": met,
@@ -543,7 +566,7 @@ def write_outputs(plan: Plan, runner: Runner, history: list[Candidate], out: Pat
     buf = io.StringIO()
     w = csv.writer(buf)
     w.writerow(["order", "candidate", "stage", "scaled_from", *names, "experiment", "runs", "statuses",
-                *props, "worst_misfit"])
+                *props, *(f"spread_{p}" for p in props), "worst_misfit"])
     for i, c in enumerate(history):
         worst = worst_misfit(c, plan)
         for e in plan.experiments:
@@ -551,6 +574,7 @@ def write_outputs(plan: Plan, runner: Runner, history: list[Candidate], out: Pat
             w.writerow([i, c.tag, c.stage, c.scaled_from or "", *(repr(c.values.get(n)) for n in names), e.name,
                         " ".join(r["dir"] for r in res["runs"]), " ".join(str(r["status"]) for r in res["runs"]),
                         *("" if res["mean"].get(p) is None else repr(res["mean"][p]) for p in props),
+                        *("" if res["spread"].get(p) is None else repr(res["spread"][p]) for p in props),
                         repr(worst) if math.isfinite(worst) else "inf"])
     write_atomic(out / "calibration.csv", buf.getvalue())
     write_atomic(out / "report.html", report_html(plan, history, best, result, out))
