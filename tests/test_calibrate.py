@@ -200,3 +200,20 @@ def test_a_failed_candidate_is_recorded_and_the_search_goes_on(tmp_path):
     assert list(table["worst_misfit"])[1] == float("inf")
     refused = Path(tmp_path / "out" / table["runs"][1]).with_suffix(".stderr").read_text()
     assert "stability limit" in refused
+
+
+def test_experiment_scenario_is_named(tmp_path):
+    assert "experiment[0].scenario = 'no-such-preset'" in bad(
+        tmp_path, experiments=[("no-such-preset", {"youngs_modulus_Pa": 2.0})])
+    # a file is found relative to the calibration file
+    (tmp_path / "mine.toml").write_text(load_scenario_text("ucs-smoke"))
+    plan = load_plan(write_calibration(tmp_path / "ok.toml", [("mine.toml", {"youngs_modulus_Pa": 2.0})],
+                                       GOOD["parameters"], GOOD["method"]))
+    assert plan.experiments[0].source == str(tmp_path / "mine.toml")
+    assert plan.experiments[0].name == "e0-mine"
+
+
+def load_scenario_text(preset: str) -> str:
+    from importlib import resources
+
+    return (resources.files("demcross.presets") / f"{preset}.toml").read_text()
