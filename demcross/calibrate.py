@@ -33,8 +33,8 @@ method = "scaling": k from one run, strength from a 1-D iteration on the break d
   - A run at (k_i, s_i) gives E_i; k_{i+1} = k_i E_target / E_i makes E exact (no run needed: the
     rescaled candidate's curve is the run's curve times k_{i+1}/k_i).
   - The break distances are the starting ones times one factor s. The ratio of each other target to E
-    (peak stress / E: a strain) does not depend on k and grows with s; a secant (Illinois regula falsi once
-    bracketed) on log(ratio / ratio_target) against log s finds the s, one run per step.
+    (peak stress / E: a strain) does not depend on k and grows with s; a secant (regula falsi, safeguarded
+    by bisection, once bracketed) on log(ratio / ratio_target) against log s finds the s, one run per step.
   Without a modulus target k is rescaled on the stress targets instead, and s is not searched.
 method = "grid": geometric points on every parameter's [lo, hi], as many per axis as the budget allows.
 """
@@ -414,7 +414,7 @@ def search_scaling(plan: Plan, runner: Runner, tolerance: float) -> list[Candida
     history: list[Candidate] = []
     tried: list[tuple[float, float]] = []  # (log s, f(s)) of the finished runs
     k, s, stage = geometric_mean(k_lo, k_hi), 1.0, "start"
-    illinois_side = 0
+    side = 0
     while runner.runs_used + runner.runs_per_candidate() <= plan.method.budget:
         if candidate_tag(values(k, s), plan) in runner.known:  # no new point to try
             break
@@ -432,46 +432,40 @@ def search_scaling(plan: Plan, runner: Runner, tolerance: float) -> list[Candida
         ratios = log_ratio_targets(ran, plan, stiffness_on)
         k_new = clip(k * math.exp(-sum(ratios) / len(ratios)), k_lo, k_hi)
         scaled = runner.rescaled(ran, k_new)
-        history.append(scaled)
+        if scaled.tag != ran.tag:  # k moved: the rescaled image is a candidate of its own
+            history.append(scaled)
         if worst_misfit(scaled, plan) <= tolerance or not shape_on:
             break
         f = sum(log_ratio_targets(scaled, plan, shape_on)) / len(shape_on)
         tried.append((math.log(s), f))
         k = k_new
-        s_next = next_factor(tried, illinois_side)
-        if s_next is None:
-            break
-        log_s, illinois_side = s_next
+        log_s, side = next_factor(tried, side)
         s_new = clip(math.exp(log_s), s_lo, s_hi)
-        if abs(math.log(s_new) - math.log(s)) < 1e-12:  # pinned at a bound
+        if any(abs(math.log(s_new) - x) < 1e-9 for x, _ in tried):  # pinned at a bound, or nowhere new to go
             break
         s, stage = s_new, "strength"
     return history
 
 
-def next_factor(tried: list[tuple[float, float]], side: int) -> tuple[float, int] | None:
+def next_factor(tried: list[tuple[float, float]], side: int) -> tuple[float, int]:
     """Next log s on f(log s) = 0, f increasing: first a step assuming f ~ log s (strength proportional to the
-    break distance), then the secant, and regula falsi with the Illinois correction once bracketed."""
+    break distance), then the secant; once the root is bracketed, regula falsi between the closest points on
+    either side, bisecting instead when the same end has moved twice in a row (regula falsi's slow side) or
+    the points are not in order (the relation is not monotone at this scale)."""
     x, f = tried[-1]
     if len(tried) == 1:
         return x - f, 0
-    below = [(xi, fi) for xi, fi in tried if fi < 0]
-    above = [(xi, fi) for xi, fi in tried if fi > 0]
+    below = [t for t in tried if t[1] < 0]
+    above = [t for t in tried if t[1] > 0]
     if below and above:
-        (xa, fa), (xb, fb) = max(below, key=lambda t: t[1]), min(above, key=lambda t: t[1])
-        # Illinois: halve the weight of an end that has stayed twice in a row
+        (xa, fa), (xb, fb) = max(below), min(above)
         new_side = 1 if f > 0 else -1
-        if new_side == side:
-            if side > 0:
-                fa = fa / 2
-            else:
-                fb = fb / 2
+        if new_side == side or not xa < xb:
+            return (xa + xb) / 2, 0
         return xa - fa * (xb - xa) / (fb - fa), new_side
-    (x0, f0) = tried[-2]
-    if f == f0 or x == x0:
-        return x - f, 0
-    slope = (f - f0) / (x - x0)
-    if slope <= 0:  # not monotone here (noise): fall back on the proportional step
+    x0, f0 = tried[-2]
+    slope = (f - f0) / (x - x0) if x != x0 else 0.0
+    if slope <= 0:  # no usable slope (noise, or a flat stretch): the proportional step
         slope = 1.0
     return x - f / slope, 0
 

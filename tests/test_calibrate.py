@@ -4,6 +4,7 @@ reference engine, and bad input (exit 2 naming the field and the value)."""
 from __future__ import annotations
 
 import json
+import math
 import time
 from pathlib import Path
 
@@ -217,3 +218,18 @@ def load_scenario_text(preset: str) -> str:
     from importlib import resources
 
     return (resources.files("demcross.presets") / f"{preset}.toml").read_text()
+
+
+@pytest.mark.parametrize("f", [lambda x: x ** 3 + x - 0.5, lambda x: math.tanh(4 * (x - 0.3)),
+                               lambda x: math.exp(x) - 3.0])
+def test_the_strength_iteration_finds_the_root_of_a_monotone_relation(f):
+    from demcross.calibrate import next_factor
+
+    tried, side, x = [], 0, 0.0
+    for _ in range(40):
+        tried.append((x, f(x)))
+        if abs(tried[-1][1]) < 1e-10:
+            break
+        x, side = next_factor(tried, side)
+        assert all(abs(x - xi) > 0 for xi, _ in tried)  # never the same point twice
+    assert abs(f(x)) < 1e-10 and len(tried) < 40
