@@ -528,7 +528,8 @@ def smoke(out, engines, realisations, profile, **slurm):
 @click.option("--out", type=click.Path(path_type=Path), required=True,
               help="folder for calibration.json/.csv, calibrated/, report.html and the runs (reused when rerun)")
 @click.option("--engine", default="reference", show_default=True, help="the engine every candidate runs on")
-@click.option("--cores", type=int, default=2, show_default=True, help="engine runs at once (local profile)")
+@click.option("--cores", type=click.IntRange(min=1), default=2, show_default=True,
+              help="engine runs at once (local profile)")
 @_slurm_options
 def calibrate(calibration, out, engine, cores, profile, **slurm):
     """Micro-parameters from macro targets (docs/calibration.md); exit 0 met, 4 not met within the budget."""
