@@ -57,7 +57,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError, field_validator
 
-from .errors import DemcrossError, InputError
+from .errors import EngineFailure, InputError
 from .response import produced_properties
 from .scenario import (Scenario, _read_toml, apply_overrides, format_validation_error, load_scenario, preset_names,
                        resolve_paths)
@@ -296,7 +296,8 @@ class Runner:
             try:
                 run_workflow("calibrate_candidates.smk", self.out, config, cores=self.cores, profile=self.profile,
                              slurm=self.slurm)
-            except DemcrossError as exc:  # lost jobs have stand-ins by now: they are failed candidates
+            except EngineFailure as exc:  # lost jobs have stand-ins by now: they are failed candidates
+                # (an interruption is not caught: Ctrl-C ends the calibration, exit 130, the runs kept)
                 print(f"demcross: {exc}", file=sys.stderr)
             self.runs_used += len(fresh) * self.runs_per_candidate()
             for c in fresh:
