@@ -587,7 +587,8 @@ def report_html(plan: Plan, history: list[Candidate], best: Candidate, result: d
 
     fig, axes = plt.subplots(1, 1 + len(plan.experiments), figsize=(4.2 * (1 + len(plan.experiments)), 3.4))
     worst = [worst_misfit(c, plan) for c in history]
-    axes[0].semilogy(range(len(worst)), [w if math.isfinite(w) else float("nan") for w in worst], "o-")
+    # a misfit of exactly 0 (a rescale onto the target) is drawn at 1e-16, round-off's floor
+    axes[0].semilogy(range(len(worst)), [max(w, 1e-16) if math.isfinite(w) else float("nan") for w in worst], "o-")
     axes[0].axhline(plan.method.tolerance, color="grey", ls="--", label="tolerance")
     axes[0].set(xlabel="candidate (order)", ylabel="worst relative misfit", title="convergence")
     axes[0].legend()
