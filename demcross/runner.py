@@ -79,12 +79,19 @@ def check_launch(req: RunRequest) -> None:
 
 def check_ranks_fit(ranks: int) -> None:
     """More ranks than cores only slow a run down, unless a launcher places them on other machines:
-    inside a SLURM allocation mpirun spreads them over its nodes, up to the allocation's tasks."""
+    inside a SLURM allocation mpirun places them on the CPUs the allocation holds."""
     if os.environ.get("SLURM_JOB_ID"):
-        tasks = os.environ.get("SLURM_NTASKS", "")
-        if tasks.isdigit() and ranks > int(tasks):
-            raise InputError(f"--ranks {ranks}: this SLURM allocation (job {os.environ['SLURM_JOB_ID']}) has "
-                             f"{tasks} tasks; ask for more (e.g. sbatch -n {ranks}) or use fewer ranks")
+        # mpirun places the ranks on the CPUs this job step holds (Snakemake's executor runs each run as
+        # `srun -n1 -c N`: one task of N CPUs), demcross.cluster.slurm_mpi_env
+        env = os.environ
+        tasks, per_task = env.get("SLURM_NTASKS", ""), env.get("SLURM_CPUS_PER_TASK", "") or "1"
+        if not (tasks.isdigit() and per_task.isdigit()):
+            return
+        cpus = int(tasks) * int(per_task)
+        if ranks > cpus:
+            raise InputError(f"--ranks {ranks}: this SLURM allocation (job {env['SLURM_JOB_ID']}) has {tasks} tasks "
+                             f"of {per_task} CPUs each; ask for more (e.g. srun -n1 -c {ranks}, or sbatch -c {ranks}) "
+                             "or use fewer ranks")
         return
     cores = len(os.sched_getaffinity(0))
     if ranks > cores:
