@@ -14,12 +14,18 @@ builds Debian's LIGGGHTS source with four styles from styles/liggghts/:
                                       centre has passed the platen; heights at step n from row n of
                                       inputs/platen_path.bin (demcross.law.platen_faces, as YADE, ESyS get)
   compute bond/counts                 intact, broken in tension, broken in compression (all ranks)
+  fix platens ... sides X0 X1 Y0 Y1   (case confined) four fixed side walls with the platens' law
+  fix grips                           (case tension) atom types 2 and 3 (top, bottom grip) put at
+                                      z0 +- s(t) with velocity +-s'(t) before each step's forces, from
+                                      inputs/grip_path.bin; their summed z forces are the reaction, then
+                                      zeroed; fix nve integrates only the free atoms (type 1)
 
 The deck (templates/liggghts/deck.in) reads atoms and bonds from inputs/specimen.data, integrates
 translations only with fix nve (velocity Verlet: all forces, then all positions), and prints the dataset
 quantities as thermo output every output.every steps; snapshot steps cut the run into segments
 (run_segments) with a dump each (positions, velocities, forces and the intact bonds), converted to VTU
-afterwards. Only numbers (and the word none) are rendered into the deck: no scenario string reaches it.
+afterwards. Only numbers (and the word none), the fixed lines of templates/liggghts/grips.in (case tension)
+and the names of the project's fix outputs are rendered into the deck: no scenario string reaches it.
 
 Fidelity, per part of the law: exact everywhere (see `fidelity()`); the two-particle tests in
 tests/test_liggghts.py check each claim against the formula and against the reference engine, serial and
@@ -46,7 +52,9 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from demcross import dataset
 from demcross.errors import EngineFailure
-from demcross.law import platen_faces
+from demcross.law import platen_faces, platen_speed, platen_travel
+from demcross.loadcases import boundary as load_case_boundary
+from demcross.loadcases.base import BOTTOM_GRIP, TOP_GRIP
 from demcross.scenario import Scenario
 from demcross.snapshots import SnapshotFrame, broken_bonds_per_particle
 
@@ -54,7 +62,9 @@ from . import liggghts_build
 from .base import TEMPLATES, Adapter, EngineInfo, FidelityItem, Job, Level, Mpirun, Profile, Results, render_template
 
 THERMO_COLUMNS = ["step", "bottom_force_N", "top_force_N", "bottom_z", "top_z", "bonds_intact",
-                  "bonds_broken_tension", "bonds_broken_compression", "kinetic_energy_J"]
+                  "bonds_broken_tension", "bonds_broken_compression", "kinetic_energy_J",
+                  "side_x_low_N", "side_x_high_N", "side_y_low_N", "side_y_high_N"]
+SIDE_COLUMNS = THERMO_COLUMNS[-4:]  # fix platens' side walls, in demcross.loadcases.confined's order
 LOG = "log.liggghts"
 # fix platens reads the platen heights of every step from here (the deck names it, relative to the run
 # directory LIGGGHTS runs in): demcross.law.platen_faces, the heights YADE and ESyS get in platen_path.csv,
@@ -63,6 +73,10 @@ LOG = "log.liggghts"
 PLATEN_PATH = "platen_path.bin"
 # rows written at a time, to bound the memory a long run's path takes while it is written
 PATH_CHUNK = 1 << 20
+# fix grips (case tension) reads the grips' travel s and speed s' of every step from here, native doubles
+GRIP_PATH = "grip_path.bin"
+# atom types of the data file: the grips' groups (tension); every atom is FREE_TYPE otherwise
+FREE_TYPE, TOP_TYPE, BOTTOM_TYPE = 1, 2, 3
 
 
 class LiggghtsOptions(BaseModel):
@@ -80,6 +94,31 @@ def write_platen_path_binary(job: Job, path: Path, count: int) -> Path:
             steps = np.arange(start, min(count, start + PATH_CHUNK))
             bottom, top = platen_faces(steps, job.dt, job.platen_z0, ld.motion, ld.acceleration, ld.velocity)
             np.column_stack([bottom, top]).astype(np.float64).tofile(f)
+    return path
+
+
+def write_grip_path_binary(job: Job, path: Path, count: int) -> Path:
+    """The grips' travel s and speed s' at steps 0..count-1 (t = step * dt, demcross.law.platen_travel and
+    platen_speed, as the reference's grips), native doubles per step, for fix grips."""
+    ld = job.scenario.loading
+    with open(path, "wb") as f:
+        for start in range(0, count, PATH_CHUNK):
+            t = np.arange(start, min(count, start + PATH_CHUNK)) * job.dt
+            travel = platen_travel(t, ld.motion, ld.acceleration, ld.velocity)
+            speed = platen_speed(t, ld.motion, ld.acceleration, ld.velocity)
+            np.column_stack([travel, speed]).astype(np.float64).tofile(f)
+    return path
+
+
+def write_grip_faces_binary(job: Job, faces_z0: tuple[float, float], path: Path, count: int) -> Path:
+    """Case tension: the grips' faces z0 -+ s(t) (bottom, top) in fix platens' path format, so that its
+    heights (and the dataset's platen_gap_m) are the grips' faces, as the reference records them."""
+    ld = job.scenario.loading
+    with open(path, "wb") as f:
+        for start in range(0, count, PATH_CHUNK):
+            travel = platen_travel(np.arange(start, min(count, start + PATH_CHUNK)) * job.dt, ld.motion,
+                                   ld.acceleration, ld.velocity)
+            np.column_stack([faces_z0[0] - travel, faces_z0[1] + travel]).astype(np.float64).tofile(f)
     return path
 
 
@@ -107,6 +146,16 @@ class LiggghtsAdapter(Adapter):
     name = "liggghts"
     supports = {"ranks": True, "threads": False}
     Options = LiggghtsOptions
+    load_cases = ("platens", "confined", "tension")
+    load_case_fidelity = {
+        "side_walls": ("exact", "fix platens ... sides: the platens' wall law k_w*pi*r^2*penetration, pushing "
+                                "only, on the four planes of inputs/boundary.json (tests/test_load_cases_liggghts.py: "
+                                "a sphere bouncing between them and confined-smoke match the reference to round-off)"),
+        "grips": ("exact", "fix grips: each gripped atom put at z0 +- s(t) with velocity +-s'(t) before every "
+                           "step's forces (s, s' from inputs/grip_path.bin, the reference's numbers); the sum of "
+                           "its atoms' z forces after all forces is the grip's reaction, then zeroed; fix nve "
+                           "integrates only the free atoms (tension-smoke matches the reference to round-off)"),
+    }
 
     # ------------------------------------------------------------------ profile side
     def default_profile(self) -> Profile:
@@ -209,9 +258,20 @@ class LiggghtsAdapter(Adapter):
         longest_bond = float(sp.rest_lengths.max()) if len(sp.rest_lengths) else 0.0
         break_t = sc.law.break_distance("tension")
         reach = max(2.0 * rmax, longest_bond + min(break_t, 2.0 * rmax))
-        self._write_data(job)
+        case = load_case_boundary(sc, sp)
+        case.write(job.inputs)  # boundary.json (and grips.csv): the case as data, as every engine gets it
+        self._write_data(job, case.grip)
         # Forces at step n use row n: steps 0..steps, the same path the other engines are given.
-        write_platen_path_binary(job, job.inputs / PLATEN_PATH, sc.time.steps + 1)
+        if case.grip is None:
+            write_platen_path_binary(job, job.inputs / PLATEN_PATH, sc.time.steps + 1)
+        else:
+            write_grip_faces_binary(job, case.grip_faces_z0, job.inputs / PLATEN_PATH, sc.time.steps + 1)
+            write_grip_path_binary(job, job.inputs / GRIP_PATH, sc.time.steps + 1)
+        # side walls in fix platens' order: x low, x high, y low, y high
+        walls = {w.name: w.position_m for w in case.side_walls}
+        sides = (" sides " + " ".join(_number(walls[n]) for n in ("x_low", "x_high", "y_low", "y_high"))
+                 if walls else "")
+        gripped = case.grip is not None
         values = {
             "comm_cutoff": _number(reach + skin),
             "repulsion_stiffness": _number(sc.law.repulsion_stiffness),
@@ -220,13 +280,18 @@ class LiggghtsAdapter(Adapter):
             "break_compression": _break_word(sc.law.break_distance("compression")),
             "skin": _number(skin),
             "dt": _number(job.dt),
-            "wall_stiffness": _number(sc.law.wall_stiffness if opt.platens else 0.0),
+            "wall_stiffness": _number(sc.law.wall_stiffness if opt.platens and case.platens else 0.0),
+            "side_walls": sides,
+            "grips": self._grip_commands() if gripped else "",
+            "integrated": "free" if gripped else "all",
+            "bottom_force": "f_grips[1]" if gripped else "f_platens[1]",
+            "top_force": "f_grips[2]" if gripped else "f_platens[2]",
             "every": str(int(sc.output.every)),
             "run_commands": self._run_commands(sc),
         }
         render_template("liggghts/deck.in", job.inputs / "deck.in", values)
 
-    def _write_data(self, job: Job) -> None:
+    def _write_data(self, job: Job, grip: np.ndarray | None = None) -> None:
         sp, sc = job.specimen, job.scenario
         lo = (sp.positions - sp.radii[:, None]).min(axis=0)
         hi = (sp.positions + sp.radii[:, None]).max(axis=0)
@@ -237,7 +302,7 @@ class LiggghtsAdapter(Adapter):
         n, m = sp.n, len(sp.bonds)
         lines = [f"demcross specimen {sp.hash[:16]} (atom i = row i-1 of inputs/particles.csv; "
                  "bond type b = row b-1 of inputs/bonds.csv, coefficient l0)", "",
-                 f"{n} atoms", f"{m} bonds", "1 atom types", f"{max(m, 1)} bond types", ""]
+                 f"{n} atoms", f"{m} bonds", f"{1 if grip is None else 3} atom types", f"{max(m, 1)} bond types", ""]
         for axis, a, b in zip("xyz", lo, hi):
             lines.append(f"{float(a)!r} {float(b)!r} {axis}lo {axis}hi")
         lines += ["", "Bond Coeffs", ""]
@@ -247,9 +312,12 @@ class LiggghtsAdapter(Adapter):
             lines.append("1 1.0")
         lines += ["", "Atoms", ""]
         density = _number(sc.law.density)
+        types = np.full(n, FREE_TYPE)
+        if grip is not None:
+            types[grip == TOP_GRIP], types[grip == BOTTOM_GRIP] = TOP_TYPE, BOTTOM_TYPE
         for k in range(n):
             x, y, z = sp.positions[k].tolist()
-            lines.append(f"{k + 1} 1 {x!r} {y!r} {z!r} {2.0 * float(sp.radii[k])!r} {density} 1")
+            lines.append(f"{k + 1} {int(types[k])} {x!r} {y!r} {z!r} {2.0 * float(sp.radii[k])!r} {density} 1")
         if sp.velocities is not None:
             lines += ["", "Velocities", ""]
             for k in range(n):
@@ -259,6 +327,12 @@ class LiggghtsAdapter(Adapter):
             lines += ["", "Bonds", ""]
             lines += [f"{b + 1} {b + 1} {i + 1} {j + 1}" for b, (i, j) in enumerate(sp.bonds.tolist())]
         (job.inputs / "specimen.data").write_text("\n".join(lines) + "\n")
+
+    @staticmethod
+    def _grip_commands() -> str:
+        """Case tension: the groups and fix grips of templates/liggghts/grips.in."""
+        template = Template((TEMPLATES / "liggghts" / "grips.in").read_text())
+        return template.substitute(free_type=FREE_TYPE, top_type=TOP_TYPE, bottom_type=BOTTOM_TYPE).rstrip("\n")
 
     @staticmethod
     def _run_commands(sc: Scenario) -> str:
@@ -325,12 +399,16 @@ class LiggghtsAdapter(Adapter):
             raise EngineFailure(f"liggghts raw/{LOG} lacks thermo rows for steps {missing[:5]} "
                                 f"(last step written: {int(thermo.index.max())}): truncated run")
         t = thermo.loc[wanted]
+        case_columns = {}
+        if sc.loading.case == "confined":  # the mean of the four walls as the reference takes it, row by row
+            case_columns["side_force_N"] = np.array([np.mean(row) for row in t[SIDE_COLUMNS].to_numpy()])
         counts = {c: t[c].round().astype("int64").to_numpy()
                   for c in ("bonds_intact", "bonds_broken_tension", "bonds_broken_compression")}
         table = dataset.table(
             self.name, step=wanted, time_s=np.asarray(wanted, dtype=float) * job.dt,
             top_force_N=t["top_force_N"].to_numpy(), bottom_force_N=t["bottom_force_N"].to_numpy(),
             platen_gap_m=(t["top_z"] - t["bottom_z"]).to_numpy(), kinetic_energy_J=t["kinetic_energy_J"].to_numpy(),
+            **case_columns,
             extra={"bottom_platen_z_m": t["bottom_z"].to_numpy(), "top_platen_z_m": t["top_z"].to_numpy()},
             **counts,
         )

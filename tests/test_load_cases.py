@@ -200,7 +200,7 @@ def test_bad_load_cases_are_refused(tmp_path, changes, words):
     assert "Traceback" not in proc.stderr and not (tmp_path / "run").exists()
 
 
-@pytest.mark.parametrize("engine", ["yade", "liggghts", "esys"])
+@pytest.mark.parametrize("engine", ["yade", "esys"])  # liggghts runs both: tests/test_load_cases_liggghts.py
 @pytest.mark.parametrize("case, part", [("confined", "side walls"), ("tension", "grips")])
 def test_engines_without_the_case_refuse_it_naming_engine_and_part(tmp_path, engine, case, part):
     path = sc_scenario(tmp_path, case=case)

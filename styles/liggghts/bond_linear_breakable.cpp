@@ -103,22 +103,36 @@ void BondLinearBreakable::compute(int eflag, int vflag)
   }
 }
 
-// For good: zeroed in this step's list and in the owning atom's bond table,
-// which the next neighbour-list build reads (it skips types <= 0).
+// For good: zeroed in this step's list and removed from the owning atom's bond table (the order of the
+// others kept), which the next neighbour-list build reads. Removed, not left with type 0: LIGGGHTS'
+// bond_all, used for a run that started with every bond intact, looks up both atoms of every entry and
+// stops with "Bond atoms missing" once a broken pair has drifted beyond the ghost shell (direct tension
+// under MPI did).
 void BondLinearBreakable::destroy_bond(int n, int i1, int i2)
 {
   neighbor->bondlist[n][2] = 0;
   int *tag = atom->tag;
+  const int nlocal = atom->nlocal;
+  if (i1 < nlocal) remove_bond_entry(i1,tag[i2]);
+  if (i2 < nlocal) remove_bond_entry(i2,tag[i1]);
+}
+
+void BondLinearBreakable::remove_bond_entry(int i, int partner)
+{
   int *num_bond = atom->num_bond;
   int **bond_atom = atom->bond_atom;
   int **bond_type = atom->bond_type;
-  const int nlocal = atom->nlocal;
-  if (i1 < nlocal)
-    for (int m = 0; m < num_bond[i1]; m++)
-      if (bond_atom[i1][m] == tag[i2]) bond_type[i1][m] = 0;
-  if (i2 < nlocal)
-    for (int m = 0; m < num_bond[i2]; m++)
-      if (bond_atom[i2][m] == tag[i1]) bond_type[i2][m] = 0;
+  const int n_hist = atom->n_bondhist;
+  for (int m = 0; m < num_bond[i]; m++) {
+    if (bond_atom[i][m] != partner) continue;
+    for (int k = m; k < num_bond[i] - 1; k++) {
+      bond_atom[i][k] = bond_atom[i][k + 1];
+      bond_type[i][k] = bond_type[i][k + 1];
+      for (int h = 0; h < n_hist; h++) atom->bond_hist[i][k][h] = atom->bond_hist[i][k + 1][h];
+    }
+    num_bond[i]--;
+    return;
+  }
 }
 
 /* ---------------------------------------------------------------------- */

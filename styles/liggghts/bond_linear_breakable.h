@@ -62,6 +62,7 @@ class BondLinearBreakable : public Bond {
 
   void allocate();
   void destroy_bond(int n, int i1, int i2);
+  void remove_bond_entry(int i, int partner);
 };
 
 }

@@ -29,9 +29,17 @@ using namespace FixConst;
 FixPlatens::FixPlatens(LAMMPS *lmp, int narg, char **arg) : Fix(lmp, narg, arg)
 {
   path_fd = -1;
-  if (narg != 7) error->all(FLERR,"Illegal fix platens command");
+  if (narg != 7 && narg != 12) error->all(FLERR,"Illegal fix platens command");
   if (strcmp(arg[3],"path") != 0 || strcmp(arg[5],"stiffness") != 0)
     error->all(FLERR,"Illegal fix platens command");
+  sides = narg == 12;
+  for (int k = 0; k < 4; k++) side_at[k] = 0.0;
+  if (sides) {
+    if (strcmp(arg[7],"sides") != 0) error->all(FLERR,"Illegal fix platens command");
+    for (int k = 0; k < 4; k++) side_at[k] = force->numeric(FLERR,arg[8 + k]);
+    if (!(side_at[0] < side_at[1] && side_at[2] < side_at[3]))
+      error->all(FLERR,"Illegal fix platens command: side walls need XLO < XHI and YLO < YHI");
+  }
   wall_stiffness = force->numeric(FLERR,arg[6]);
   if (wall_stiffness < 0.0) error->all(FLERR,"Illegal fix platens command");
   if (!atom->radius_flag)
@@ -39,12 +47,11 @@ FixPlatens::FixPlatens(LAMMPS *lmp, int narg, char **arg) : Fix(lmp, narg, arg)
   open_path(arg[4]);
 
   vector_flag = 1;
-  size_vector = 4;
+  size_vector = 8;
   global_freq = 1;
   extvector = 0;
 
-  local_forces[0] = local_forces[1] = 0.0;
-  total_forces[0] = total_forces[1] = 0.0;
+  for (int k = 0; k < 6; k++) local_forces[k] = total_forces[k] = 0.0;
   forces_summed = false;
 }
 
@@ -115,6 +122,7 @@ void FixPlatens::post_force(int)
   const double zb = z[0];
   const double zt = z[1];
   double bottom = 0.0, top = 0.0;
+  double side[4] = {0.0, 0.0, 0.0, 0.0};
 
   for (int i = 0; i < nlocal; i++) {
     if (!(mask[i] & groupbit)) continue;
@@ -132,20 +140,38 @@ void FixPlatens::post_force(int)
       f[i][2] -= fz;
       top += fz;
     }
+    // The side walls, as demcross.loadcases.confined.wall_forces: penetration = r minus the centre's
+    // distance inside the wall, pushing only.
+    if (!sides) continue;
+    for (int axis = 0; axis < 2; axis++) {
+      const double pen_low = r - (x[i][axis] - side_at[2 * axis]);
+      if (pen_low > 0.0) {
+        const double push = kA * pen_low;
+        f[i][axis] += push;
+        side[2 * axis] += push;
+      }
+      const double pen_high = r - (side_at[2 * axis + 1] - x[i][axis]);
+      if (pen_high > 0.0) {
+        const double push = kA * pen_high;
+        f[i][axis] -= push;
+        side[2 * axis + 1] += push;
+      }
+    }
   }
   local_forces[0] = bottom;
   local_forces[1] = top;
+  for (int k = 0; k < 4; k++) local_forces[2 + k] = side[k];
   forces_summed = false;
 }
 
 double FixPlatens::compute_vector(int n)
 {
-  if (n < 2) {
+  if (n < 2 || n >= 4) {
     if (!forces_summed) {
-      MPI_Allreduce(local_forces,total_forces,2,MPI_DOUBLE,MPI_SUM,world);
+      MPI_Allreduce(local_forces,total_forces,6,MPI_DOUBLE,MPI_SUM,world);
       forces_summed = true;
     }
-    return total_forces[n];
+    return total_forces[n < 2 ? n : n - 2];
   }
   return heights()[n - 2];
 }

@@ -9,10 +9,16 @@
    (demcross.law.platen_faces): for steps 0, 1, 2, ... two native doubles,
    bottom then top; forces at step n use row n (read when needed).
 
-     fix ID group platens path FILE stiffness KW
+     fix ID group platens path FILE stiffness KW [sides XLO XHI YLO YHI]
+
+   With `sides`, four fixed frictionless side walls (confined compression,
+   demcross/loadcases/confined.py) push as the platens do, with the same law:
+   planes x = XLO, x = XHI, y = YLO, y = YHI pushing toward the specimen.
 
    Global vector: 1 force on the bottom platen, 2 force on the top platen
-   (both along z, compression positive), 3 bottom height, 4 top height.
+   (both along z, compression positive), 3 bottom height, 4 top height,
+   5-8 the forces on the side walls x low, x high, y low, y high
+   (compression positive; 0 without `sides`).
 
    SPDX-License-Identifier: GPL-2.0-or-later
    This program is free software; you can redistribute it and/or modify it
@@ -51,8 +57,11 @@ class FixPlatens : public Fix {
   bigint row_step;         // the step whose heights are in row
   double row[2];           // bottom, top height at row_step
 
-  double local_forces[2];
-  double total_forces[2];
+  bool sides;
+  double side_at[4];       // x low, x high, y low, y high
+
+  double local_forces[6];  // bottom, top, then the four side walls
+  double total_forces[6];
   bool forces_summed;
 
   void open_path(const char *);
@@ -68,7 +77,7 @@ class FixPlatens : public Fix {
 
 E: Illegal fix platens command
 
-fix ID group platens path FILE stiffness KW
+fix ID group platens path FILE stiffness KW [sides XLO XHI YLO YHI]
 
 E: Fix platens cannot open platen path file %s
 
