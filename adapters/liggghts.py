@@ -2,7 +2,7 @@
 
 Stock LIGGGHTS 3.8.0 cannot express the law (no breakable bond; its granular pair acts on bonded pairs
 too; contact stiffness only per atom-type pair), so `demcross build liggghts` (adapters/liggghts_build.py)
-builds Debian's LIGGGHTS source with four styles from styles/liggghts/:
+builds Debian's LIGGGHTS source with five styles from styles/liggghts/:
 
   pair_style linear/area K_R          repulsion k_r*pi*min(ri,rj)^2*overlap, on a size-based (granular)
                                       neighbour list: pairs within ri+rj+skin only

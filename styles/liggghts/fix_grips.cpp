@@ -11,10 +11,8 @@
 
 #include <cstdio>
 #include <string.h>
-#include <fcntl.h>
-#include <unistd.h>
-#include <sys/stat.h>
 #include "fix_grips.h"
+#include "step_path.h"
 #include "atom.h"
 #include "group.h"
 #include "memory.h"
@@ -28,7 +26,7 @@ using namespace FixConst;
 
 FixGrips::FixGrips(LAMMPS *lmp, int narg, char **arg) : Fix(lmp, narg, arg)
 {
-  path_fd = -1;
+  path = NULL;
   z0 = NULL;
   if (narg != 9 || strcmp(arg[3],"path") != 0 || strcmp(arg[5],"top") != 0 || strcmp(arg[7],"bottom") != 0)
     error->all(FLERR,"Illegal fix grips command");
@@ -46,21 +44,7 @@ FixGrips::FixGrips(LAMMPS *lmp, int narg, char **arg) : Fix(lmp, narg, arg)
   top_bit = bits[0];
   bottom_bit = bits[1];
 
-  // the path file, as fix platens reads its own: one pread of a row when a step needs it
-  path_fd = open(arg[4],O_RDONLY);
-  struct stat info;
-  if (path_fd < 0 || fstat(path_fd,&info) != 0) {
-    snprintf(message,sizeof(message),"Fix grips cannot open grip path file %s",arg[4]);
-    error->all(FLERR,message);
-  }
-  if (info.st_size <= 0 || info.st_size % (2 * sizeof(double)) != 0) {
-    snprintf(message,sizeof(message),"Fix grips: grip path file %s is not pairs of doubles "
-             "(travel, speed) for steps 0, 1, ...",arg[4]);
-    error->all(FLERR,message);
-  }
-  path_rows = (bigint) (info.st_size / (2 * sizeof(double)));
-  row_step = -1;
-  row[0] = row[1] = 0.0;
+  path = new StepPath(error,arg[4],"Fix grips","grip path","(travel, speed)");
 
   vector_flag = 1;
   size_vector = 2;
@@ -81,7 +65,7 @@ FixGrips::~FixGrips()
 {
   atom->delete_callback(id,0);
   memory->destroy(z0);
-  if (path_fd >= 0) close(path_fd);
+  delete path;
 }
 
 int FixGrips::setmask()
@@ -92,20 +76,6 @@ int FixGrips::setmask()
   return mask;
 }
 
-// Travel and speed at this step (row n for step n).
-const double *FixGrips::motion()
-{
-  const bigint n = update->ntimestep;
-  if (n == row_step) return row;
-  if (n < 0 || n >= path_rows)
-    error->all(FLERR,"Fix grips: the run goes beyond the last step of its grip path file");
-  const off_t offset = (off_t) n * (off_t) sizeof(row);
-  if (pread(path_fd,row,sizeof(row),offset) != (ssize_t) sizeof(row))
-    error->one(FLERR,"Fix grips: cannot read the grip path file");
-  row_step = n;
-  return row;
-}
-
 // As the reference (demcross.loadcases.tension.ReferenceGrips.impose): z = z0 +- s, v = (0, 0, +-s').
 void FixGrips::impose()
 {
@@ -113,7 +83,7 @@ void FixGrips::impose()
   double **v = atom->v;
   int *mask = atom->mask;
   const int nlocal = atom->nlocal;
-  const double *m = motion();
+  const double *m = path->at(update->ntimestep);  // travel and speed at this step
   const double s = m[0], speed = m[1];
   for (int i = 0; i < nlocal; i++) {
     if (mask[i] & top_bit) {

@@ -57,16 +57,12 @@ class FixGrips : public Fix {
  private:
   int top_bit, bottom_bit;
   double *z0;              // per atom: its height when the fix was defined
-  int path_fd;
-  bigint path_rows;
-  bigint row_step;
-  double row[2];           // travel, speed at row_step
+  class StepPath *path;    // the grip path: travel, speed per step
 
   double local_forces[2];
   double total_forces[2];
   bool forces_summed;
 
-  const double *motion();
   void impose();
 };
 

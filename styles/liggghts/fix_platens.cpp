@@ -12,10 +12,8 @@
 #include <cmath>
 #include <cstdio>
 #include <string.h>
-#include <fcntl.h>
-#include <unistd.h>
-#include <sys/stat.h>
 #include "fix_platens.h"
+#include "step_path.h"
 #include "atom.h"
 #include "force.h"
 #include "update.h"
@@ -28,7 +26,7 @@ using namespace FixConst;
 
 FixPlatens::FixPlatens(LAMMPS *lmp, int narg, char **arg) : Fix(lmp, narg, arg)
 {
-  path_fd = -1;
+  path = NULL;
   if (narg != 7 && narg != 12) error->all(FLERR,"Illegal fix platens command");
   if (strcmp(arg[3],"path") != 0 || strcmp(arg[5],"stiffness") != 0)
     error->all(FLERR,"Illegal fix platens command");
@@ -44,7 +42,7 @@ FixPlatens::FixPlatens(LAMMPS *lmp, int narg, char **arg) : Fix(lmp, narg, arg)
   if (wall_stiffness < 0.0) error->all(FLERR,"Illegal fix platens command");
   if (!atom->radius_flag)
     error->all(FLERR,"Fix platens requires atom attribute radius");
-  open_path(arg[4]);
+  path = new StepPath(error,arg[4],"Fix platens","platen path","(bottom, top)");
 
   vector_flag = 1;
   size_vector = 8;
@@ -57,45 +55,13 @@ FixPlatens::FixPlatens(LAMMPS *lmp, int narg, char **arg) : Fix(lmp, narg, arg)
 
 FixPlatens::~FixPlatens()
 {
-  if (path_fd >= 0) close(path_fd);
-}
-
-// The platen path file (demcross.law.platen_faces, the heights the other engines are given): for steps
-// 0, 1, 2, ... in order, two native doubles, bottom then top height. Every rank opens it and reads the
-// row of each step when it needs it (one pread of 16 bytes), so a long run costs no memory for it.
-// Every rank sees the same file, so a bad one stops all of them alike (error->all, which also gets the
-// message into the log; error->one's MPI_Abort lost it from a piped screen).
-void FixPlatens::open_path(const char *file)
-{
-  char message[512];
-  path_fd = open(file,O_RDONLY);
-  struct stat info;
-  if (path_fd < 0 || fstat(path_fd,&info) != 0) {
-    snprintf(message,sizeof(message),"Fix platens cannot open platen path file %s",file);
-    error->all(FLERR,message);
-  }
-  if (info.st_size <= 0 || info.st_size % (2 * sizeof(double)) != 0) {
-    snprintf(message,sizeof(message),"Fix platens: platen path file %s is not pairs of doubles "
-             "(bottom, top) for steps 0, 1, ...",file);
-    error->all(FLERR,message);
-  }
-  path_rows = (bigint) (info.st_size / (2 * sizeof(double)));
-  row_step = -1;
-  row[0] = row[1] = 0.0;
+  delete path;
 }
 
 // Heights at this step: positions are already at this step's time when forces are computed.
 const double *FixPlatens::heights()
 {
-  const bigint n = update->ntimestep;
-  if (n == row_step) return row;
-  if (n < 0 || n >= path_rows)
-    error->all(FLERR,"Fix platens: the run goes beyond the last step of its platen path file");
-  const off_t offset = (off_t) n * (off_t) sizeof(row);
-  if (pread(path_fd,row,sizeof(row),offset) != (ssize_t) sizeof(row))
-    error->one(FLERR,"Fix platens: cannot read the platen path file");
-  row_step = n;
-  return row;
+  return path->at(update->ntimestep);
 }
 
 int FixPlatens::setmask()

@@ -52,10 +52,7 @@ class FixPlatens : public Fix {
 
  private:
   double wall_stiffness;
-  int path_fd;             // the platen path file, open for reading
-  bigint path_rows;        // steps it covers: 0 .. path_rows-1
-  bigint row_step;         // the step whose heights are in row
-  double row[2];           // bottom, top height at row_step
+  class StepPath *path;    // the platen path: bottom, top height per step
 
   bool sides;
   double side_at[4];       // x low, x high, y low, y high
@@ -64,7 +61,6 @@ class FixPlatens : public Fix {
   double total_forces[6];
   bool forces_summed;
 
-  void open_path(const char *);
   const double *heights();
 };
 
