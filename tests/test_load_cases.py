@@ -18,6 +18,7 @@ import pandas as pd
 import pytest
 
 from demcross import response
+from demcross.errors import InputError
 from demcross.law import sphere_mass
 from demcross.shapes import ShapeGeometry
 from helpers import demcross, run_ok, write_scenario
@@ -200,13 +201,21 @@ def test_bad_load_cases_are_refused(tmp_path, changes, words):
     assert "Traceback" not in proc.stderr and not (tmp_path / "run").exists()
 
 
-@pytest.mark.parametrize("engine", ["liggghts"])  # yade and esys run both: tests/test_load_cases_{yade,esys}.py
 @pytest.mark.parametrize("case, part", [("confined", "side walls"), ("tension", "grips")])
-def test_engines_without_the_case_refuse_it_naming_engine_and_part(tmp_path, engine, case, part):
-    path = sc_scenario(tmp_path, case=case)
-    proc = demcross("run", path, "--engine", engine, "--out", tmp_path / "run", "--quiet")
-    assert proc.returncode == 2, proc.stderr
-    assert f"the {engine} engine cannot run it" in proc.stderr and part in proc.stderr, proc.stderr
+def test_an_engine_without_the_case_refuses_it_naming_engine_and_part(case, part):
+    # every engine runs every case now; the refusal stays for the next engine, so it is checked on an adapter
+    # that declares only the crush (the declaration is what loadcases.check reads)
+    from demcross import loadcases
+    from demcross.adapters.reference import ReferenceAdapter
+    from demcross.scenario import validate
+
+    class PlatensOnly(ReferenceAdapter):
+        name = "platens-only"
+        load_cases = ("platens",)
+
+    scenario = validate({"name": "x", "specimen": {"generator": "esys-random-box"}, "loading": {"case": case}})
+    with pytest.raises(InputError, match=rf"the platens-only engine cannot run it.*{part}"):
+        loadcases.check(PlatensOnly(), scenario, specimen=None)
 
 
 # ----------------------------------------------------------------------------- the reference, in closed form
