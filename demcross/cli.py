@@ -420,10 +420,8 @@ def compare(run_dirs, out, title, specimen_scenario, missing, check):
     from .validation.compare import compare as compare_runs, load_runs
     from .validation.report import write_report
 
-    for run_dir in run_dirs:
-        read_run(run_dir, need_dataset=True)
+    runs, failed = load_runs(run_dirs)  # every run checked before anything is written
     writable_folder(out, "--out")
-    runs, failed = load_runs(run_dirs)
     stats = None
     if specimen_scenario:
         from .scenario import load_scenario

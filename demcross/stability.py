@@ -251,9 +251,13 @@ def dt_limit_upper_bound(specimen, law, stiffness: dict | None = None) -> float:
 
 
 def predicted_error(dt: float, limit: StabilityLimit) -> float:
-    """Pre-break platen-force error the measured error law predicts for a run at dt."""
-    return max(ERROR_CONSTANT * (dt / limit.dt_limit) ** ERROR_EXPONENT,
-               PLATEN_ERROR_CONSTANT * (limit.omega_platen * dt) ** ERROR_EXPONENT)
+    """Pre-break platen-force error the measured error law predicts for a run at dt (inf for a dt so
+    large that the law's powers overflow: such a dt is far outside what the law was fitted on)."""
+    try:
+        return max(ERROR_CONSTANT * (dt / limit.dt_limit) ** ERROR_EXPONENT,
+                   PLATEN_ERROR_CONSTANT * (limit.omega_platen * dt) ** ERROR_EXPONENT)
+    except OverflowError:
+        return math.inf
 
 
 def dt_for_accuracy(target: float, limit: StabilityLimit) -> float:

@@ -280,3 +280,12 @@ def test_auto_dt_meets_its_target_on_smoke(tmp_path):
     assert converged["bonds_intact"].iloc[-1] < converged["bonds_intact"].iloc[0], "the window must end in a break"
     error = prebreak_force_error(run, converged)
     assert 0 < error <= target
+
+
+def test_the_predicted_error_of_an_absurd_dt_is_infinite_not_an_overflow():
+    # found by tests/test_hostile_fuzz.py: dt = 1e300 on a specimen whose limit is unbounded
+    from demcross.stability import StabilityLimit, predicted_error
+
+    limit = StabilityLimit(dt_limit=math.inf, omega_max=0.0, dt_gershgorin=math.inf, dt_single_spring=math.inf,
+                           spheres_in_platen_reach=2.0, omega_platen=1.0e3)
+    assert predicted_error(1e300, limit) == math.inf
