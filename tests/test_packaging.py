@@ -46,3 +46,9 @@ def test_a_wheel_install_in_a_fresh_venv_finds_the_same_liggghts_build(tmp_path)
                            env=env, cwd=tmp_path)
     assert build.returncode == 0, build.stdout + build.stderr
     assert key in build.stdout + build.stderr
+    # and the installed copy runs a scenario end to end (every module it needs is in the wheel)
+    run = subprocess.run([str(venv / "bin" / "demcross"), "run", "smoke", "--engine", "reference", "--out",
+                          str(tmp_path / "run"), "--quiet", "--set", "time.steps=5", "--set", "output.snapshots=[]"],
+                         capture_output=True, text=True, env=env, cwd=tmp_path)
+    assert run.returncode == 0, run.stdout + run.stderr
+    assert (tmp_path / "run" / "dataset.parquet").is_file() and (tmp_path / "run" / "response.parquet").is_file()
