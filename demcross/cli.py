@@ -240,7 +240,15 @@ def _fmt(value, spec: str = "") -> str:
             return format(value, spec)
         except (ValueError, TypeError):
             return str(value)
-    return str(value)[:200] if not isinstance(value, (dict, list)) else "?"
+    if isinstance(value, (dict, list)):
+        return "?"
+    return _printable(str(value)[:200])
+
+
+def _printable(text: str) -> str:
+    """Control characters escaped, so that a name with a newline or an escape sequence stays on its line
+    and cannot repaint the terminal."""
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
 
 
 def _summary_text(run_dir: Path, meta: dict | None = None) -> str:
@@ -249,7 +257,7 @@ def _summary_text(run_dir: Path, meta: dict | None = None) -> str:
     s = get("summary") if isinstance(get("summary"), dict) else {}
     t = get("timings_s") if isinstance(get("timings_s"), dict) else {}
     lines = [
-        f"run        {run_dir}",
+        f"run        {_printable(str(run_dir))}",
         f"status     {_fmt(get('status'))}",
         f"scenario   {_fmt(get('scenario.name'))}  ({_fmt(get('scenario_source'))})",
         f"engine     {_fmt(get('engine.name'))} {_fmt(get('engine.version')) if get('engine.version') else ''}",

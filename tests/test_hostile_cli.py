@@ -209,3 +209,14 @@ def test_platens_held_still_run(tmp_path):
     assert proc.returncode == 0, proc.stderr
     meta = json.loads((tmp_path / "r" / "run.json").read_text())
     assert meta["summary"]["max_top_force_N"] == 0.0 and meta["summary"]["max_bottom_force_N"] == 0.0
+
+
+def test_show_keeps_a_hostile_name_on_one_line(tmp_path):
+    name = 'two\nlines \x1b[2J cleared'
+    sc = write_scenario(tmp_path / "case", TWO, name=name, time={"steps": 2})
+    assert demcross("run", sc, "--out", tmp_path / "r", "--quiet").returncode == 0
+    proc = demcross("show", tmp_path / "r")
+    assert proc.returncode == 0, proc.stderr
+    scenario_line = next(line for line in proc.stdout.splitlines() if line.startswith("scenario"))
+    assert "two\\nlines \\x1b[2J cleared" in scenario_line
+    assert "\x1b" not in proc.stdout
