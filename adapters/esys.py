@@ -66,7 +66,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from demcross import dataset
 from demcross.errors import EngineFailure, InputError
-from demcross.law import contact_area, platen_travel, sphere_mass, wall_area
+from demcross.law import pair_stiffness, platen_travel, sphere_mass, sphere_wall_stiffness
 from demcross.loadcases import boundary as load_case_boundary
 from demcross.loadcases.base import BOTTOM_GRIP, TOP_GRIP
 from demcross.scenario import Scenario
@@ -168,8 +168,8 @@ def _classes(values: np.ndarray, bins: int) -> np.ndarray:
     return np.unique(cls, return_inverse=True)[1].reshape(-1)
 
 
-def _minimax_ratio_value(lo: float, hi: float) -> float:
-    """The value V that keeps V/x - 1 within +-e, e smallest, for every x in [lo, hi]."""
+def _minimax_ratio_value(lo, hi):
+    """The value V that keeps V/x - 1 within +-e, e smallest, for every x in [lo, hi] (elementwise)."""
     return 2.0 * lo * hi / (lo + hi)
 
 
@@ -198,17 +198,18 @@ def esys_model(specimen: Specimen, scenario: Scenario, options: EsysOptions | No
     r_lo = np.array([r[cls == k].min() for k in c])
     r_hi = np.array([r[cls == k].max() for k in c])
     # pairs whose smaller sphere is in class k have min(r) in the class's radius range
-    repulsion_k = law.repulsion_stiffness * np.array(
-        [_minimax_ratio_value(lo, hi) for lo, hi in zip(wall_area(r_lo), wall_area(r_hi))])
-    wall_k = law.wall_stiffness * (math.pi / ESYS_PI) * np.array(
-        [_minimax_ratio_value(lo, hi) for lo, hi in zip(r_lo, r_hi)])
+    repulsion_k = _minimax_ratio_value(pair_stiffness(law.repulsion_stiffness, r_lo, r_lo),
+                                       pair_stiffness(law.repulsion_stiffness, r_hi, r_hi))
+    # ESyS multiplies the wall's K by its own pi times r, so the K each sphere needs is linear in r
+    wall_k = _minimax_ratio_value(sphere_wall_stiffness(law.wall_stiffness, r_lo) / (ESYS_PI * r_lo),
+                                  sphere_wall_stiffness(law.wall_stiffness, r_hi) / (ESYS_PI * r_hi))
 
     b = specimen.bonds
     dist = rest_lengths(specimen.positions, b)
     group = np.zeros(len(b), dtype=np.int64)
     group_class, group_k, group_ratio = [], [], []
     if len(b):
-        area = contact_area(r[b[:, 0]], r[b[:, 1]])
+        true_k = pair_stiffness(law.bond_stiffness, r[b[:, 0]], r[b[:, 1]])
         bond_class = np.minimum(cls[b[:, 0]], cls[b[:, 1]])
         d_t = law.break_distance("tension")
         for k in range(n_classes):
@@ -220,7 +221,7 @@ def esys_model(specimen: Specimen, scenario: Scenario, options: EsysOptions | No
                 mine = members[sub == s]
                 group[mine] = len(group_k)
                 group_class.append(k)
-                group_k.append(law.bond_stiffness * _minimax_ratio_value(area[mine].min(), area[mine].max()))
+                group_k.append(_minimax_ratio_value(true_k[mine].min(), true_k[mine].max()))
                 mid = 0.5 * (dist[mine].min() + dist[mine].max())
                 group_ratio.append(math.inf if math.isinf(d_t) else d_t / mid)
     return EsysModel(
@@ -236,13 +237,14 @@ def binning_errors(specimen: Specimen, scenario: Scenario, model: EsysModel) -> 
     law, r, b = scenario.law, specimen.radii, specimen.bonds
     out = {}
     if len(b):
-        true_k = law.bond_stiffness * contact_area(r[b[:, 0]], r[b[:, 1]])
+        true_k = pair_stiffness(law.bond_stiffness, r[b[:, 0]], r[b[:, 1]])
         out["bond_stiffness"] = float(np.max(np.abs(model.bond_k / true_k - 1.0)))
         d_t = law.break_distance("tension")
         out["break_tension"] = 0.0 if math.isinf(d_t) else float(np.max(np.abs(model.bond_break_tension / d_t - 1.0)))
     rk = model.particle_repulsion_k
-    out["repulsion_stiffness"] = float(np.max(np.abs(rk / (law.repulsion_stiffness * wall_area(r)) - 1.0)))
-    out["wall_stiffness"] = float(np.max(np.abs(model.particle_wall_k(r) / (law.wall_stiffness * wall_area(r)) - 1.0)))
+    out["repulsion_stiffness"] = float(np.max(np.abs(rk / pair_stiffness(law.repulsion_stiffness, r, r) - 1.0)))
+    out["wall_stiffness"] = float(np.max(np.abs(model.particle_wall_k(r) / sphere_wall_stiffness(law.wall_stiffness, r)
+                                                - 1.0)))
     return out
 
 
@@ -309,7 +311,8 @@ class EsysAdapter(Adapter):
             return EngineInfo(self.name, False, binary=binary,
                               detail=f"no `{profile.launcher.program}` on PATH (openmpi-bin)")
         return EngineInfo(self.name, True, version=profile.version(), binary=binary,
-                          detail="driven by a generated script under mpirun (1 master + workers)")
+                          detail="driven by the static inputs/crush.py reading inputs/params.json, under mpirun "
+                                 "(1 master + workers)")
 
     # ------------------------------------------------------------------ the engine's law
     def emulated_law(self, scenario: Scenario, specimen: Specimen, options: EsysOptions | None = None) -> EmulatedLaw:

@@ -136,7 +136,7 @@ class YadeAdapter(Adapter):
         if version is None:
             return EngineInfo(self.name, False, binary=binary, detail="`yade --version` failed or gave no version")
         return EngineInfo(self.name, True, version=version, binary=binary,
-                          detail="JCFpm law, driven by a generated script")
+                          detail="JCFpm law, driven by the static inputs/crush.py reading inputs/params.json")
 
     # ------------------------------------------------------------------ what the engine does
     def fidelity(self, scenario: Scenario, options: YadeOptions | None = None) -> list[FidelityItem]:
