@@ -104,6 +104,11 @@ class ReferenceAdapter(Adapter):
                 items[part] = FidelityItem(part, Level.APPROXIMATED, f"emulating {engine.title or engine.name}: {note}")
         return list(items.values())
 
+    def emulated_law(self, scenario: Scenario, specimen, options: ReferenceOptions | None = None) -> EmulatedLaw | None:
+        """The law this run applies when it emulates an engine: the runner takes its stability limit from
+        these stiffnesses, the ones the run really has."""
+        return emulated_law(scenario, specimen, options or self.parse_options(scenario))
+
     def emulates(self, scenario: Scenario) -> str | None:
         emulate = self.parse_options(scenario).emulate
         return None if emulate == "none" else emulate

@@ -11,8 +11,16 @@ tangent stiffness of the law (demcross/law.py) at the specimen's geometry:
   k * A_ij * break_tension / l0: the limit then holds in every deformed state the bond survives (an
   unbreakable bond gets its initial tension only; compression softens sideways and is left out, which
   only lowers the limit);
-* a platen spring k_w * pi * r^2 on each sphere that a platen can reach during the run
-  (`platen_reach`), none on the others;
+* a wall spring k_w * pi * r^2 on each sphere that a platen (`platen_reach`) or a fixed side wall of
+  the load case (`side_wall_reach`, `loading.case = "confined"`) can reach during the run, none on the
+  others (`wall_reach`; a case without platens, `tension`, has no platen springs). The spring is put on
+  all three directions of the sphere: at most one wall per axis can touch a sphere, so this is the
+  wall's stiffness on the axes a wall touches and more than the truth on the others (it only lowers
+  the limit);
+* the spheres a grip holds (`loading.case = "tension"`, `prescribed_spheres`) move as prescribed, so
+  their degrees of freedom are not unknowns: they leave the eigenproblem (the rows and columns of
+  M^-1/2 K M^-1/2 that belong to them are removed), and their bonds act on the free spheres as springs
+  to a moving anchor, which changes no eigenvalue;
 * for an engine whose stiffnesses differ from the law's (ESyS's radius classes), its own stiffnesses
   (`engine_stiffness`, from the adapter's emulated law).
 
@@ -42,12 +50,14 @@ import scipy.sparse as sp
 from scipy.sparse.linalg import eigsh
 
 from .law import contact_area, initial_platen_z, platen_travel, sphere_mass, wall_area
+from .loadcases.base import FREE
 
 # Cache entries of an earlier K (every sphere against a platen, no sideways term) must not be read back.
 CACHE_VERSION = 3
 
 # Beyond the platen's own travel a sphere is counted as reachable when its face is within this many of
 # the largest sphere diameters of the platen: the spheres in front of it may be pushed aside or break off.
+# The same margin holds for the fixed side walls, which do not travel.
 PLATEN_REACH_MARGIN_DIAMETERS = 1.0
 
 # Pre-break platen-force error (relative L1 before the first break, against a converged run) of velocity
@@ -89,6 +99,46 @@ def platen_reach(specimen, loading, duration: float) -> np.ndarray:
     return ((z - r) - bottom <= reach) | (top - (z + r) <= reach)
 
 
+def side_wall_reach(specimen, walls, duration: float) -> np.ndarray:
+    """Which spheres one of the fixed side walls (demcross.loadcases.base.SideWall) can touch within
+    `duration` s: those whose face is within PLATEN_REACH_MARGIN_DIAMETERS x the largest diameter, plus
+    the drift of their initial velocities along the wall's normal, of the wall."""
+    x, r = specimen.positions, specimen.radii
+    reach = np.zeros(len(r), dtype=bool)
+    if not len(r):
+        return reach
+    margin = PLATEN_REACH_MARGIN_DIAMETERS * 2.0 * float(np.max(r))
+    for wall in walls:
+        drift = 0.0
+        if specimen.velocities is not None:
+            drift = float(np.max(np.abs(specimen.velocities[:, wall.axis]))) * duration
+        gap = wall.inward * (x[:, wall.axis] - wall.position_m) - r  # face to wall, >= 0 inside
+        reach |= gap <= margin + drift
+    return reach
+
+
+def wall_reach(specimen, scenario, duration: float) -> np.ndarray:
+    """Which spheres carry a wall spring in K: those a platen (when the load case has platens) or a
+    side wall of the load case can reach within `duration` s."""
+    from . import loadcases
+
+    case = loadcases.boundary(scenario, specimen)
+    reach = np.zeros(specimen.n, dtype=bool)
+    if case.platens:
+        reach |= platen_reach(specimen, scenario.loading, duration)
+    if case.side_walls:
+        reach |= side_wall_reach(specimen, case.side_walls, duration)
+    return reach
+
+
+def prescribed_spheres(specimen, scenario) -> np.ndarray | None:
+    """Which spheres move as prescribed (held by a grip of the load case), None when none do."""
+    from . import loadcases
+
+    grip = loadcases.boundary(scenario, specimen).grip
+    return None if grip is None else np.asarray(grip) != FREE
+
+
 def engine_stiffness(specimen, emulated) -> dict | None:
     """stability_limit's `stiffness` from an adapter's emulated law (adapters/base.py EmulatedLaw: per bond
     bond_stiffness and break_tension, per sphere repulsion_stiffness and wall_stiffness, N/m and m), so
@@ -110,7 +160,7 @@ def engine_stiffness(specimen, emulated) -> dict | None:
 
 
 def specimen_stability_limit(specimen, law, in_platen_reach: np.ndarray | None = None,
-                             stiffness: dict | None = None) -> StabilityLimit:
+                             stiffness: dict | None = None, prescribed: np.ndarray | None = None) -> StabilityLimit:
     """stability_limit() of a specimen, kept on disk by specimen hash, law, the spheres in platen reach
     and an engine's own stiffnesses: a dt sweep or an ensemble rerun pays for the eigensolver once (at
     1e5 spheres it is most of the wrapper's set-up)."""
@@ -120,6 +170,8 @@ def specimen_stability_limit(specimen, law, in_platen_reach: np.ndarray | None =
     digest = hashlib.sha256(np.packbits(reach).tobytes())
     for name in sorted(stiffness or {}):
         digest.update(name.encode() + np.ascontiguousarray(stiffness[name], dtype="<f8").tobytes())
+    if prescribed is not None and np.any(prescribed):
+        digest.update(b"prescribed" + np.packbits(np.asarray(prescribed, dtype=bool)).tobytes())
     key = json.dumps([CACHE_VERSION, specimen.hash, law.bond_stiffness, law.repulsion_stiffness,
                       law.wall_stiffness, law.density, str(law.break_tension), digest.hexdigest(), int(reach.size)])
     path = cache_dir() / "stability" / f"{hashlib.sha256(key.encode()).hexdigest()[:24]}.json"
@@ -128,7 +180,8 @@ def specimen_stability_limit(specimen, law, in_platen_reach: np.ndarray | None =
     except (OSError, ValueError, TypeError):
         pass
     limit = stability_limit(specimen.positions, specimen.radii, specimen.bonds, law,
-                            rest_lengths=specimen.rest_lengths, in_platen_reach=reach, stiffness=stiffness)
+                            rest_lengths=specimen.rest_lengths, in_platen_reach=reach, stiffness=stiffness,
+                            prescribed=prescribed)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
@@ -187,12 +240,13 @@ def stiffness_matrix(positions, radii, bonds, k_axial, k_sideways, k_wall) -> sp
 
 
 def stability_limit(positions, radii, bonds, law, rest_lengths=None, in_platen_reach=None,
-                    stiffness: dict | None = None) -> StabilityLimit:
+                    stiffness: dict | None = None, prescribed=None) -> StabilityLimit:
     """2/omega_max of the linearised system (module docstring). rest_lengths default to the current
     centre distances (a specimen at rest); in_platen_reach (bool per sphere) defaults to every sphere,
     the safe choice when the loading is not known. `stiffness` replaces the law's stiffnesses by those an
     engine really applies (an emulated law, e.g. ESyS's binned ones): per bond "kA" (N/m),
-    "break_tension" (m) and "repulsion_kA" (N/m), per sphere "wall_k" (N/m); any subset."""
+    "break_tension" (m) and "repulsion_kA" (N/m), per sphere "wall_k" (N/m); any subset. `prescribed`
+    (bool per sphere): spheres whose motion is imposed (grips), whose degrees of freedom are left out."""
     positions = np.asarray(positions, dtype=float)
     radii = np.asarray(radii, dtype=float)
     bonds = np.asarray(bonds, dtype=int).reshape(-1, 2)
@@ -207,6 +261,11 @@ def stability_limit(positions, radii, bonds, law, rest_lengths=None, in_platen_r
     K = stiffness_matrix(positions, radii, bonds, k_axial, k_sideways, k_wall)
     inv_sqrt_m = sp.diags(1.0 / np.sqrt(m))
     A = (inv_sqrt_m @ K @ inv_sqrt_m).tocsr()
+    free = np.ones(n, dtype=bool) if prescribed is None else ~np.asarray(prescribed, dtype=bool)
+    A = free_block(A, free)
+    if A.shape[0] == 0:  # every sphere moves as prescribed: nothing to integrate
+        return StabilityLimit(dt_limit=math.inf, omega_max=0.0, dt_gershgorin=math.inf, dt_single_spring=math.inf,
+                              spheres_in_platen_reach=0.0, omega_platen=0.0)
     # Gershgorin: every eigenvalue lies below the largest absolute row sum.
     gersh = float(np.max(np.abs(A).sum(axis=1)))
     if A.shape[0] <= 60:
@@ -218,21 +277,29 @@ def stability_limit(positions, radii, bonds, law, rest_lengths=None, in_platen_r
     np.add.at(ksum, j, k_axial)
     ksum += k_wall
     with np.errstate(divide="ignore"):
-        single = float(np.min(2.0 * np.sqrt(sphere_mass(radii, law.density) / ksum)))
+        single = float(np.min(2.0 * np.sqrt(sphere_mass(radii[free], law.density) / ksum[free])))
     if lam <= 0.0:  # nothing stiff in reach (no bonds, platens far): a platen is the stiffest partner left
-        return stability_limit(positions, radii, bonds, law, rest_lengths, None, stiffness)
+        return stability_limit(positions, radii, bonds, law, rest_lengths, None, stiffness, prescribed)
     omega = math.sqrt(lam)
     return StabilityLimit(
         dt_limit=2.0 / omega, omega_max=omega, dt_gershgorin=2.0 / math.sqrt(gersh), dt_single_spring=single,
-        spheres_in_platen_reach=float(np.count_nonzero(reach)),
-        omega_platen=float(np.sqrt(np.max(k_wall / sphere_mass(radii, law.density), initial=0.0))),
+        spheres_in_platen_reach=float(np.count_nonzero(reach & free)),
+        omega_platen=float(np.sqrt(np.max(k_wall[free] / sphere_mass(radii[free], law.density), initial=0.0))),
     )
 
 
-def dt_limit_upper_bound(specimen, law, stiffness: dict | None = None) -> float:
+def free_block(A: sp.csr_matrix, free: np.ndarray) -> sp.csr_matrix:
+    """The rows and columns of a 3N x 3N matrix that belong to the free spheres (bool per sphere)."""
+    if free.all():
+        return A
+    keep = np.flatnonzero(np.repeat(free, 3))
+    return A[keep][:, keep]
+
+
+def dt_limit_upper_bound(specimen, law, stiffness: dict | None = None, prescribed=None) -> float:
     """A dt the limit with no platen spring never exceeds, in O(N): lambda_max >= every diagonal entry of
-    M^-1 K (Rayleigh quotient of a unit vector). It bounds the length of a dt = "auto" run before its
-    platen reach, and so its limit, is known."""
+    M^-1 K (Rayleigh quotient of a unit vector) of a free sphere. It bounds the length of a dt = "auto"
+    run before its platen reach, and so its limit, is known."""
     x, r, bonds = specimen.positions, specimen.radii, specimen.bonds
     if not len(bonds):
         return math.inf
@@ -246,7 +313,8 @@ def dt_limit_upper_bound(specimen, law, stiffness: dict | None = None) -> float:
     diag = np.zeros((len(r), 3))
     np.add.at(diag, i, per_bond)
     np.add.at(diag, j, per_bond)
-    lam = float(np.max(diag / sphere_mass(r, law.density)[:, None]))
+    free = np.ones(len(r), dtype=bool) if prescribed is None else ~np.asarray(prescribed, dtype=bool)
+    lam = float(np.max(diag[free] / sphere_mass(r[free], law.density)[:, None], initial=0.0))
     return 2.0 / math.sqrt(lam) if lam > 0 else math.inf
 
 

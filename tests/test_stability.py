@@ -171,6 +171,29 @@ def test_an_engines_own_stiffnesses_set_its_limit(tmp_path):
     assert paper.dt_limit == pytest.approx(2 / math.sqrt(2 * K_BOND * area / mass(r)), rel=1e-9)
 
 
+def test_the_reference_emulating_esys_is_held_to_esys_stiffnesses(tmp_path):
+    """The reference running ESyS's binned law gets the limit of those stiffnesses (2.4 % below the
+    paper law's on smoke), as ESyS does: a dt between the two is refused, naming the lower limit."""
+    from adapters import emulation_overrides, get_adapter
+    from demcross.runner import resolve_dt
+
+    sc = load_scenario("smoke")
+    sp = build_specimen(sc)
+    esys = get_adapter("esys")
+    _, own = resolve_dt(sc, sp, True, esys.emulated_law(sc, sp, esys.parse_options(sc)))
+    _, paper = resolve_dt(sc, sp, True)
+    assert own.dt_limit < paper.dt_limit
+    emulating = [w for arg in emulation_overrides("esys") for w in ("--set", arg)]
+    dt = math.sqrt(own.dt_limit * paper.dt_limit)
+    proc = demcross("run", "smoke", "--out", tmp_path / "run", "--quiet", *emulating, "--set", f"time.dt={dt!r}")
+    assert proc.returncode == 2
+    assert "stability limit" in proc.stderr and f"{own.dt_limit:.4g}" in proc.stderr
+    reference = get_adapter("reference")
+    emulated = load_scenario("smoke", [a for a in emulating if a != "--set"])
+    law = reference.emulated_law(emulated, sp, reference.parse_options(emulated))
+    np.testing.assert_array_equal(law.bond_stiffness, esys.emulated_law(sc, sp, esys.parse_options(sc)).bond_stiffness)
+
+
 def test_platen_reach_follows_the_motion_and_the_margin():
     """Spheres count when their face is within the travel over the run plus one largest diameter."""
     from demcross.scenario import LoadingSpec
@@ -188,6 +211,74 @@ def test_platen_reach_follows_the_motion_and_the_margin():
     assert np.array_equal(reach, depth <= 0.005 + margin + 1e-12)
     accel = LoadingSpec(platen_gap=0.0, motion="accelerate", acceleration=0.4)
     assert np.array_equal(platen_reach(sp, accel, duration=0.5), depth <= 0.05 + margin + 1e-12)
+
+
+def test_a_gripped_sphere_leaves_the_eigenproblem():
+    """A bonded dimer whose larger sphere moves as prescribed: the small one is a spring kA to a moving
+    anchor, omega^2 = k' A / m2 (k' = max(k, k_r)), not k' A (1/m1 + 1/m2) of the free dimer."""
+    law = LawSpec(bond_stiffness=K_BOND, repulsion_stiffness=300.0, break_tension="none")
+    r1, r2 = 0.002, 0.001
+    x = np.array([[0.0, 0.0, 0.0], [r1 + r2, 0.0, 0.0]])
+    kA = K_BOND * math.pi * r2**2
+    held = stability_limit(x, np.array([r1, r2]), np.array([[0, 1]]), law, in_platen_reach=np.zeros(2, bool),
+                           prescribed=np.array([True, False]))
+    free = stability_limit(x, np.array([r1, r2]), np.array([[0, 1]]), law, in_platen_reach=np.zeros(2, bool))
+    assert held.dt_limit == pytest.approx(2 / math.sqrt(kA / mass(r2)), rel=1e-9)
+    assert free.dt_limit == pytest.approx(2 / math.sqrt(kA * (1 / mass(r1) + 1 / mass(r2))), rel=1e-9)
+    assert held.dt_gershgorin <= held.dt_limit * (1 + 1e-12)
+    # the free dimer's extra sideways modes are zero at rest: the axial mode is the only stiff one
+
+
+def test_a_chain_held_by_both_grips_is_the_fixed_end_path(tmp_path):
+    """Eight equal spheres bonded in a column under `tension`: the grips hold the end spheres (centres
+    within grip_depth = r of the faces), so the six free ones form a path with both ends fixed, whose
+    Laplacian's largest eigenvalue is 2 + 2 cos(pi / 7); no platen acts, so no sphere has a wall spring."""
+    n, r = 8, 0.001
+    _, step = resolved(tmp_path, [sphere_row(0.0, r, z=2 * r * q) for q in range(n)],
+                       [{"i": q, "j": q + 1} for q in range(n - 1)],
+                       loading={"case": "tension", "motion": "velocity", "velocity": 1e-4},
+                       time={"dt": 0.001, "steps": 100})
+    omega2 = K_BOND * math.pi * r**2 / mass(r) * (2 + 2 * math.cos(math.pi / (n - 1)))
+    assert step.limit.spheres_in_platen_reach == 0
+    assert step.dt_limit == pytest.approx(2 / math.sqrt(omega2), rel=1e-9)
+
+
+@pytest.mark.parametrize("case,walls", [("confined", True), ("platens", False)])
+def test_side_walls_put_a_wall_spring_on_the_spheres_they_reach(tmp_path, case, walls):
+    """A bonded dimer along x with the platens 1 cm away: under `confined` the side walls touch both
+    spheres (x walls at its ends, y walls at its sides), omega^2 = (2 k A + k_w pi r^2) / m; under
+    `platens` nothing touches it, omega^2 = 2 k A / m."""
+    r = 0.001
+    _, step = resolved(tmp_path, [sphere_row(0.0, r), sphere_row(2 * r, r)], [{"i": 0, "j": 1}],
+                       law={"wall_stiffness": 5000.0}, loading={**far_platens(), "case": case},
+                       time={"dt": 0.001, "steps": 100})
+    area = math.pi * r**2
+    omega2 = (2 * K_BOND * area + (5000.0 * area if walls else 0.0)) / mass(r)
+    assert step.limit.spheres_in_platen_reach == (2 if walls else 0)
+    assert step.dt_limit == pytest.approx(2 / math.sqrt(omega2), rel=1e-9)
+
+
+def test_side_wall_reach_is_the_margin_and_the_drift():
+    """A row of 25 spheres along x between the x walls of `confined`: a sphere counts when its face is
+    within one largest diameter (plus the drift of the initial velocities along x) of a wall."""
+    from demcross.loadcases.confined import side_walls
+    from demcross.specimen import Specimen
+    from demcross.stability import PLATEN_REACH_MARGIN_DIAMETERS, side_wall_reach
+
+    r = 2.0**-10  # about 1 mm; a binary fraction keeps every face distance exact
+    x = 2 * r * np.arange(25)
+    positions = np.c_[x, np.zeros_like(x), np.zeros_like(x)]
+    walls = [w for w in side_walls(positions, np.full(len(x), r)) if w.axis == 0]
+    margin = PLATEN_REACH_MARGIN_DIAMETERS * 2 * r
+    depth = np.minimum(x, x.max() - x)  # face distance from the nearer x wall
+    at_rest = Specimen(ids=np.arange(len(x)), positions=positions, radii=np.full(len(x), r),
+                       bonds=np.zeros((0, 2), int), rest_lengths=np.zeros(0))
+    assert np.array_equal(side_wall_reach(at_rest, walls, duration=5.0), depth <= margin + 1e-12)
+    velocities = np.zeros_like(positions)
+    velocities[3, 0] = 2.0**-10  # 5 r of drift along x in 5 s
+    moving = Specimen(ids=at_rest.ids, positions=positions, radii=at_rest.radii, bonds=at_rest.bonds,
+                      rest_lengths=at_rest.rest_lengths, velocities=velocities)
+    assert np.array_equal(side_wall_reach(moving, walls, duration=5.0), depth <= 5 * r + margin + 1e-12)
 
 
 @pytest.mark.parametrize("factor,accepted", [(0.999, True), (1.001, False)])
