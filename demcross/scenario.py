@@ -154,7 +154,7 @@ class LoadingSpec(_Strict):
     )
     acceleration: Float = Field(0.001, description="m/s^2, each platen, for motion = accelerate")
     velocity: Float = Field(
-        0.0, description="m/s, each platen, for motion = velocity; 0 written out = platens held still"
+        0.0, description="m/s, each platen, for motion = velocity; 0 (the default) = platens held still"
     )
     case: Literal["platens", "confined", "tension"] = Field(
         "platens", description="load case (demcross/loadcases/): platens (the crush); confined (platens plus four "
@@ -175,11 +175,14 @@ class LoadingSpec(_Strict):
 
     @model_validator(mode="after")
     def _motion_has_rate(self):
-        # A platen held still is a real boundary condition, but only when asked for: velocity = 0 must be
-        # written out, so that forgetting the velocity is not silently a run without loading.
-        if self.motion == "velocity" and self.velocity <= 0 and "velocity" not in self.model_fields_set:
+        # A platen held still is a real boundary condition: velocity = 0, written out or the default, holds
+        # them. But a scenario that gives the other motion's rate (an acceleration) and no velocity was
+        # switched to `velocity` and its rate forgotten: that is not silently a run without loading.
+        if (self.motion == "velocity" and "velocity" not in self.model_fields_set
+                and "acceleration" in self.model_fields_set):
             raise ValueError(
-                "motion = 'velocity' needs velocity > 0 (or velocity = 0 written out: platens held still)"
+                f"motion = 'velocity' with acceleration = {self.acceleration:g} (the rate of motion = 'accelerate') "
+                "and no velocity: give velocity > 0, or velocity = 0 for platens held still"
             )
         if self.motion == "accelerate" and self.acceleration <= 0:
             raise ValueError("motion = 'accelerate' needs acceleration > 0")
