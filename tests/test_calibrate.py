@@ -103,6 +103,28 @@ def test_round_trip_scaling_recovers_k(tmp_path):
     assert again["youngs_modulus_Pa"] == pytest.approx(ucs["youngs_modulus_Pa"], rel=1e-9)
 
 
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples" / "calibration"
+
+
+def test_round_trip_quasistatic_recovers_k_and_the_break_distances(tmp_path):
+    """examples/calibration/round-trip.toml: tension-quasistatic.toml's E, tensile peak and strain at peak,
+    measured at k = 1000 N/m^3 and breaks 0.3 mm, as targets from a start at k = 1732, breaks 0.224 mm:
+    k and both break distances come back within 5 % (measured: +0.4 % and -1.2 %) in 3 engine runs."""
+    toml = EXAMPLES / "round-trip.toml"
+    known = run_ok(EXAMPLES / "tension-quasistatic.toml", tmp_path / "known", [])
+    spec = load_plan(toml).experiments[0]
+    for prop, target in spec.targets.items():  # the example's targets are what the known parameters give
+        assert known[prop] == pytest.approx(target, rel=1e-9), prop
+    result, status = calibrate(toml, tmp_path / "cal", cores=2)
+    assert status == 0 and result["met"]
+    assert result["runs"] == 3
+    for name, value in result["parameters"].items():
+        assert abs(value / KNOWN[name] - 1) < 0.05, (name, value)
+    for per in result["targets"].values():
+        for v in per.values():
+            assert v["relative_misfit"] <= 0.01
+
+
 def test_experiment_failing_at_the_start_is_exit_2(tmp_path):
     # break distances of 1 mm: ucs-smoke's 400 steps end before its peak, so E is not measured
     toml = write_calibration(tmp_path / "c.toml", [("ucs-smoke", {"youngs_modulus_Pa": 2.0})],
