@@ -59,6 +59,7 @@ from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError, fiel
 
 from .errors import EngineFailure, InputError
 from .response import produced_properties
+from .validation.milestones import MILESTONE_TARGETS, milestone_properties
 from .scenario import (Scenario, _read_toml, apply_overrides, format_validation_error, load_scenario, preset_names,
                        resolve_paths)
 
@@ -66,9 +67,15 @@ EXIT_NOT_MET = 4  # the search ended (budget spent, or no better point) without 
 STIFFNESS = "law.bond_stiffness"
 BREAKS = ("law.break_tension", "law.break_compression")
 MODULUS_TARGETS = ("youngs_modulus_Pa", "constrained_modulus_Pa")
-# How each property scales with the stiffness factor c (law's scaling above): Pa quantities x c, strains x 1.
+# Properties of a run besides its response (run.json["response"]): every milestone's step
+# (validation/milestones.py's MILESTONE_TARGETS), the deepest platen penetration over the sphere's radius
+# (where the engine reports it) and dt over the stability limit (run.json["stability"]).
+RUN_PROPERTIES = (*MILESTONE_TARGETS, "max_platen_penetration_ratio", "dt_over_limit")
+# How each property scales with the stiffness factor c (law's scaling above): Pa quantities x c, strains x 1;
+# steps, length ratios and dt / limit x 1 (the scaled run takes the same positions at every step).
 STIFFNESS_POWER = {"youngs_modulus_Pa": 1, "constrained_modulus_Pa": 1, "peak_stress_Pa": 1,
-                   "tensile_strength_Pa": 1, "first_break_stress_Pa": 1, "strain_at_peak": 0}
+                   "tensile_strength_Pa": 1, "first_break_stress_Pa": 1, "strain_at_peak": 0,
+                   **{p: 0 for p in RUN_PROPERTIES}}
 
 Float = Annotated[float, Strict()]
 Int = Annotated[int, Strict()]
@@ -82,6 +89,8 @@ class _Strict(BaseModel):
 class ExperimentSpec(_Strict):
     scenario: Str = Field(..., min_length=1, description="a preset name or a scenario TOML file")
     targets: dict[str, Float] = Field(..., min_length=1, description="macro property -> measured value")
+    limits: dict[str, Float] = Field({}, description="property -> the most a candidate may show (a constraint, "
+                                                     "e.g. max_platen_penetration_ratio = 0.8)")
 
 
 class MethodSpec(_Strict):
@@ -111,6 +120,10 @@ class Experiment:
     raw: dict  # the scenario's TOML as read, its specimen paths made absolute
     scenario: Scenario
     targets: dict[str, float]
+    limits: dict[str, float] = field(default_factory=dict)
+
+    def properties(self) -> list[str]:
+        return [*self.targets, *(p for p in self.limits if p not in self.targets)]
 
 
 @dataclass
@@ -193,14 +206,15 @@ def load_plan(path: Path, engine: str = "reference") -> Plan:
             sc = load_scenario(source)
         except InputError as exc:
             raise InputError(f"{where}.scenario = {exp.scenario!r}: {exc}") from None
-        produced = produced_properties(sc.loading.case, sc.specimen.shape)
-        for target, value in exp.targets.items():
-            if target not in produced:
-                raise InputError(f"{where}.targets.{target} = {value!r}: the scenario {exp.scenario!r} "
-                                 f"(loading.case = {sc.loading.case!r} on a {sc.specimen.shape}) does not produce "
-                                 f"it; it gives {', '.join(produced)}")
-            if not value > 0:
-                raise InputError(f"{where}.targets.{target} = {value!r}: a target must be > 0")
+        produced = (*produced_properties(sc.loading.case, sc.specimen.shape), *RUN_PROPERTIES)
+        for part, values in (("targets", exp.targets), ("limits", exp.limits)):
+            for target, value in values.items():
+                if target not in produced:
+                    raise InputError(f"{where}.{part}.{target} = {value!r}: the scenario {exp.scenario!r} "
+                                     f"(loading.case = {sc.loading.case!r} on a {sc.specimen.shape}) does not "
+                                     f"produce it; it gives {', '.join(produced)}")
+                if not value > 0:
+                    raise InputError(f"{where}.{part}.{target} = {value!r}: a {part[:-1]} must be > 0")
         for name, bounds in spec.parameters.items():
             for value in bounds:  # the scenario's own checks on each bound (with its scaled companions)
                 try:
@@ -213,7 +227,11 @@ def load_plan(path: Path, engine: str = "reference") -> Plan:
                              "a numeric dt (it scales it by sqrt(k0/k), which keeps the run the same in "
                              "dimensionless time)")
         experiments.append(Experiment(experiment_name(i, exp.scenario), source, resolve_paths(data, base), sc,
-                                      dict(exp.targets)))
+                                      dict(exp.targets), dict(exp.limits)))
+    if method.name == "scaling" and not any(STIFFNESS_POWER[p] == 1 for e in experiments for p in e.targets):
+        raise InputError(f"{label}: the scaling method needs a stiffness-like target (a modulus or a stress: "
+                         f"{', '.join(p for p, n in STIFFNESS_POWER.items() if n == 1)}) to set k; "
+                         "use method.name = 'grid'")
     runs_per_candidate = len(experiments) * method.realisations
     least = minimum_budget(method.name, len(spec.parameters), runs_per_candidate)
     if method.budget < least:
@@ -314,9 +332,9 @@ class Runner:
                 except (OSError, ValueError):
                     meta = {"status": "missing"}
                 runs.append({"dir": str(run_dir.relative_to(self.out)), "status": meta.get("status"),
-                             "response": meta.get("response") or {}})
-            c.results[e.name] = {"runs": runs, "mean": mean_response(runs, e.targets),
-                                 "spread": spread_response(runs, e.targets)}
+                             "response": run_properties(run_dir, meta, e.properties())})
+            c.results[e.name] = {"runs": runs, "mean": mean_response(runs, e.properties()),
+                                 "spread": spread_response(runs, e.properties())}
 
     def rescaled(self, source: Candidate, k: float) -> Candidate:
         """The exact image of a finished candidate at another k (the law's scaling): no run."""
@@ -329,6 +347,16 @@ class Runner:
             c.results[name] = {"runs": res["runs"], **scaled}
         self.known.setdefault(c.tag, c)
         return c
+
+
+def run_properties(run_dir: Path, meta: dict, names: list[str]) -> dict:
+    """run.json's response, and the RUN_PROPERTIES among `names` (read only when asked for)."""
+    props = dict(meta.get("response") or {})
+    if meta.get("status") == "ok" and any(n in RUN_PROPERTIES for n in names):
+        props["dt_over_limit"] = (meta.get("stability") or {}).get("dt_over_limit")
+        if any(n in MILESTONE_TARGETS or n == "max_platen_penetration_ratio" for n in names):
+            props.update(milestone_properties(run_dir))
+    return props
 
 
 def mean_response(runs: list[dict], targets: dict[str, float]) -> dict[str, float | None]:
@@ -362,8 +390,39 @@ def misfits(c: Candidate, plan: Plan) -> dict[str, dict[str, float]]:
     return out
 
 
+def target_tolerance(prop: str, target: float, tolerance: float) -> float:
+    """A target's relative tolerance: the method's, but a milestone's own window (validation/milestones.py)."""
+    m = MILESTONE_TARGETS.get(prop)
+    return m.tolerance / target if m is not None else tolerance
+
+
 def worst_misfit(c: Candidate, plan: Plan) -> float:
-    return max(m for per in misfits(c, plan).values() for m in per.values())
+    """The largest relative misfit, each on the method's tolerance's scale (misfit x tolerance / the target's
+    own tolerance: the same thing but for milestones), so worst_misfit <= tolerance means every target is met."""
+    tol = plan.method.tolerance
+    return max(m * tol / target_tolerance(p, e.targets[p], tol)
+               for e in plan.experiments for p, m in misfits(c, plan)[e.name].items())
+
+
+def violated_limits(c: Candidate, plan: Plan) -> list[str]:
+    """'experiment.property = value > limit' for every limit a candidate exceeds (or does not report)."""
+    out = []
+    for e in plan.experiments:
+        mean = c.results.get(e.name, {}).get("mean", {})
+        for p, most in e.limits.items():
+            v = mean.get(p)
+            if v is None or v > most:
+                out.append(f"{e.name}.{p} = {v!r} > {most!r}" if v is not None else f"{e.name}.{p}: not reported")
+    return out
+
+
+def meets(c: Candidate, plan: Plan) -> bool:
+    return worst_misfit(c, plan) <= plan.method.tolerance and not violated_limits(c, plan)
+
+
+def ranking(c: Candidate, plan: Plan) -> tuple[bool, float]:
+    """Candidates within every limit first, then the smallest worst misfit."""
+    return bool(violated_limits(c, plan)), worst_misfit(c, plan)
 
 
 def failed_experiments(c: Candidate, plan: Plan) -> list[str]:
@@ -435,7 +494,7 @@ def search_scaling(plan: Plan, runner: Runner, tolerance: float) -> list[Candida
         scaled = runner.rescaled(ran, k_new)
         if scaled.tag != ran.tag:  # k moved: the rescaled image is a candidate of its own
             history.append(scaled)
-        if worst_misfit(scaled, plan) <= tolerance or not shape_on:
+        if meets(scaled, plan) or not shape_on:
             break
         f = sum(log_ratio_targets(scaled, plan, shape_on)) / len(shape_on)
         tried.append((math.log(s), f))
@@ -538,7 +597,12 @@ def write_outputs(plan: Plan, runner: Runner, history: list[Candidate], out: Pat
         "targets": {e.name: {p: {"target": t, "achieved": best.results[e.name]["mean"][p],
                                  "spread": best.results[e.name]["spread"][p],
                                  "relative_misfit": per_misfit[e.name][p] if math.isfinite(per_misfit[e.name][p])
-                                 else None} for p, t in e.targets.items()} for e in plan.experiments},
+                                 else None,
+                                 "tolerance": target_tolerance(p, t, plan.method.tolerance)}
+                             for p, t in e.targets.items()} for e in plan.experiments},
+        "limits": {e.name: {p: {"limit": most, "achieved": best.results[e.name]["mean"][p]}
+                            for p, most in e.limits.items()} for e in plan.experiments if e.limits},
+        "limits_violated": violated_limits(best, plan),
         "met": met,
         "tolerance": plan.method.tolerance,
         "runs": runner.runs_used,
@@ -557,7 +621,7 @@ def write_outputs(plan: Plan, runner: Runner, history: list[Candidate], out: Pat
                                ", ".join(f"{k} = {v:.6g}" for k, v in best.values.items())).lstrip(" |")
         write_atomic(calibrated / f"{e.name}.toml", toml_text(data))
     names = list(plan.parameters)
-    props = sorted({p for e in plan.experiments for p in e.targets})
+    props = sorted({p for e in plan.experiments for p in e.properties()})
     buf = io.StringIO()
     w = csv.writer(buf)
     w.writerow(["order", "candidate", "stage", "scaled_from", *names, "experiment", "runs", "statuses",
@@ -653,10 +717,10 @@ def calibrate(path: Path, out: Path, engine: str = "reference", cores: int = 2, 
     runner = Runner(plan, out, cores, profile, slurm)
     tol = plan.method.tolerance
     history = search_scaling(plan, runner, tol) if plan.method.name == "scaling" else search_grid(plan, runner)
-    best = min(history, key=lambda c: worst_misfit(c, plan))
+    best = min(history, key=lambda c: ranking(c, plan))
     if not math.isfinite(worst_misfit(best, plan)):
         raise InputError(f"{path}: no candidate gave every target (every run failed or ended before its peak); "
                          f"see {out / 'runs'}")
-    met = worst_misfit(best, plan) <= tol
+    met = meets(best, plan)
     result = write_outputs(plan, runner, history, out, best, met)
     return result, (0 if met else EXIT_NOT_MET)

@@ -57,6 +57,16 @@ MILESTONES: tuple[Milestone, ...] = (
 )
 
 
+# The milestones as `demcross calibrate` targets (docs/calibration.md): a run's property
+# `milestone_<name>_step` is the milestone's step (None if never reached); its target is the narrative's
+# step and its tolerance the window, as a fraction of the target (met exactly when evaluate() says ok).
+def target_property(m: Milestone) -> str:
+    return f"milestone_{m.name}_step"
+
+
+MILESTONE_TARGETS: dict[str, Milestone] = {target_property(m): m for m in MILESTONES}
+
+
 def broken_fraction(df: pd.DataFrame, n_bonds: int | None = None) -> pd.Series:
     """Fraction of the initial bonds that are no longer intact, per row."""
     intact = df["bonds_intact"].astype("float64")
@@ -142,6 +152,15 @@ def evaluate_run(run_dir: Path) -> dict:
     result = evaluate(df, meta.get("specimen", {}).get("bonds"))
     result["max_penetration_ratio"] = max_penetration_ratio(run_dir, df)
     return result
+
+
+def milestone_properties(run_dir: Path) -> dict:
+    """A finished run's milestone steps by their target names (MILESTONE_TARGETS), and its
+    max_platen_penetration_ratio (None where the engine does not report it)."""
+    result = evaluate_run(run_dir)
+    props = {target_property(m): result["milestones"][m.name]["step"] for m in MILESTONES}
+    props["max_platen_penetration_ratio"] = result["max_penetration_ratio"]
+    return props
 
 
 def summary_line(result: dict) -> str:
