@@ -255,3 +255,54 @@ def test_the_strength_iteration_finds_the_root_of_a_monotone_relation(f):
         x, side = next_factor(tried, side)
         assert all(abs(x - xi) > 0 for xi, _ in tried)  # never the same point twice
     assert abs(f(x)) < 1e-10 and len(tried) < 40
+
+
+def test_a_milestone_target_is_met_exactly_within_its_window():
+    """The milestone-to-target mapping: milestone_<name>_step with the narrative's step as target is met
+    (worst misfit <= the method's tolerance) exactly when validation/milestones.py's window holds the step."""
+    from demcross.calibrate import Candidate, Experiment, MethodSpec, Plan, meets
+    from demcross.validation.milestones import MILESTONE_TARGETS, MILESTONES, target_property
+
+    assert set(MILESTONE_TARGETS) == {target_property(m) for m in MILESTONES}
+    assert "milestone_breaking_starts_step" in MILESTONE_TARGETS
+    for m in MILESTONES:
+        prop = target_property(m)
+        exp = Experiment("e0-paper", "paper", {}, None, {prop: float(m.target_step)})
+        plan = Plan([exp], {"law.density": (1.0, 2.0)}, MethodSpec(name="grid", budget=4), "reference")
+        lo, hi = m.window()
+        for step, ok in ((lo - 1, False), (lo, True), (m.target_step, True), (hi, True), (hi + 1, False)):
+            c = Candidate({"law.density": 1.0}, results={"e0-paper": {"runs": [], "mean": {prop: float(step)},
+                                                                       "spread": {prop: None}}})
+            assert meets(c, plan) is ok, (m.name, step)
+
+
+def test_limits_rank_a_candidate_beyond_them_last(tmp_path):
+    # dt = 0.004 s is 0.12 of ucs-smoke's stability limit, 0.002 s 0.06: with dt_over_limit <= 0.1 the
+    # candidate whose E is the target exactly (dt 0.004, E 2.5 % above dt 0.002's) is passed over for the one within it
+    toml = tmp_path / "c.toml"
+    toml.write_text('[[experiment]]\nscenario = "ucs-smoke"\ntargets = { youngs_modulus_Pa = 2.432015023497813 }\n'
+                    'limits = { dt_over_limit = 0.1, max_platen_penetration_ratio = 100.0 }\n'
+                    '[parameters]\n"time.dt" = [0.002, 0.004]\n[method]\nname = "grid"\nbudget = 2\ntolerance = 0.03\n')
+    result, status = calibrate(toml, tmp_path / "out")
+    assert status == 0 and result["met"] and result["limits_violated"] == []
+    assert result["parameters"] == {"time.dt": 0.002}
+    limits = result["limits"]["e0-ucs-smoke"]
+    assert limits["dt_over_limit"]["achieved"] == pytest.approx(0.0613, abs=1e-3)
+    assert 0 < limits["max_platen_penetration_ratio"]["achieved"] < 100
+    table = pd.read_csv(tmp_path / "out" / "calibration.csv")
+    assert list(table["dt_over_limit"].round(3)) == [0.061, 0.123]
+    assert table["worst_misfit"][1] < table["worst_misfit"][0]  # the better fit, beyond the limit
+
+
+def test_bad_limits_and_targets_for_the_scaling_method(tmp_path):
+    toml = tmp_path / "l.toml"
+    toml.write_text('[[experiment]]\nscenario = "ucs-smoke"\ntargets = { youngs_modulus_Pa = 2.0 }\n'
+                    'limits = { made_up = 1.0 }\n[parameters]\n"law.bond_stiffness" = [500.0, 2000.0]\n'
+                    '[method]\nname = "scaling"\nbudget = 4\n')
+    with pytest.raises(InputError, match=r"experiment\[0\]\.limits\.made_up = 1\.0: the scenario"):
+        load_plan(toml)
+    toml.write_text(toml.read_text().replace("made_up = 1.0", "dt_over_limit = -0.5"))
+    with pytest.raises(InputError, match=r"limits\.dt_over_limit = -0\.5: a limit must be > 0"):
+        load_plan(toml)
+    msg = bad(tmp_path, experiments=[("ucs-smoke", {"milestone_contact_step": 10.0})])
+    assert "the scaling method needs a stiffness-like target" in msg
