@@ -17,6 +17,7 @@ from demcross.errors import InputError
 from demcross.response import produced_properties
 from demcross.scenario import load_scenario
 from helpers import demcross
+from test_liggghts import liggghts, liggghts_binary  # noqa: F401 (fixtures)
 
 KNOWN = {"law.bond_stiffness": 1000.0, "law.break_tension": 3e-4, "law.break_compression": 3e-4}
 
@@ -115,7 +116,34 @@ def test_round_trip_quasistatic_recovers_k_and_the_break_distances(tmp_path):
     spec = load_plan(toml).experiments[0]
     for prop, target in spec.targets.items():  # the example's targets are what the known parameters give
         assert known[prop] == pytest.approx(target, rel=1e-9), prop
-    result, status = calibrate(toml, tmp_path / "cal", cores=2)
+    check_round_trip(toml, tmp_path, "reference")
+
+
+@pytest.mark.engine("liggghts")
+def test_round_trip_quasistatic_on_liggghts(tmp_path, liggghts):
+    """The same round trip on LIGGGHTS, its targets measured on LIGGGHTS at the known parameters."""
+    known = json.loads((run_liggghts(EXAMPLES / "tension-quasistatic.toml", tmp_path / "known") / "run.json")
+                       .read_text())["response"]
+    text = (EXAMPLES / "round-trip.toml").read_text()
+    start = text.index("targets = {")
+    end = text.index("\n", start)
+    text = (text[:start] + "targets = { " + ", ".join(f"{p} = {known[p]!r}" for p in
+            ("youngs_modulus_Pa", "peak_stress_Pa", "strain_at_peak")) + " }" + text[end:])
+    text = text.replace('scenario = "tension-quasistatic.toml"',
+                        f"scenario = {json.dumps(str(EXAMPLES / 'tension-quasistatic.toml'))}")
+    toml = tmp_path / "round-trip.toml"
+    toml.write_text(text)
+    check_round_trip(toml, tmp_path, "liggghts")
+
+
+def run_liggghts(scenario: Path, out: Path) -> Path:
+    proc = demcross("run", scenario, "--engine", "liggghts", "--out", out, "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    return out
+
+
+def check_round_trip(toml: Path, tmp_path: Path, engine: str) -> None:
+    result, status = calibrate(toml, tmp_path / "cal", engine=engine, cores=2)
     assert status == 0 and result["met"]
     assert result["runs"] == 3
     for name, value in result["parameters"].items():
