@@ -13,7 +13,10 @@
     tolerance = 0.02                     # relative, on every target
 
 A target must be a property the experiment's load case and shape produce (demcross.response.
-produced_properties). Candidates run as Snakemake batches (workflows/calibrate_candidates.smk): one
+produced_properties) or a run property (RUN_PROPERTIES: a milestone's step, `milestone_<name>_step`, met
+within its own window from validation/milestones.py; the deepest platen penetration over the radius;
+dt / stability limit). An experiment's optional `limits = { property = most }` are constraints: a
+candidate beyond one ranks after every candidate within them and does not meet the calibration. Candidates run as Snakemake batches (workflows/calibrate_candidates.smk): one
 `demcross run` per candidate x experiment x realisation, under DIR/runs, reused when the same command runs
 again.
 
