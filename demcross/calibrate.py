@@ -694,6 +694,10 @@ def report_html(plan: Plan, history: list[Candidate], best: Candidate, result: d
         f"<td>{'' if v['achieved'] is None else format(v['achieved'], '.5g')}</td>"
         f"<td>{'' if v['relative_misfit'] is None else format(v['relative_misfit'], '.3g')}</td></tr>"
         for e, per in result["targets"].items() for p, v in per.items())
+    targets += "".join(
+        f"<tr><td>{html.escape(e)}</td><td>{html.escape(p)} (limit)</td><td>at most {v['limit']:.5g}</td>"
+        f"<td>{'' if v['achieved'] is None else format(v['achieved'], '.5g')}</td><td></td></tr>"
+        for e, per in result["limits"].items() for p, v in per.items())
     note = (f"The calibrated candidate is candidate {best.scaled_from}'s run rescaled exactly to "
             f"k = {best.values[STIFFNESS]:.6g} (the law's scaling; its curves are that run's stress x "
             f"{best.factor:.6g})." if best.scaled_from else "")
