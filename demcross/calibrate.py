@@ -16,9 +16,9 @@ A target must be a property the experiment's load case and shape produce (demcro
 produced_properties) or a run property (RUN_PROPERTIES: a milestone's step, `milestone_<name>_step`, met
 within its own window from validation/milestones.py; the deepest platen penetration over the radius;
 dt / stability limit). An experiment's optional `limits = { property = most }` are constraints: a
-candidate beyond one ranks after every candidate within them and does not meet the calibration. Candidates run as Snakemake batches (workflows/calibrate_candidates.smk): one
-`demcross run` per candidate x experiment x realisation, under DIR/runs, reused when the same command runs
-again.
+candidate beyond one ranks after every candidate within them and does not meet the calibration.
+Candidates run as Snakemake batches (workflows/calibrate_candidates.smk): one `demcross run` per candidate
+x experiment x realisation, under DIR/runs, reused when the same command runs again.
 
 The law's scaling (the relation the scaling method stands on, and the convention both methods keep).
 Every force of the law is linear in a stiffness: bonds k, repulsion k_r, walls k_w (demcross/law.py), and
@@ -431,7 +431,7 @@ def ranking(c: Candidate, plan: Plan) -> tuple[bool, float]:
 def failed_experiments(c: Candidate, plan: Plan) -> list[str]:
     return [e.name for e in plan.experiments
             if any(r["status"] != "ok" for r in c.results[e.name]["runs"])
-            or any(v is None for v in c.results[e.name]["mean"].values())]
+            or any(c.results[e.name]["mean"].get(p) is None for p in e.targets)]  # a limit's None: violated_limits
 
 
 # ----------------------------------------------------------------------------- methods

@@ -142,6 +142,18 @@ def run_liggghts(scenario: Path, out: Path) -> Path:
     return out
 
 
+def test_the_example_calibrations_and_scenarios_load():
+    for path in sorted(EXAMPLES.glob("*.toml")):
+        text = path.read_text()
+        if "[[experiment]]" in text:
+            plan = load_plan(path)
+            assert plan.experiments and plan.method.budget >= 2, path
+        else:
+            assert load_scenario(path).name == path.stem, path
+    paper = load_plan(EXAMPLES / "paper.toml").experiments[0]
+    assert paper.limits == {"max_platen_penetration_ratio": 0.8, "dt_over_limit": 0.5}
+
+
 def check_round_trip(toml: Path, tmp_path: Path, engine: str) -> None:
     result, status = calibrate(toml, tmp_path / "cal", engine=engine, cores=2)
     assert status == 0 and result["met"]
