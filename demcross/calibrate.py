@@ -358,7 +358,10 @@ def run_properties(run_dir: Path, meta: dict, names: list[str]) -> dict:
     if meta.get("status") == "ok" and any(n in RUN_PROPERTIES for n in names):
         props["dt_over_limit"] = (meta.get("stability") or {}).get("dt_over_limit")
         if any(n in MILESTONE_TARGETS or n == "max_platen_penetration_ratio" for n in names):
-            props.update(milestone_properties(run_dir))
+            try:
+                props.update(milestone_properties(run_dir))
+            except (OSError, ValueError) as exc:  # e.g. a specimen without bonds: the milestones are undefined
+                print(f"demcross: {run_dir}: no milestones: {exc}", file=sys.stderr)
     return props
 
 
@@ -423,9 +426,11 @@ def meets(c: Candidate, plan: Plan) -> bool:
     return worst_misfit(c, plan) <= plan.method.tolerance and not violated_limits(c, plan)
 
 
-def ranking(c: Candidate, plan: Plan) -> tuple[bool, float]:
-    """Candidates within every limit first, then the smallest worst misfit."""
-    return bool(violated_limits(c, plan)), worst_misfit(c, plan)
+def ranking(c: Candidate, plan: Plan) -> tuple[bool, bool, float]:
+    """Candidates that gave every target first, of those the ones within every limit, then the smallest worst
+    misfit."""
+    worst = worst_misfit(c, plan)
+    return not math.isfinite(worst), bool(violated_limits(c, plan)), worst
 
 
 def failed_experiments(c: Candidate, plan: Plan) -> list[str]:
