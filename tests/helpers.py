@@ -6,6 +6,7 @@ import json
 import os
 import subprocess
 import sys
+from contextlib import contextmanager
 from pathlib import Path
 
 import pandas as pd
@@ -63,3 +64,67 @@ def run_ok(scenario: Path | str, engine: str, out: Path, *extra) -> pd.DataFrame
 def engines_required() -> bool:
     """True where every engine must run (./run.sh test, CI): a missing one is a failure, never a skip."""
     return os.environ.get("DEMCROSS_REQUIRE_ENGINES") == "1" or os.environ.get("CI") == "true"
+
+
+def run_dir_ok(scenario: Path | str, out: Path, *extra, engine: str = "reference") -> Path:
+    """Run and return the run directory; fails the test with the end of the run's message otherwise."""
+    proc = demcross("run", scenario, "--engine", engine, "--out", out, "--quiet", *extra)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return Path(out)
+
+
+def emulating(engine: str) -> list[str]:
+    """The --set arguments that make the reference emulate an engine's law (Adapter.reference_emulation)."""
+    from demcross.adapters import get_adapter
+
+    return [a for k, v in get_adapter(engine).reference_emulation.items() for a in ("--set", f"{k}={v}")]
+
+
+@contextmanager
+def own_cache(tmp_path_factory):
+    """DEMCROSS_CACHE in a fresh folder while the block runs (a module fixture cannot use monkeypatch)."""
+    import pytest
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("DEMCROSS_CACHE", str(tmp_path_factory.mktemp("cache")))
+        yield
+
+
+def run_once(tmp_path_factory, scenario: str, engine: str = "reference", *extra) -> tuple[Path, pd.DataFrame]:
+    """(run directory, dataset) of one run, for a module fixture whose tests all read the same run."""
+    out = tmp_path_factory.mktemp(str(scenario).replace("/", "_")) / "run"
+    return out, run_ok(scenario, engine, out, *extra)
+
+
+def prepared_job(scenario_path: Path, run: Path, profile, options):
+    """A Job for an adapter's write_inputs, command and read_outputs without the runner: the run folder
+    with inputs/ (the specimen's CSV files) and raw/. `options`: the adapter's Options, or a callable
+    that makes them from the scenario (Adapter.parse_options)."""
+    from demcross.adapters.base import Job
+    from demcross.law import initial_platen_z
+    from demcross.scenario import load_scenario
+    from demcross.specimen import build_specimen
+
+    scenario = load_scenario(scenario_path)
+    specimen = build_specimen(scenario)
+    (run / "inputs").mkdir(parents=True)
+    (run / "raw").mkdir()
+    specimen.write_csv(run / "inputs")
+    z0 = initial_platen_z(specimen.positions[:, 2], specimen.radii, scenario.loading.platen_gap)
+    return Job(scenario=scenario, specimen=specimen, run_dir=run, profile=profile, platen_z0=z0,
+               options=options(scenario) if callable(options) else options)
+
+
+@contextmanager
+def small_tmpfs(folder: Path, size: str):
+    """A tmpfs of `size` mounted on folder (made here) while the block runs; skips the test unless root
+    may mount one (CI runs as root)."""
+    import pytest
+
+    folder.mkdir()
+    if os.geteuid() != 0 or subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(folder)]).returncode:
+        pytest.skip("needs root to mount a small tmpfs (CI runs as root)")
+    try:
+        yield folder
+    finally:
+        subprocess.run(["umount", str(folder)])

@@ -22,15 +22,12 @@ import numpy as np
 import pandas as pd
 import pytest
 from driver_checks import CHECKS
-from helpers import demcross, run_ok, write_scenario
+from helpers import demcross, prepared_job, run_ok, write_scenario
 
 from demcross import law as demcross_law
 from demcross.adapters import get_adapter
 from demcross.adapters.base import TEMPLATES, Job, Profile
 from demcross.adapters.liggghts import run_segments
-from demcross.law import initial_platen_z
-from demcross.scenario import load_scenario
-from demcross.specimen import build_specimen
 
 DRIVERS = {"yade": TEMPLATES / "yade" / "crush.py", "esys": TEMPLATES / "esys" / "crush.py"}
 DEBIAN_PYTHON = Path("/usr/bin/python3")
@@ -56,16 +53,7 @@ TINY = dict(loading={"platen_gap": 1e-4, "acceleration": 0.3}, time={"dt": 1e-3,
 
 def make_job(folder: Path, engine: str, name: str = "tiny", law: dict | None = None) -> Job:
     sc_path = write_scenario(folder / "sc", PAIR, PAIR_BOND, name=name, law={**LAW, **(law or {})}, **TINY)
-    scenario = load_scenario(sc_path)
-    specimen = build_specimen(scenario)
-    run = folder / "run"
-    (run / "inputs").mkdir(parents=True)
-    (run / "raw").mkdir()
-    specimen.write_csv(run / "inputs")
-    z0 = initial_platen_z(specimen.positions[:, 2], specimen.radii, scenario.loading.platen_gap)
-    adapter = get_adapter(engine)
-    return Job(scenario=scenario, specimen=specimen, run_dir=run, profile=Profile(), platen_z0=z0,
-               options=adapter.parse_options(scenario))
+    return prepared_job(sc_path, folder / "run", Profile(), get_adapter(engine).parse_options)
 
 
 def strings_in(value) -> list[str]:

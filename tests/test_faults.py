@@ -15,7 +15,7 @@ import pandas as pd
 import pytest
 
 from demcross.errors import EngineFailure
-from helpers import demcross, run_ok, write_scenario
+from helpers import demcross, run_ok, small_tmpfs, write_scenario
 
 # Runs long enough to be caught in the middle (LIGGGHTS does 200000 smoke steps in a few seconds).
 STEPS = {"liggghts": 10_000_000}
@@ -161,11 +161,7 @@ def digest(folder: Path) -> str:
 
 
 def test_disk_full_loses_nothing_already_written(tmp_path):
-    disk = tmp_path / "disk"
-    disk.mkdir()
-    if os.geteuid() != 0 or subprocess.run(["mount", "-t", "tmpfs", "-o", "size=400k", "tmpfs", str(disk)]).returncode:
-        pytest.skip("needs root to mount a small tmpfs (CI runs as root)")
-    try:
+    with small_tmpfs(tmp_path / "disk", "400k") as disk:
         sc = write_scenario(tmp_path / "tiny", [{"x": 0.0, "y": 0.0, "z": 0.0, "r": 0.001}], time={"steps": 5})
         run_ok(sc, "reference", disk / "first")
         before = digest(disk / "first")
@@ -174,8 +170,6 @@ def test_disk_full_loses_nothing_already_written(tmp_path):
         assert "No space left" in proc.stderr and "Traceback" not in proc.stderr
         assert digest(disk / "first") == before
         assert sorted(p.name for p in disk.iterdir()) == ["first"]
-    finally:
-        subprocess.run(["umount", str(disk)])
 
 
 def test_second_run_into_the_same_directory_refuses(tmp_path):

@@ -15,7 +15,7 @@ import pytest
 
 from demcross.cli import os_error_text
 
-from helpers import demcross, write_scenario
+from helpers import demcross, small_tmpfs, write_scenario
 
 TWO = [{"x": 0.0, "y": 0.0, "z": 0.0, "r": 0.001}, {"x": 0.00205, "y": 0.0, "z": 0.0, "r": 0.001}]
 
@@ -191,16 +191,10 @@ def test_os_error_text_never_ends_in_empty_parentheses():
 
 
 def test_disk_full_message_names_no_empty_file(tmp_path):
-    disk = tmp_path / "disk"
-    disk.mkdir()
-    if os.geteuid() != 0 or subprocess.run(["mount", "-t", "tmpfs", "-o", "size=200k", "tmpfs", str(disk)]).returncode:
-        pytest.skip("needs root to mount a small tmpfs (CI runs as root)")
-    try:
+    with small_tmpfs(tmp_path / "disk", "200k") as disk:
         proc = demcross("run", "paper-literal", "--out", disk / "r")
         assert "No space left" in proc.stderr and "Traceback" not in proc.stderr
         assert "()" not in proc.stderr
-    finally:
-        subprocess.run(["umount", str(disk)])
 
 
 def test_platens_held_still_run(tmp_path):

@@ -19,7 +19,7 @@ from demcross.adapters import get_adapter
 from demcross.response import produced_properties
 from demcross.validation.compare import compare, load_runs
 from demcross.validation.report import PEAK_NOT_REACHED, fmt, write_report
-from helpers import demcross
+from helpers import demcross, run_dir_ok
 from test_report import _relabel, _text
 
 PERTURBED = ("--set", "specimen.perturbation=1e-9", "--set", "specimen.seed=1", "--set", "output.snapshots=[]")
@@ -27,9 +27,7 @@ SHORT_STEPS = 40  # ucs-smoke peaks at step 66
 
 
 def _run(preset: str, out: Path, *extra: str) -> Path:
-    proc = demcross("run", preset, "--engine", "reference", "--out", out, "--quiet", *extra)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    return out
+    return run_dir_ok(preset, out, *extra)
 
 
 @pytest.fixture(scope="module")

@@ -17,24 +17,20 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from demcross.adapters import get_adapter
 from demcross.validation.compare import QUANTITIES, compare, load_runs
 from demcross.validation.report import fmt, write_report
-from helpers import demcross
+from helpers import demcross, emulating, own_cache, run_dir_ok
 
 
 def _run(out: Path, *extra: str) -> Path:
-    proc = demcross("run", "smoke", "--engine", "reference", "--out", out, "--quiet", *extra)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    return out
+    return run_dir_ok("smoke", out, *extra)
 
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
     root = tmp_path_factory.mktemp("runs")
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("DEMCROSS_CACHE", str(tmp_path_factory.mktemp("cache")))
-        emulate_esys = [a for k, v in get_adapter("esys").reference_emulation.items() for a in ("--set", f"{k}={v}")]
+    with own_cache(tmp_path_factory):
+        emulate_esys = emulating("esys")
         return {
             "r0": _run(root / "reference-r0"),
             "r1": _run(root / "reference-r1", "--set", "specimen.perturbation=1e-9", "--set", "specimen.seed=1",

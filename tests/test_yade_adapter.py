@@ -1,4 +1,4 @@
-"""The YADE adapter's own logic, without YADE: script rendering, log filtering, output checks."""
+"""The YADE adapter's own logic, without YADE: the driver's inputs, log filtering, output checks."""
 
 from __future__ import annotations
 
@@ -9,13 +9,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from demcross.adapters.base import LAW_PARTS, Job, Profile
+from demcross.adapters.base import LAW_PARTS, Profile
 from demcross.adapters.yade import SERIES_COLUMNS, YadeAdapter, YadeOptions
 from demcross.errors import EngineFailure
-from demcross.law import initial_platen_z, platen_travel
-from demcross.scenario import load_scenario
-from demcross.specimen import build_specimen
-from helpers import write_scenario
+from demcross.law import platen_travel
+from helpers import prepared_job, write_scenario
 
 
 @pytest.fixture
@@ -25,15 +23,7 @@ def job(tmp_path):
         law={"break_compression": "none"}, loading={"platen_gap": 1e-4, "acceleration": 0.3},
         time={"dt": 1e-3, "steps": 7}, output={"every": 3, "snapshots": [7]},
     )
-    scenario = load_scenario(sc_path)
-    specimen = build_specimen(scenario)
-    run = tmp_path / "run"
-    (run / "inputs").mkdir(parents=True)
-    (run / "raw").mkdir()
-    specimen.write_csv(run / "inputs")
-    z0 = initial_platen_z(specimen.positions[:, 2], specimen.radii, scenario.loading.platen_gap)
-    return Job(scenario=scenario, specimen=specimen, run_dir=run, profile=Profile(binary="yade", threads=2),
-               platen_z0=z0, options=YadeOptions())
+    return prepared_job(sc_path, tmp_path / "run", Profile(binary="yade", threads=2), YadeOptions())
 
 
 def test_script_is_valid_python_with_the_scenarios_numbers(job):
