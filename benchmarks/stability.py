@@ -22,6 +22,10 @@ Cases (a fixed number of steps, so that an unstable mode has the same number of 
   impact       platens hitting the specimen at 0.02 m/s (about a quarter of the wave speed) for 3 mm
   d0-limit     the crush on the same packing with every radius grown by 0.49 d0, so that every
                contact overlaps by ~d0, the deepest a valid specimen may have
+  confined     the crush with loading.case = "confined": four fixed side walls (wall springs on the
+               spheres they can reach)
+  tension      loading.case = "tension": the grips pull apart by the crush's travel; the gripped
+               spheres' degrees of freedom leave the eigenproblem and no platen spring is counted
 
     .venv/bin/python benchmarks/stability.py --out results/bench/stability [--engines ...] [--cases ...]
 """
@@ -47,7 +51,7 @@ from demcross.runner import resolve_dt  # noqa: E402
 from demcross.stability import stability_limit  # noqa: E402
 
 LOW, HIGH, TOLERANCE, TOLERANCE_OTHERS = 0.99, 1.6, 0.01, 0.03
-CASES = ("no-load", "crush", "contrast", "impact", "d0-limit")
+CASES = ("no-load", "crush", "contrast", "impact", "d0-limit", "confined", "tension")
 TIMEOUT_S = 60
 
 
@@ -88,6 +92,8 @@ def case_scenario(case: str, files: Path) -> tuple[Path, int]:
     if case == "no-load":
         loading.update(platen_gap=0.01, velocity=1e-9)
         steps = 1000
+    if case in ("confined", "tension"):
+        loading["case"] = case
     if case == "contrast":
         law.update(repulsion_stiffness=100 * law["bond_stiffness"], wall_stiffness=100 * law["bond_stiffness"])
     lines = [f"name = {toml(case)}", "", "[specimen]", f"file = {toml(str(particles))}",
@@ -115,7 +121,7 @@ def run_overrides(case: str, steps: int, ratio: float, limit: float) -> list[str
 def esys_limit(case: str, scenario: Path, steps: int, old: float) -> float:
     """The new limit with the stiffnesses ESyS really applies (its radius-class binning: adapters/esys.py)."""
     from adapters.esys import emulated_bond_law, emulated_particle_law
-    from demcross.stability import engine_stiffness, platen_reach
+    from demcross.stability import engine_stiffness, prescribed_spheres, wall_reach
 
     sc = load_scenario(scenario, run_overrides(case, steps, 1.0, old))
     sp = build_specimen(sc)
@@ -123,8 +129,9 @@ def esys_limit(case: str, scenario: Path, steps: int, old: float) -> float:
     stiffness = engine_stiffness(sp, SimpleNamespace(
         bond_stiffness=bonds["kA"], break_tension=bonds["break_tension"],
         repulsion_stiffness=particles["repulsion_k"], wall_stiffness=particles["wall_k"]))
-    reach = platen_reach(sp, sc.loading, sc.time.steps * sc.numeric_dt)
-    return stability_limit(sp.positions, sp.radii, sp.bonds, sc.law, sp.rest_lengths, reach, stiffness).dt_limit
+    reach = wall_reach(sp, sc, sc.time.steps * sc.numeric_dt)
+    return stability_limit(sp.positions, sp.radii, sp.bonds, sc.law, sp.rest_lengths, reach, stiffness,
+                           prescribed_spheres(sp, sc)).dt_limit
 
 
 def tabulate(out: Path) -> None:

@@ -12,7 +12,7 @@ import pytest
 
 from demcross import dataset
 from demcross.validation.milestones import PENETRATION_COLUMN, evaluate_run, max_penetration_ratio
-from helpers import run_ok, write_scenario
+from helpers import run_ok, run_once, write_scenario
 
 README = Path(__file__).resolve().parent.parent / "README.md"
 
@@ -61,8 +61,7 @@ def test_extra_columns_are_namespaced_and_kept_through_normalise():
 
 @pytest.fixture(scope="module")
 def smoke_run(tmp_path_factory):
-    out = tmp_path_factory.mktemp("smoke") / "run"
-    return out, run_ok("smoke", "reference", out)
+    return run_once(tmp_path_factory, "smoke")
 
 
 def test_the_reference_keeps_its_own_quantities_as_extra_columns(smoke_run):

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-from helpers import run_ok
+from helpers import run_once
 
 from demcross.scenario import load_scenario
 from demcross.validation.milestones import MILESTONES, evaluate, max_penetration_ratio
@@ -41,8 +41,7 @@ def flatten(d: dict, prefix=()) -> dict:
 
 @pytest.fixture(scope="module")
 def paper_run(tmp_path_factory):
-    out = tmp_path_factory.mktemp("paper") / "run"
-    return out, run_ok("paper", "reference", out)
+    return run_once(tmp_path_factory, "paper")
 
 
 def test_paper_preset_meets_every_milestone_on_the_reference(paper_run):
