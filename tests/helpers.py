@@ -128,3 +128,30 @@ def small_tmpfs(folder: Path, size: str):
         yield folder
     finally:
         subprocess.run(["umount", str(folder)])
+
+
+def demcross_in_process(*args) -> subprocess.CompletedProcess:
+    """`demcross ARGS` inside this Python process, for tests of what the command line refuses before any
+    engine starts (a child process costs an interpreter start and the imports, ~1 s of CPU, each time):
+    the exit status and both streams, as demcross() gives them; an exception that escapes the command
+    line is a traceback on stderr and status 1, as it would be in a child process."""
+    import io
+    import traceback
+    from contextlib import redirect_stderr, redirect_stdout
+
+    from demcross.cli import main
+
+    argv = [str(a) for a in args]
+    out, err = io.StringIO(), io.StringIO()
+    with redirect_stdout(out), redirect_stderr(err):
+        try:
+            main.main(args=argv, prog_name="demcross", standalone_mode=True)
+            code = 0
+        except SystemExit as exc:
+            code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+            if not isinstance(exc.code, (int, type(None))):
+                print(exc.code, file=sys.stderr)
+        except BaseException:  # noqa: BLE001 - shown as the child process would show it
+            traceback.print_exc()
+            code = 1
+    return subprocess.CompletedProcess(["demcross", *argv], code, out.getvalue(), err.getvalue())

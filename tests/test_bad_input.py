@@ -4,7 +4,11 @@ from __future__ import annotations
 
 import pytest
 
-from helpers import demcross, write_scenario
+from helpers import demcross, demcross_in_process, write_scenario
+
+# What is refused before an engine starts is checked in this process (demcross_in_process); runs that
+# start an engine keep the child process (demcross).
+refused = demcross_in_process
 
 TWO = [{"x": 0.0, "y": 0.0, "z": 0.0, "r": 0.001}, {"x": 0.00205, "y": 0.0, "z": 0.0, "r": 0.001}]
 
@@ -53,29 +57,29 @@ def assert_clean_failure(proc, words):
 @pytest.mark.parametrize("overrides,words", [c[1:] for c in OVERRIDE_CASES], ids=[c[0] for c in OVERRIDE_CASES])
 def test_bad_scenario_field(tmp_path, overrides, words):
     args = [a for o in overrides for a in ("--set", o)]
-    proc = demcross("run", "paper-literal", "--out", tmp_path / "run", *args)
+    proc = refused("run", "paper-literal", "--out", tmp_path / "run", *args)
     assert_clean_failure(proc, words)
     assert not (tmp_path / "run").exists(), "nothing is written for invalid input"
 
 
 def test_missing_scenario_file(tmp_path):
-    assert_clean_failure(demcross("run", tmp_path / "nope.toml", "--out", tmp_path / "r"), ["nope.toml", "no such file"])
+    assert_clean_failure(refused("run", tmp_path / "nope.toml", "--out", tmp_path / "r"), ["nope.toml", "no such file"])
 
 
 def test_not_toml(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text("name = \n[law\n")
-    assert_clean_failure(demcross("run", bad, "--out", tmp_path / "r"), ["bad.toml", "not valid TOML"])
+    assert_clean_failure(refused("run", bad, "--out", tmp_path / "r"), ["bad.toml", "not valid TOML"])
 
 
 def test_missing_name(tmp_path):
     bad = tmp_path / "s.toml"
     bad.write_text('[specimen]\ngenerator = "esys-random-box"\n')
-    assert_clean_failure(demcross("run", bad, "--out", tmp_path / "r"), ["name", "missing"])
+    assert_clean_failure(refused("run", bad, "--out", tmp_path / "r"), ["name", "missing"])
 
 
 def test_unknown_engine(tmp_path):
-    assert_clean_failure(demcross("run", "smoke", "--engine", "lammps", "--out", tmp_path / "r"), ["lammps", "unknown engine"])
+    assert_clean_failure(refused("run", "smoke", "--engine", "lammps", "--out", tmp_path / "r"), ["lammps", "unknown engine"])
 
 
 def _file_case(tmp_path, csv_text, bonds_text=None):
@@ -85,7 +89,7 @@ def _file_case(tmp_path, csv_text, bonds_text=None):
         (tmp_path / "b.csv").write_text(bonds_text)
         lines.append('bonds_file = "b.csv"')
     (tmp_path / "s.toml").write_text("\n".join(lines) + "\n")
-    return demcross("run", tmp_path / "s.toml", "--out", tmp_path / "r")
+    return refused("run", tmp_path / "s.toml", "--out", tmp_path / "r")
 
 
 GOOD = "x,y,z,r\n0,0,0,0.001\n0.00205,0,0,0.001\n"
@@ -116,7 +120,7 @@ FILE_CASES = [
 def test_bad_specimen_file(tmp_path, csv_text, bonds_text, words):
     if csv_text is None:
         (tmp_path / "s.toml").write_text('name = "f"\n[specimen]\nfile = "absent.csv"\n')
-        proc = demcross("run", tmp_path / "s.toml", "--out", tmp_path / "r")
+        proc = refused("run", tmp_path / "s.toml", "--out", tmp_path / "r")
     else:
         proc = _file_case(tmp_path, csv_text, bonds_text)
     assert_clean_failure(proc, words)
