@@ -15,7 +15,7 @@ import pytest
 
 from demcross.cli import os_error_text
 
-from helpers import demcross, small_tmpfs, write_scenario
+from helpers import demcross, demcross_in_process, small_tmpfs, write_scenario
 
 TWO = [{"x": 0.0, "y": 0.0, "z": 0.0, "r": 0.001}, {"x": 0.00205, "y": 0.0, "z": 0.0, "r": 0.001}]
 
@@ -47,21 +47,21 @@ def run_copy(finished_run, tmp_path):
 # ----------------------------------------------------------------------------- unbounded work
 
 def test_a_trillion_steps_is_refused_with_the_estimate_and_the_override(tmp_path):
-    proc = demcross("run", "smoke", "--out", tmp_path / "r", "--set", "time.steps=1000000000000")
+    proc = demcross_in_process("run", "smoke", "--out", tmp_path / "r", "--set", "time.steps=1000000000000")
     clean_failure(proc, "time.steps", "particle-steps", "--max-hours", "--no-limits")
     assert not (tmp_path / "r").exists()
 
 
 def test_a_huge_box_is_refused_before_the_packer_runs(tmp_path):
-    proc = demcross("run", "smoke", "--out", tmp_path / "r", "--set", "specimen.box=[1e6, 1e6, 1e6]")
+    proc = demcross_in_process("run", "smoke", "--out", tmp_path / "r", "--set", "specimen.box=[1e6, 1e6, 1e6]")
     clean_failure(proc, "memory", "--no-limits")
-    proc = demcross("specimen", "smoke", "--set", "specimen.box=[1e6, 1e6, 1e6]")
+    proc = demcross_in_process("specimen", "smoke", "--set", "specimen.box=[1e6, 1e6, 1e6]")
     clean_failure(proc, "memory", "--no-limits")
 
 
 @pytest.mark.parametrize("hours", ["0", "-1", "nan", "inf"])
 def test_max_hours_must_be_a_positive_number(tmp_path, hours):
-    clean_failure(demcross("run", "smoke", "--out", tmp_path / "r", "--max-hours", hours), "--max-hours")
+    clean_failure(demcross_in_process("run", "smoke", "--out", tmp_path / "r", "--max-hours", hours), "--max-hours")
 
 
 def test_what_fits_runs_with_the_limit_flags(tmp_path):
@@ -109,7 +109,7 @@ def test_show_on_what_is_not_a_run_directory(tmp_path, target):
         path.write_text("hello")
     if target == "plain-folder":
         path.mkdir()
-    proc = demcross("show", path)
+    proc = demcross_in_process("show", path)
     clean_failure(proc, "not a run directory")
     assert "hello" not in proc.stderr
 
