@@ -12,7 +12,7 @@ import pytest
 from demcross.scenario import LawSpec, load_scenario
 from demcross.specimen import build_specimen
 from demcross.stability import stability_limit
-from helpers import demcross, write_scenario
+from helpers import demcross, demcross_in_process, write_scenario
 
 
 def test_two_sphere_limit_is_the_analytic_one():
@@ -185,7 +185,7 @@ def test_the_reference_emulating_esys_is_held_to_esys_stiffnesses(tmp_path):
     assert own.dt_limit < paper.dt_limit
     emulating = [w for arg in emulation_overrides("esys") for w in ("--set", arg)]
     dt = math.sqrt(own.dt_limit * paper.dt_limit)
-    proc = demcross("run", "smoke", "--out", tmp_path / "run", "--quiet", *emulating, "--set", f"time.dt={dt!r}")
+    proc = demcross_in_process("run", "smoke", "--out", tmp_path / "run", "--quiet", *emulating, "--set", f"time.dt={dt!r}")
     assert proc.returncode == 2
     assert "stability limit" in proc.stderr and f"{own.dt_limit:.4g}" in proc.stderr
     reference = get_adapter("reference")
