@@ -78,7 +78,7 @@ class StabilityLimit:
     omega_max: float
     dt_gershgorin: float  # a cheap bound that never exceeds the true limit
     dt_single_spring: float  # min over particles of 2*sqrt(m / sum k): the textbook estimate
-    spheres_in_platen_reach: float  # how many spheres carry a platen spring in K
+    spheres_in_platen_reach: float  # how many free spheres carry a wall spring (platen or side wall) in K
     omega_platen: float  # max sqrt(k_w pi r^2 / m) over them (0 if none): the error law's second term
 
     def as_dict(self) -> dict:
