@@ -37,12 +37,14 @@ else the cached build for the current styles and patches.
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import shutil
 import struct
 import subprocess
 import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 from string import Template
 
@@ -51,7 +53,7 @@ import pandas as pd
 from pydantic import BaseModel, ConfigDict, Field
 
 from demcross import dataset
-from demcross.errors import EngineFailure
+from demcross.errors import EngineFailure, InputError
 from demcross.law import platen_faces, platen_speed, platen_travel
 from demcross.loadcases import boundary as load_case_boundary
 from demcross.loadcases.base import BOTTOM_GRIP, TOP_GRIP
@@ -75,6 +77,9 @@ PLATEN_PATH = "platen_path.bin"
 PATH_CHUNK = 1 << 20
 # fix grips (case tension) reads the grips' travel s and speed s' of every step from here, native doubles
 GRIP_PATH = "grip_path.bin"
+# fix bond/rest_lengths reads each bond's l0 from here into LIGGGHTS' bond history (write_rest_lengths): one
+# bond type for all bonds, where a type per bond (its coefficient l0) cost 0.98 GB at 1e5 spheres
+REST_LENGTHS = "bond_rest_lengths.bin"
 # atom types of the data file: the grips' groups (tension); every atom is FREE_TYPE otherwise
 FREE_TYPE, TOP_TYPE, BOTTOM_TYPE = 1, 2, 3
 
@@ -120,6 +125,108 @@ def write_grip_faces_binary(job: Job, faces_z0: tuple[float, float], path: Path,
                                    ld.acceleration, ld.velocity)
             np.column_stack([faces_z0[0] - travel, faces_z0[1] + travel]).astype(np.float64).tofile(f)
     return path
+
+
+def write_rest_lengths(n: int, bonds: np.ndarray, rest_lengths: np.ndarray, path: Path) -> Path:
+    """l0 of every bond for fix bond/rest_lengths, by the bond slots LIGGGHTS makes of the data file's Bonds
+    section (bond b = atom1 bonds[b, 0] + 1, atom2 bonds[b, 1] + 1; read_data stores a bond with its first
+    atom, in the section's order): int64 n, m; int64 offsets[n + 1] (the slots of atom tag t are
+    offsets[t-1]..offsets[t]-1); int64 partner tag per slot; float64 l0 per slot. The l0 are the
+    specimen's doubles, bit for bit."""
+    bonds = np.asarray(bonds, dtype=np.int64).reshape(-1, 2)
+    order = np.argsort(bonds[:, 0], kind="stable")  # stable: an atom's slots keep the section's order
+    offsets = np.concatenate([[0], np.cumsum(np.bincount(bonds[:, 0], minlength=n))]).astype(np.int64)
+    with open(path, "wb") as f:
+        np.array([n, len(bonds)], dtype=np.int64).tofile(f)
+        offsets.tofile(f)
+        (bonds[order, 1] + 1).astype(np.int64).tofile(f)
+        np.asarray(rest_lengths, dtype=np.float64)[order].tofile(f)
+    return path
+
+
+@dataclass(frozen=True)
+class ProbedStyles:
+    """What a user's LIGGGHTS binary offers of liggghts_build.REQUIRED_STYLES."""
+    version: str | None
+    missing: tuple[str, ...] = ()
+    error: str | None = None  # the probe deck failed for another reason than a missing style
+
+
+# the message of LIGGGHTS' error for a style it lacks, where its echo does not show the failing command
+STYLE_ERRORS = {"Invalid pair style": "pair_style linear/area", "Invalid bond style": "bond_style linear/breakable",
+                "Invalid compute style": "compute bond/counts"}
+
+
+def probe_styles(binary: str) -> ProbedStyles:
+    """Runs tiny decks that use each style of liggghts_build.REQUIRED_STYLES; a style whose command stops
+    LIGGGHTS is missing. A style every case needs ends the probe; one only some load cases need is left out
+    of the next deck. Memoised per binary file (path, size, modification time)."""
+    try:
+        info = os.stat(binary)
+    except OSError as exc:
+        return ProbedStyles(None, error=f"cannot stat {binary}: {exc.strerror}")
+    return _probe_styles(binary, info.st_size, info.st_mtime_ns)
+
+
+@functools.lru_cache(maxsize=8)
+def _probe_styles(binary: str, _size: int, _mtime_ns: int) -> ProbedStyles:
+    styles = liggghts_build.REQUIRED_STYLES
+    missing: list[str] = []
+    version = None
+    while True:
+        with tempfile.TemporaryDirectory(prefix="demcross-liggghts-probe-") as tmp:
+            proc = _run_probe_deck(binary, Path(tmp), [s for s in styles if s not in missing])
+        if isinstance(proc, str):
+            return ProbedStyles(version, tuple(missing), proc)
+        out = proc.stdout + proc.stderr
+        lines = out.splitlines()
+        version = version or next((line.strip() for line in lines if line.startswith("LIGGGHTS")), None)
+        if proc.returncode == 0 and "ERROR" not in out:
+            return ProbedStyles(version, tuple(missing))
+        failed = _failed_style(lines)
+        if failed is None or failed in missing:
+            error = next((line.strip() for line in lines if "ERROR" in line), out.strip()[-300:])
+            return ProbedStyles(version, tuple(missing), f"failed the probe deck: {error}")
+        missing.append(failed)
+        if styles[failed][1] is None:  # every case needs it: nothing more to learn
+            return ProbedStyles(version, tuple(missing))
+
+
+def _run_probe_deck(binary: str, tmp: Path, features: list[str]) -> subprocess.CompletedProcess | str:
+    """Two bonded atoms and the commands of `features`, with -echo screen so that the failing one shows."""
+    styles = liggghts_build.REQUIRED_STYLES
+    (tmp / "specimen.data").write_text(
+        "probe\n\n2 atoms\n1 bonds\n1 atom types\n1 bond types\n\n-0.01 0.01 xlo xhi\n"
+        "-0.01 0.01 ylo yhi\n-0.01 0.01 zlo zhi\n\nBond Coeffs\n\n1\n\nAtoms\n\n1 1 0 0 0 0.002 1000 1\n"
+        "2 1 0.002 0 0 0.002 1000 1\n\nBonds\n\n1 1 1 2\n")
+    write_rest_lengths(2, np.array([[0, 1]]), np.array([0.002]), tmp / "bond_rest_lengths.bin")
+    (tmp / "platen_path.bin").write_bytes(struct.pack("=2d", -1.0, 1.0))  # read by fix platens
+    (tmp / "grip_path.bin").write_bytes(struct.pack("=2d", 0.0, 0.0))  # read by fix grips
+    before = [line for s in features if s in liggghts_build.BEFORE_READ_DATA for line in styles[s][0]]
+    after = [line for s in features if s not in liggghts_build.BEFORE_READ_DATA for line in styles[s][0]]
+    deck = ["units si", "atom_style hybrid sphere molecular", "atom_modify map array", "boundary m m m",
+            "newton on", *before, "read_data specimen.data", "pair_coeff * *", *after, "run 0"]
+    (tmp / "probe.in").write_text("\n".join(deck) + "\n")
+    try:
+        return subprocess.run([binary, "-in", "probe.in", "-log", "none", "-echo", "screen"], cwd=tmp,
+                              capture_output=True, text=True, errors="replace", timeout=60,
+                              stdin=subprocess.DEVNULL)
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        return str(exc)
+
+
+def _failed_style(lines: list[str]) -> str | None:
+    """The style whose command LIGGGHTS echoed last before its ERROR line, else the one its message names."""
+    styles = liggghts_build.REQUIRED_STYLES
+    command_of = {line: s for s, (deck_lines, _) in styles.items() for line in deck_lines}
+    error_at = next((k for k, line in enumerate(lines) if "ERROR" in line), len(lines))
+    for line in reversed(lines[:error_at]):
+        if line.strip() in command_of:
+            return command_of[line.strip()]
+        if line.strip().startswith(("read_data", "run ")):
+            break  # the deck failed past the styles' commands
+    message = lines[error_at] if error_at < len(lines) else ""
+    return next((s for msg, s in STYLE_ERRORS.items() if msg in message), None)
 
 
 def run_segments(steps: int, snapshots) -> list[tuple[int, int | None]]:
@@ -186,35 +293,33 @@ class LiggghtsAdapter(Adapter):
         binary = shutil.which(given) or given
         if not (os.path.isfile(binary) and os.access(binary, os.X_OK)):
             return EngineInfo(self.name, False, binary=given, detail=f"DEMCROSS_LIGGGHTS={given}: not an executable")
-        with tempfile.TemporaryDirectory(prefix="demcross-liggghts-probe-") as tmp:
-            tmp = Path(tmp)
-            (tmp / "specimen.data").write_text(
-                "probe\n\n2 atoms\n1 bonds\n1 atom types\n1 bond types\n\n-0.01 0.01 xlo xhi\n"
-                "-0.01 0.01 ylo yhi\n-0.01 0.01 zlo zhi\n\nBond Coeffs\n\n1 0.002\n\nAtoms\n\n1 1 0 0 0 0.002 1000 1\n"
-                "2 1 0.002 0 0 0.002 1000 1\n\nBonds\n\n1 1 1 2\n")
-            (tmp / "platen_path.bin").write_bytes(struct.pack("=2d", -1.0, 1.0))  # read by fix platens
-            styles = liggghts_build.REQUIRED_STYLES
-            deck = ["units si", "atom_style hybrid sphere molecular", "atom_modify map array", "boundary m m m",
-                    styles["pair_style linear/area"], styles["bond_style linear/breakable"],
-                    "read_data specimen.data", "pair_coeff * *", styles["fix platens"],
-                    styles["compute bond/counts"], "run 0"]
-            (tmp / "probe.in").write_text("\n".join(deck) + "\n")
-            try:
-                proc = subprocess.run([binary, "-in", "probe.in", "-log", "none"], cwd=tmp, capture_output=True,
-                                      text=True, timeout=60, stdin=subprocess.DEVNULL)
-            except (OSError, subprocess.TimeoutExpired) as exc:
-                return EngineInfo(self.name, False, binary=binary, detail=f"DEMCROSS_LIGGGHTS={given}: {exc}")
-        out = proc.stdout + proc.stderr
-        version = next((line.strip() for line in out.splitlines() if line.startswith("LIGGGHTS")), None)
-        if proc.returncode == 0 and "ERROR" not in out:
-            return EngineInfo(self.name, True, version=version, binary=binary, detail="DEMCROSS_LIGGGHTS")
-        kinds = {"Invalid pair style": "pair_style linear/area", "Invalid bond style": "bond_style linear/breakable",
-                 "Invalid fix style": "fix platens", "Invalid compute style": "compute bond/counts"}
-        missing = next((style for msg, style in kinds.items() if msg in out), None)
-        error = next((line.strip() for line in out.splitlines() if "ERROR" in line), out.strip()[-300:])
-        detail = (f"DEMCROSS_LIGGGHTS={given} lacks the required style `{missing}` (styles/liggghts/)" if missing
-                  else f"DEMCROSS_LIGGGHTS={given} failed the probe deck: {error}")
-        return EngineInfo(self.name, False, version=version, binary=binary, detail=detail)
+        probed = probe_styles(binary)
+        if probed.error is not None:
+            return EngineInfo(self.name, False, version=probed.version, binary=binary,
+                              detail=f"DEMCROSS_LIGGGHTS={given}: {probed.error}")
+        everywhere = [s for s in probed.missing if liggghts_build.REQUIRED_STYLES[s][1] is None]
+        if everywhere:
+            return EngineInfo(self.name, False, version=probed.version, binary=binary, detail=(
+                f"DEMCROSS_LIGGGHTS={given} lacks the required style `{everywhere[0]}` (styles/liggghts/)"))
+        detail = "DEMCROSS_LIGGGHTS" + "".join(
+            f"; lacks `{s}` (case {', '.join(liggghts_build.REQUIRED_STYLES[s][1])} is refused)" for s in probed.missing)
+        return EngineInfo(self.name, True, version=probed.version, binary=binary, detail=detail)
+
+    def check(self, job: Job) -> list[str]:
+        """Refuse a scenario whose load case needs a style that the user's own binary lacks (probe_styles),
+        before LIGGGHTS would stop inside the run with "Invalid fix style"."""
+        if not job.profile.binary:
+            return []  # the project's build has every style
+        binary = self.binary(job.profile)
+        case = job.scenario.loading.case
+        for style in probe_styles(binary).missing:
+            cases = liggghts_build.REQUIRED_STYLES[style][1]
+            if cases is None or case in cases:
+                raise InputError(
+                    f"engine liggghts: the binary {binary} (DEMCROSS_LIGGGHTS) lacks `{style}`, which "
+                    f"loading.case = {case!r} needs (styles/liggghts/); build the project's LIGGGHTS with "
+                    "`demcross build liggghts` and unset DEMCROSS_LIGGGHTS, or add the style to that binary")
+        return []
 
     def build(self, force: bool = False) -> str:
         return liggghts_build.build(force)
@@ -300,17 +405,13 @@ class LiggghtsAdapter(Adapter):
         margin = float(sp.radii.max())
         lo, hi = lo - margin, hi + margin
         n, m = sp.n, len(sp.bonds)
+        # One bond type without a coefficient: l0 is per bond, in inputs/bond_rest_lengths.bin.
         lines = [f"demcross specimen {sp.hash[:16]} (atom i = row i-1 of inputs/particles.csv; "
-                 "bond type b = row b-1 of inputs/bonds.csv, coefficient l0)", "",
-                 f"{n} atoms", f"{m} bonds", f"{1 if grip is None else 3} atom types", f"{max(m, 1)} bond types", ""]
+                 f"bond b = row b-1 of inputs/bonds.csv, its l0 in inputs/{REST_LENGTHS})", "",
+                 f"{n} atoms", f"{m} bonds", f"{1 if grip is None else 3} atom types", "1 bond types", ""]
         for axis, a, b in zip("xyz", lo, hi):
             lines.append(f"{float(a)!r} {float(b)!r} {axis}lo {axis}hi")
-        lines += ["", "Bond Coeffs", ""]
-        if m:
-            lines += [f"{b + 1} {float(l0)!r}" for b, l0 in enumerate(sp.rest_lengths)]
-        else:  # LIGGGHTS wants one bond type with a coefficient even when there is no bond
-            lines.append("1 1.0")
-        lines += ["", "Atoms", ""]
+        lines += ["", "Bond Coeffs", "", "1", "", "Atoms", ""]
         density = _number(sc.law.density)
         types = np.full(n, FREE_TYPE)
         if grip is not None:
@@ -325,8 +426,9 @@ class LiggghtsAdapter(Adapter):
                 lines.append(f"{k + 1} {vx!r} {vy!r} {vz!r} 0 0 0")
         if m:
             lines += ["", "Bonds", ""]
-            lines += [f"{b + 1} {b + 1} {i + 1} {j + 1}" for b, (i, j) in enumerate(sp.bonds.tolist())]
+            lines += [f"{b + 1} 1 {i + 1} {j + 1}" for b, (i, j) in enumerate(sp.bonds.tolist())]
         (job.inputs / "specimen.data").write_text("\n".join(lines) + "\n")
+        write_rest_lengths(sp.n, sp.bonds, sp.rest_lengths, job.inputs / REST_LENGTHS)
 
     @staticmethod
     def _grip_commands() -> str:

@@ -315,6 +315,115 @@ def test_calibrated_paper_preset_matches_reference_and_two_ranks_while_bonds_bre
         assert diff["top_force_N"] < 1e-9 and diff["bottom_force_N"] < 1e-9 and diff["kinetic_energy_J"] < 1e-9
 
 
+# ----------------------------------------------------------------------------- l0 in the bond history
+
+# Datasets of the build that held l0 as one bond type per bond (coefficient l0), made with main's styles
+# (build 1eba08a710293a1b) before l0 moved into the bond history: manifest.json says which run made each.
+BOND_TYPE_GOLDEN = Path(__file__).parent / "data" / "liggghts_bond_types"
+GOLDEN_RUNS = ["smoke-r1", "smoke-r2", "paper-literal-r1", "paper-literal-r2", "tension-smoke-r1", "tension-smoke-r2",
+               "paper-r2"]
+
+
+@pytest.mark.engine("liggghts")
+@pytest.mark.parametrize("golden", GOLDEN_RUNS)
+def test_l0_in_the_bond_history_gives_the_bond_type_builds_datasets_bit_for_bit(tmp_path, liggghts, golden):
+    import json
+
+    made = json.loads((BOND_TYPE_GOLDEN / "manifest.json").read_text())[golden]
+    run = tmp_path / "run"
+    df = run_ok(made["preset"], "liggghts", run, *ranks_args(made["ranks"]))
+    meta = json.loads((run / "run.json").read_text())
+    # a changed specimen or time step makes another run, not a wrong one: the golden files are then stale
+    assert meta["specimen"]["hash"] == made["specimen_hash"], "the preset's specimen changed: remake the golden data"
+    assert meta["stability"]["dt_used"] == made["dt"] and meta["scenario"]["time"]["steps"] == made["steps"]
+    data = (run / "inputs" / "specimen.data").read_text()
+    assert "\n1 bond types\n" in data  # one type for every bond: l0 is not a type any more
+    expected = pd.read_csv(BOND_TYPE_GOLDEN / f"{golden}.csv")  # pandas parses floats round-trip by default
+    assert list(df["step"]) == list(expected["step"])
+    for column in expected.columns:
+        got = df[column].astype("float64").to_numpy()
+        want = expected[column].astype("float64").to_numpy()
+        same = (got == want) | (np.isnan(got) & np.isnan(want))
+        assert same.all(), (column, np.flatnonzero(~same)[:5], got[~same][:3], want[~same][:3])
+    if made["preset"] != "paper-literal":
+        assert df["bonds_intact"].iloc[-1] < df["bonds_intact"].iloc[0]  # bonds broke (and left their atoms)
+
+
+@pytest.mark.engine("liggghts")
+def test_rest_lengths_move_with_their_atoms_to_the_other_rank(tmp_path, liggghts):
+    """Two stretched bonded pairs fly past each other in x at 1 m/s, so on 2 ranks each pair crosses the
+    cut of the box (2 by 1 by 1) and its atoms, with their bond's l0, move to the other process: the
+    trajectories stay the reference's (a lost or swapped l0 would pull the pairs 1e-4 m off)."""
+    def moving(vx):
+        return {"vx": vx, "vy": 0.0, "vz": 0.0}
+
+    particles = [
+        {"x": 0.0, "y": 0.0, "z": 0.0, "r": 0.002, **moving(1.0)},
+        {"x": 0.0041, "y": 0.0, "z": 0.0, "r": 0.001, **moving(1.0)},
+        {"x": 0.04, "y": 0.01, "z": 0.0, "r": 0.0015, **moving(-1.0)},
+        {"x": 0.04, "y": 0.01, "z": 0.0032, "r": 0.0015, **moving(-1.0)},
+    ]
+    bonds = [{"i": 0, "j": 1, "l0": 0.0030}, {"i": 2, "j": 3, "l0": 0.0030}]  # 1.1 mm and 0.2 mm stretched
+    scenario = write_scenario(
+        tmp_path / "case", particles, bonds, specimen={"bond_tolerance": 2e-3},
+        law={"bond_stiffness": K, "repulsion_stiffness": K_R, "wall_stiffness": K_W, "break_tension": "none",
+             "break_compression": "none"},
+        loading={"platen_gap": 0.05, "motion": "velocity", "velocity": 1e-6},
+        time={"dt": 0.001, "steps": 50}, output={"every": 10, "snapshots": [0, 50]},
+    )
+    run, reference = tmp_path / "liggghts", tmp_path / "reference"
+    df = run_ok(scenario, "liggghts", run, "--ranks", "2")
+    run_ok(scenario, "reference", reference)
+    assert "2 by 1 by 1 MPI processor grid" in (run / "raw" / "log.liggghts").read_text()
+    x0, _ = snapshot(run, 0)
+    xl, _ = snapshot(run, 50)
+    xr, _ = snapshot(reference, 50)
+    middle = 0.5 * (min(x0[:, 0].min(), xl[:, 0].min()) + max(x0[:, 0].max(), xl[:, 0].max()))
+    assert (x0[:2, 0] < middle).all() and (xl[:2, 0] > middle).all()  # pair 1 crossed to the other side
+    assert (x0[2:, 0] > middle).all() and (xl[2:, 0] < middle).all()  # and pair 2 the other way
+    stretch = lambda x, i, j: np.linalg.norm(x[j] - x[i])  # noqa: E731
+    relaxed = max(abs(stretch(xr, i, j) - stretch(x0, i, j)) for i, j in ((0, 1), (2, 3)))
+    assert relaxed > 1e-5  # the bonds did pull
+    assert np.abs(xl - xr).max() <= 1e-9 * relaxed
+    assert (df["bonds_intact"] == 2).all()
+
+
+def test_rest_length_file_holds_each_atoms_bonds_in_the_data_files_order(tmp_path):
+    from demcross.adapters.liggghts import write_rest_lengths
+
+    # atom 2 bonds first to 0 (as bond 0's first atom), then atom 0 holds two bonds, atom 3 none
+    bonds = np.array([[2, 0], [0, 1], [1, 3], [0, 3]])
+    l0 = np.array([0.1, 0.2, 0.3, 0.4]) + 1e-17 * np.arange(4)
+    path = write_rest_lengths(4, bonds, l0, tmp_path / "l0.bin")
+    raw = path.read_bytes()
+    head = np.frombuffer(raw[:16], dtype=np.int64)
+    offsets = np.frombuffer(raw[16:16 + 8 * 5], dtype=np.int64)
+    partners = np.frombuffer(raw[56:56 + 8 * 4], dtype=np.int64)
+    values = np.frombuffer(raw[88:], dtype=np.float64)
+    assert head.tolist() == [4, 4] and len(raw) == 88 + 8 * 4
+    assert offsets.tolist() == [0, 2, 3, 4, 4]  # tag 1 (atom 0): slots 0, 1; tag 2: slot 2; tag 3: slot 3
+    assert partners.tolist() == [2, 4, 4, 1]  # the other atom's tag, atom 0's bonds in the file's order
+    assert values.tolist() == [l0[1], l0[3], l0[2], l0[0]]  # the specimen's doubles, bit for bit
+
+
+@pytest.mark.engine("liggghts")
+def test_a_rest_length_file_of_another_specimen_stops_liggghts(tmp_path, liggghts):
+    import subprocess
+
+    from demcross.adapters.liggghts import write_rest_lengths
+
+    scenario = bond_pairs_scenario(tmp_path / "case")
+    run = tmp_path / "run"
+    run_ok(scenario, "liggghts", run)
+    target = run / "inputs" / "bond_rest_lengths.bin"
+    for bonds in (np.array([[0, 1], [2, 1]]), np.array([[0, 1]])):  # a wrong partner; a bond short
+        write_rest_lengths(4, bonds, np.full(len(bonds), 0.003), target)
+        proc = subprocess.run(["sh", "inputs/rerun.sh"], cwd=run, capture_output=True, text=True, errors="replace",
+                              timeout=120)
+        log = proc.stdout + proc.stderr + (run / "raw" / "log.liggghts").read_text(errors="replace")
+        assert proc.returncode != 0 and "does not match the bonds of the data file" in log, log[-2000:]
+
+
 # ----------------------------------------------------------------------------- build and probe
 
 
@@ -380,6 +489,53 @@ def test_probe_names_the_missing_style(tmp_path, monkeypatch):
 
     monkeypatch.setenv("DEMCROSS_LIGGGHTS", str(tmp_path / "nowhere"))
     assert "not an executable" in adapter.probe(adapter.default_profile()).detail
+
+
+def fake_liggghts(folder: Path, failing_command: str, message: str = "Invalid fix style") -> Path:
+    """A stand-in for a user's LIGGGHTS (parsing only, no physics): echoes its deck's commands as
+    `-echo screen` does and stops at the first that starts with `failing_command`."""
+    fake = folder / "liggghts"
+    fake.write_text(
+        "#!/bin/sh\necho 'LIGGGHTS (Version LIGGGHTS-PUBLIC 3.8.0, a user build)'\n"
+        "while [ $# -gt 0 ]; do [ \"$1\" = -in ] && deck=$2; shift; done\n"
+        "while IFS= read -r line; do echo \"$line\"\n"
+        f"  case \"$line\" in \"{failing_command}\"*) echo 'ERROR: {message} (modify.cpp:1)'; exit 1;; esac\n"
+        "done < \"$deck\"\n")
+    fake.chmod(0o755)
+    return fake
+
+
+def test_a_user_binary_without_fix_grips_runs_platens_but_refuses_tension(tmp_path, monkeypatch):
+    from demcross.adapters import get_adapter
+
+    fake = fake_liggghts(tmp_path, "fix g all grips")
+    monkeypatch.setenv("DEMCROSS_LIGGGHTS", str(fake))
+    adapter = get_adapter("liggghts")
+    info = adapter.probe(adapter.default_profile())
+    assert info.found, info.detail  # the platens and confined cases do not need it
+    assert "fix grips" in info.detail and "tension" in info.detail
+    out = tmp_path / "out"
+    proc = demcross("run", "tension-smoke", "--engine", "liggghts", "--out", out)
+    assert proc.returncode == 2, proc.stderr
+    assert "liggghts" in proc.stderr and "`fix grips`" in proc.stderr and "'tension'" in proc.stderr
+    assert "Traceback" not in proc.stderr and not out.exists()  # refused before anything ran
+
+
+def test_a_user_binary_without_side_walls_refuses_confined(tmp_path, monkeypatch):
+    fake = fake_liggghts(tmp_path, "fix s all platens", "Illegal fix platens command")
+    monkeypatch.setenv("DEMCROSS_LIGGGHTS", str(fake))
+    proc = demcross("run", "confined-smoke", "--engine", "liggghts", "--out", tmp_path / "out")
+    assert proc.returncode == 2, proc.stderr
+    assert "`fix platens ... sides`" in proc.stderr and "'confined'" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_a_user_binary_of_the_bond_type_styles_is_not_available(tmp_path, monkeypatch):
+    from demcross.adapters import get_adapter
+
+    monkeypatch.setenv("DEMCROSS_LIGGGHTS", str(fake_liggghts(tmp_path, "fix l0 all bond/rest_lengths")))
+    adapter = get_adapter("liggghts")
+    info = adapter.probe(adapter.default_profile())
+    assert not info.found and "lacks the required style `fix bond/rest_lengths`" in info.detail
 
 
 @pytest.mark.engine("liggghts")

@@ -13,7 +13,9 @@
 #include <string.h>
 #include "bond_linear_breakable.h"
 #include "pair_linear_area.h"
+#include "fix_bond_rest_lengths.h"
 #include "atom.h"
+#include "modify.h"
 #include "neighbor.h"
 #include "comm.h"
 #include "force.h"
@@ -28,17 +30,17 @@ BondLinearBreakable::BondLinearBreakable(LAMMPS *lmp) : Bond(lmp)
 {
   k = 0.0;
   break_tension = break_compression = INFINITY;
-  l0 = NULL;
   n_broken_tension = n_broken_compression = 0.0;
   contact = NULL;
+  rest_lengths = NULL;
+  // One history value per bond, its rest length l0: LIGGGHTS copies it into neighbor->bondhistlist
+  // beside each bond of the list; fix bond/rest_lengths holds it (atom->bond_hist).
+  n_granhistory(1);
 }
 
 BondLinearBreakable::~BondLinearBreakable()
 {
-  if (allocated) {
-    memory->destroy(setflag);
-    memory->destroy(l0);
-  }
+  if (allocated) memory->destroy(setflag);
 }
 
 /* ---------------------------------------------------------------------- */
@@ -53,6 +55,7 @@ void BondLinearBreakable::compute(int eflag, int vflag)
   double **f = atom->f;
   double *radius = atom->radius;
   int **bondlist = neighbor->bondlist;
+  double **history = neighbor->bondhistlist;  // history[n][0]: l0 of bond n
   const int nbondlist = neighbor->nbondlist;
   const int nlocal = atom->nlocal;
   const int newton_bond = force->newton_bond;
@@ -67,7 +70,7 @@ void BondLinearBreakable::compute(int eflag, int vflag)
     const double dely = x[i1][1] - x[i2][1];
     const double delz = x[i1][2] - x[i2][2];
     const double r = sqrt(delx*delx + dely*dely + delz*delz);
-    const double extension = r - l0[type];
+    const double extension = r - history[n][0];
 
     // Broken before it acts, as the paper's law reads; the pair's repulsion
     // applied this step then stands uncancelled.
@@ -141,7 +144,6 @@ void BondLinearBreakable::allocate()
 {
   allocated = 1;
   const int n = atom->nbondtypes;
-  memory->create(l0,n+1,"bond:l0");
   memory->create(setflag,n+1,"bond:setflag");
   for (int i = 1; i <= n; i++) setflag[i] = 0;
 }
@@ -163,16 +165,15 @@ void BondLinearBreakable::settings(int narg, char **arg)
   break_compression = break_distance(force,error,arg[2]);
 }
 
+// A type has no coefficient: every number of the law is the style's, l0 is per bond.
 void BondLinearBreakable::coeff(int narg, char **arg)
 {
-  if (narg != 2) error->all(FLERR,"Incorrect args for bond coefficients");
+  if (narg != 1) error->all(FLERR,"Incorrect args for bond coefficients");
   if (!allocated) allocate();
   int ilo,ihi;
   force->bounds(arg[0],atom->nbondtypes,ilo,ihi);
-  const double l0_one = force->numeric(FLERR,arg[1]);
   int count = 0;
   for (int i = ilo; i <= ihi; i++) {
-    l0[i] = l0_one;
     setflag[i] = 1;
     count++;
   }
@@ -188,42 +189,46 @@ void BondLinearBreakable::init_style()
     error->all(FLERR,"Bond style linear/breakable requires newton_bond on");
   if (!atom->radius_flag)
     error->all(FLERR,"Bond style linear/breakable requires atom attribute radius");
+  rest_lengths = (FixBondRestLengths *) modify->find_fix_style("bond/rest_lengths",0);
+  if (rest_lengths == NULL || (atom->bond_hist == NULL && atom->nbonds > 0))
+    error->all(FLERR,"Bond style linear/breakable requires fix bond/rest_lengths (the rest length of each bond)");
 }
 
-double BondLinearBreakable::equilibrium_distance(int i)
+double BondLinearBreakable::equilibrium_distance(int)
 {
-  return l0[i];
+  return rest_lengths ? rest_lengths->longest() : 0.0;
 }
 
+// The rest lengths live with the atoms (fix bond/rest_lengths), which a restart file does not carry.
 void BondLinearBreakable::write_restart(FILE *fp)
 {
   fwrite(&k,sizeof(double),1,fp);
   fwrite(&break_tension,sizeof(double),1,fp);
   fwrite(&break_compression,sizeof(double),1,fp);
-  fwrite(&l0[1],sizeof(double),atom->nbondtypes,fp);
 }
 
-void BondLinearBreakable::read_restart(FILE *fp)
+void BondLinearBreakable::read_restart(FILE *)
 {
-  allocate();
-  if (comm->me == 0) {
-    if (fread(&k,sizeof(double),1,fp) != 1 ||
-        fread(&break_tension,sizeof(double),1,fp) != 1 ||
-        fread(&break_compression,sizeof(double),1,fp) != 1 ||
-        fread(&l0[1],sizeof(double),atom->nbondtypes,fp) != (size_t) atom->nbondtypes)
-      error->one(FLERR,"Truncated restart file for bond style linear/breakable");
-  }
-  MPI_Bcast(&k,1,MPI_DOUBLE,0,world);
-  MPI_Bcast(&break_tension,1,MPI_DOUBLE,0,world);
-  MPI_Bcast(&break_compression,1,MPI_DOUBLE,0,world);
-  MPI_Bcast(&l0[1],atom->nbondtypes,MPI_DOUBLE,0,world);
-  for (int i = 1; i <= atom->nbondtypes; i++) setflag[i] = 1;
+  error->all(FLERR,"Bond style linear/breakable cannot restart: the rest lengths are not in restart files");
 }
 
-double BondLinearBreakable::single(int type, double rsq, int i, int j, double &fforce)
+// l0 of the bond between atoms i and j, from the bond table of the atom that holds it.
+double BondLinearBreakable::rest_length(int i, int j)
+{
+  for (int pass = 0; pass < 2; pass++) {
+    const int a = pass ? j : i, b = pass ? i : j;
+    if (a < 0 || a >= atom->nlocal) continue;
+    for (int m = 0; m < atom->num_bond[a]; m++)
+      if (atom->bond_atom[a][m] == atom->tag[b]) return atom->bond_hist[a][m][0];
+  }
+  error->one(FLERR,"Bond style linear/breakable: no bond between the two atoms on this process");
+  return 0.0;
+}
+
+double BondLinearBreakable::single(int, double rsq, int i, int j, double &fforce)
 {
   const double r = sqrt(rsq);
-  const double extension = r - l0[type];
+  const double extension = r - rest_length(i,j);
   const double ri = atom->radius[i], rj = atom->radius[j];
   const double rmin = ri < rj ? ri : rj;
   const double kA = k * M_PI * rmin * rmin;

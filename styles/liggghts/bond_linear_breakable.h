@@ -3,7 +3,8 @@
 
    Bond style linear/breakable: the bond of Nowicki's bonded-particle law,
    F = k * pi * min(ri,rj)^2 * (l - l0) along the centre line, l0 per bond
-   (one bond type per bond, its coefficient is l0), destroyed for good when
+   in the bond history (one value per bond, held by fix bond/rest_lengths;
+   a bond type has no coefficient), destroyed for good when
    l - l0 reaches the tension break distance or l0 - l reaches the
    compression break distance.
 
@@ -55,12 +56,13 @@ class BondLinearBreakable : public Bond {
   double k;
   double break_tension;
   double break_compression;
-  double *l0;
   double n_broken_tension;
   double n_broken_compression;
   class PairLinearArea *contact;
+  class FixBondRestLengths *rest_lengths;
 
   void allocate();
+  double rest_length(int i, int j);
   void destroy_bond(int n, int i1, int i2);
   void remove_bond_entry(int i, int partner);
 };
@@ -80,6 +82,13 @@ are break distances (length) or "none".
 E: Bond style linear/breakable requires pair style linear/area
 
 The bond cancels the pair repulsion of its two spheres and needs to know it.
+
+E: Bond style linear/breakable requires fix bond/rest_lengths (the rest length of each bond)
+
+The rest lengths are bond history values that the fix reads and moves with
+the atoms.
+
+E: Bond style linear/breakable cannot restart: the rest lengths are not in restart files
 
 E: Bond style linear/breakable requires newton_bond on
 
