@@ -2,18 +2,20 @@
 
 Stock LIGGGHTS 3.8.0 cannot express the law (no breakable bond; its granular pair acts on bonded pairs
 too; contact stiffness only per atom-type pair), so `demcross build liggghts` (adapters/liggghts_build.py)
-builds Debian's LIGGGHTS source with five styles from styles/liggghts/:
+builds Debian's LIGGGHTS source with six styles from styles/liggghts/:
 
   pair_style linear/area K_R          repulsion k_r*pi*min(ri,rj)^2*overlap, on a size-based (granular)
                                       neighbour list: pairs within ri+rj+skin only
-  bond_style linear/breakable K T C   k*pi*min(ri,rj)^2*(l-l0), l0 per bond (one bond type per bond,
-                                      coefficient l0); broken for good (type 0) when l-l0 >= T or
+  bond_style linear/breakable K T C   k*pi*min(ri,rj)^2*(l-l0), l0 per bond from LIGGGHTS' bond history
+                                      (one bond type for all); broken for good (type 0) when l-l0 >= T or
                                       l0-l >= C ("none" disables either), checked before the bond acts;
                                       an intact bond cancels the repulsion linear/area gave its pair
   fix platens                         two z-planes that only push, k_w*pi*r^2*penetration, also when a
                                       centre has passed the platen; heights at step n from row n of
                                       inputs/platen_path.bin (demcross.law.platen_faces, as YADE, ESyS get)
   compute bond/counts                 intact, broken in tension, broken in compression (all ranks)
+  fix bond/rest_lengths               holds each bond's l0 in the bond history (atom->bond_hist), moves it
+                                      with its atom between ranks, reads it from inputs/bond_rest_lengths.bin
   fix platens ... sides X0 X1 Y0 Y1   (case confined) four fixed side walls with the platens' law
   fix grips                           (case tension) atom types 2 and 3 (top, bottom grip) put at
                                       z0 +- s(t) with velocity +-s'(t) before each step's forces, from
@@ -31,8 +33,9 @@ Fidelity, per part of the law: exact everywhere (see `fidelity()`); the two-part
 tests/test_liggghts.py check each claim against the formula and against the reference engine, serial and
 with 2 MPI ranks, and smoke/paper-literal are compared with the reference adapter.
 
-Binary: $DEMCROSS_LIGGGHTS (a user's own build, probed with a tiny deck that names any missing style),
-else the cached build for the current styles and patches.
+Binary: $DEMCROSS_LIGGGHTS (a user's own build, probed with tiny decks that name any missing style: one
+that every case needs makes the engine unavailable, one that only a load case needs refuses that case with
+exit 2), else the cached build for the current styles and patches.
 """
 
 from __future__ import annotations
@@ -78,7 +81,8 @@ PATH_CHUNK = 1 << 20
 # fix grips (case tension) reads the grips' travel s and speed s' of every step from here, native doubles
 GRIP_PATH = "grip_path.bin"
 # fix bond/rest_lengths reads each bond's l0 from here into LIGGGHTS' bond history (write_rest_lengths): one
-# bond type for all bonds, where a type per bond (its coefficient l0) cost 0.98 GB at 1e5 spheres
+# bond type for all bonds, where a type per bond (its coefficient l0) made LIGGGHTS' memory grow with the
+# number of bonds (docs/liggghts.md, "Storage of l0")
 REST_LENGTHS = "bond_rest_lengths.bin"
 # atom types of the data file: the grips' groups (tension); every atom is FREE_TYPE otherwise
 FREE_TYPE, TOP_TYPE, BOTTOM_TYPE = 1, 2, 3
@@ -301,8 +305,9 @@ class LiggghtsAdapter(Adapter):
         if everywhere:
             return EngineInfo(self.name, False, version=probed.version, binary=binary, detail=(
                 f"DEMCROSS_LIGGGHTS={given} lacks the required style `{everywhere[0]}` (styles/liggghts/)"))
+        cases = liggghts_build.REQUIRED_STYLES
         detail = "DEMCROSS_LIGGGHTS" + "".join(
-            f"; lacks `{s}` (case {', '.join(liggghts_build.REQUIRED_STYLES[s][1])} is refused)" for s in probed.missing)
+            f"; lacks `{s}` (case {', '.join(cases[s][1])} is refused)" for s in probed.missing)
         return EngineInfo(self.name, True, version=probed.version, binary=binary, detail=detail)
 
     def check(self, job: Job) -> list[str]:
@@ -330,8 +335,8 @@ class LiggghtsAdapter(Adapter):
         return [
             FidelityItem("bond_force", exact, "bond_style linear/breakable: k*pi*min(ri,rj)^2*(l-l0) along the "
                          "centre line, equal and opposite (two-particle test: formula to 1e-9, serial and 2 ranks)"),
-            FidelityItem("bond_rest_length", exact, "l0 from the specimen, one bond type per bond whose "
-                         "coefficient is l0, written with 17 significant digits"),
+            FidelityItem("bond_rest_length", exact, "l0 from the specimen, per bond in LIGGGHTS' bond history "
+                         "(fix bond/rest_lengths reads the specimen's doubles from a binary file, bit for bit)"),
             FidelityItem("break_tension", exact, "broken for good (bond type 0) when l-l0 >= break_tension, "
                          "checked before the bond acts; 'none' = never"),
             FidelityItem("break_compression", exact, "broken for good when l0-l >= break_compression, checked "

@@ -321,7 +321,7 @@ def test_calibrated_paper_preset_matches_reference_and_two_ranks_while_bonds_bre
 # (build 1eba08a710293a1b) before l0 moved into the bond history: manifest.json says which run made each.
 BOND_TYPE_GOLDEN = Path(__file__).parent / "data" / "liggghts_bond_types"
 GOLDEN_RUNS = ["smoke-r1", "smoke-r2", "paper-literal-r1", "paper-literal-r2", "tension-smoke-r1", "tension-smoke-r2",
-               "paper-r2"]
+               "paper-r2", "confined-smoke-r2"]
 
 
 @pytest.mark.engine("liggghts")
@@ -338,6 +338,8 @@ def test_l0_in_the_bond_history_gives_the_bond_type_builds_datasets_bit_for_bit(
     assert meta["stability"]["dt_used"] == made["dt"] and meta["scenario"]["time"]["steps"] == made["steps"]
     data = (run / "inputs" / "specimen.data").read_text()
     assert "\n1 bond types\n" in data  # one type for every bond: l0 is not a type any more
+    # no 1-3 and 1-4 lists (special_bonds 0 1 1): they held most of LIGGGHTS' memory at 1e5 spheres
+    assert "1-4 neighbors" not in (run / "raw" / "log.liggghts").read_text()
     expected = pd.read_csv(BOND_TYPE_GOLDEN / f"{golden}.csv")  # pandas parses floats round-trip by default
     assert list(df["step"]) == list(expected["step"])
     for column in expected.columns:
