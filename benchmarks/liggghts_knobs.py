@@ -44,6 +44,9 @@ VARIANTS = {
     "sort every 100": (r"^neigh_modify .*$", "neigh_modify    delay 0 every 1 check yes\natom_modify     sort 100 0.0"),
     "thermo flush no": (r"^thermo_modify (.*) flush yes (.*)$", r"thermo_modify \1 flush no \2"),
     "thermo every step": (r"^thermo\s+\d+$", "thermo          1"),
+    # memory: LIGGGHTS' 1-3 and 1-4 special lists, built by read_data unless their weights are 1
+    "special_bonds 0 1 1": (r"^read_data .*$", "special_bonds   lj/coul 0.0 1.0 1.0\n\\g<0>"),
+    "special lists 1-3 1-4": (r"^special_bonds .*$", "# special_bonds removed"),
 }
 ORDER = ["baseline", "skin x0.5", "skin x2", "neigh every 2", "neigh every 5", "baseline", "sort off",
          "sort every 100", "thermo flush no", "thermo every step", "baseline"]
@@ -81,25 +84,33 @@ def main(argv=None) -> int:
     ap.add_argument("--steps", type=int, default=400)
     ap.add_argument("--every", type=int, default=20, help="thermo rows every N steps (output.every)")
     ap.add_argument("--only", default="", help="comma-separated variant names (default: ORDER)")
+    ap.add_argument("--base-run", type=Path, default=None,
+                    help="rerun this demcross run directory's inputs and command (e.g. an older build's run) "
+                         "instead of making one")
     args = ap.parse_args(argv)
     out = args.out.resolve()
     out.mkdir(parents=True, exist_ok=True)
-    scenario = specimen_scenario(args.size, out / "specimens")
-    overrides = [f"time.steps={args.steps}", f"output.every={args.every}", "time.dt=0.002", "output.snapshots=[]"]
-    print(f"load before the base run: {host_record()['uptime']}", flush=True)
-    base = run_case("liggghts", out / "base", overrides, base=str(scenario), ranks=args.ranks,
-                    measure_memory=True, timeout_s=1800)
-    if not base.ok:
-        raise SystemExit(f"base run failed: {base.status} {base.error}")
-    meta = json.loads((base.out / "run.json").read_text())
-    deck = (base.out / "inputs" / "deck.in").read_text()
+    if args.base_run is None:
+        scenario = specimen_scenario(args.size, out / "specimens")
+        overrides = [f"time.steps={args.steps}", f"output.every={args.every}", "time.dt=0.002",
+                     "output.snapshots=[]"]
+        print(f"load before the base run: {host_record()['uptime']}", flush=True)
+        base = run_case("liggghts", out / "base", overrides, base=str(scenario), ranks=args.ranks,
+                        measure_memory=True, timeout_s=1800)
+        if not base.ok:
+            raise SystemExit(f"base run failed: {base.status} {base.error}")
+        base_dir, base_record = base.out, {"peak_rss_mb": base.peak_rss_mb, "timings_s": base.timings}
+    else:
+        base_dir, base_record = args.base_run.resolve(), {"rerun_of": str(args.base_run.resolve())}
+    meta = json.loads((base_dir / "run.json").read_text())
+    deck = (base_dir / "inputs" / "deck.in").read_text()
     adapter = get_adapter("liggghts")
     rows, thermo = [], {}
     order = args.only.split(",") if args.only else ORDER
     for k, name in enumerate(order):
         folder = out / f"{k:02d}_{re.sub(r'[^a-z0-9]+', '_', name)}"
         shutil.rmtree(folder, ignore_errors=True)
-        shutil.copytree(base.out / "inputs", folder / "inputs")
+        shutil.copytree(base_dir / "inputs", folder / "inputs")
         (folder / "raw").mkdir()
         (folder / "inputs" / "deck.in").write_text(variant_deck(deck, name))
         load = host_record()
@@ -133,9 +144,10 @@ def main(argv=None) -> int:
                      "max_rel_diff": max(diffs.values()), "rows_compared": len(common),
                      "load1_before": load["loadavg"][0], "uptime_before": load["uptime"]})
         print(json.dumps(rows[-1]), flush=True)
-    summary = {"size": args.size, "ranks": args.ranks, "steps": args.steps, "every": args.every,
+    summary = {"command": meta["command"], "steps": meta["scenario"]["time"]["steps"],
+               "every": meta["scenario"]["output"]["every"],
                "particles": meta["specimen"]["particles"], "bonds": meta["specimen"]["bonds"],
-               "base_run": {"peak_rss_mb": base.peak_rss_mb, "timings_s": base.timings}, "rows": rows,
+               "base_run": base_record, "rows": rows,
                "end": host_record()}
     (out / "knobs.json").write_text(json.dumps(summary, indent=2) + "\n")
     lines = ["| variant | loop time s | wall s | peak RSS MB | identical | max rel diff | load1 before |",
