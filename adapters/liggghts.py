@@ -190,6 +190,9 @@ def _probe_styles(binary: str, _size: int, _mtime_ns: int) -> ProbedStyles:
         failed = _failed_style(lines)
         if failed is None or failed in missing:
             error = next((line.strip() for line in lines if "ERROR" in line), out.strip()[-300:])
+            if "Incorrect args for bond coefficients" in error:
+                error += (" (a build of the styles that kept l0 as a bond coefficient, before fix bond/rest_lengths: "
+                          "rebuild it from styles/liggghts/)")
             return ProbedStyles(version, tuple(missing), f"failed the probe deck: {error}")
         missing.append(failed)
         if styles[failed][1] is None:  # every case needs it: nothing more to learn
@@ -305,9 +308,9 @@ class LiggghtsAdapter(Adapter):
         if everywhere:
             return EngineInfo(self.name, False, version=probed.version, binary=binary, detail=(
                 f"DEMCROSS_LIGGGHTS={given} lacks the required style `{everywhere[0]}` (styles/liggghts/)"))
-        cases = liggghts_build.REQUIRED_STYLES
+        required = liggghts_build.REQUIRED_STYLES
         detail = "DEMCROSS_LIGGGHTS" + "".join(
-            f"; lacks `{s}` (case {', '.join(cases[s][1])} is refused)" for s in probed.missing)
+            f"; lacks `{s}` (case {', '.join(required[s][1])} is refused)" for s in probed.missing)
         return EngineInfo(self.name, True, version=probed.version, binary=binary, detail=detail)
 
     def check(self, job: Job) -> list[str]:
