@@ -55,7 +55,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError, field_validator
+from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError
 
 from .errors import EngineFailure, InputError
 from .response import produced_properties
@@ -85,17 +85,10 @@ class ExperimentSpec(_Strict):
 
 
 class MethodSpec(_Strict):
-    name: Literal["scaling", "grid"]
+    name: Literal["scaling", "grid", "grainlearning"]  # grainlearning: demcross/calibrate_bayes.py
     realisations: Int = Field(1, ge=1, le=100)
     budget: Int = Field(..., ge=1, le=100000, description="engine runs at most")
     tolerance: Float = Field(0.02, gt=0, lt=1, description="relative, on every target")
-
-    @field_validator("name", mode="before")
-    @classmethod
-    def _known(cls, v):
-        if v == "grainlearning":
-            raise ValueError("the Bayesian method (GrainLearning) is not available yet; use 'scaling' or 'grid'")
-        return v
 
 
 class CalibrationSpec(_Strict):
@@ -138,7 +131,12 @@ def scenario_field(dotted: str):
 
 
 def minimum_budget(method: str, n_parameters: int, runs_per_candidate: int) -> int:
-    """Scaling: the starting run and one corrected run; grid: two points on every axis."""
+    """Scaling: the starting run and one corrected run; grid: two points on every axis; grainlearning:
+    calibrate_bayes.minimum_budget."""
+    if method == "grainlearning":
+        from .calibrate_bayes import minimum_budget as bayes_minimum
+
+        return bayes_minimum(n_parameters, runs_per_candidate)
     return runs_per_candidate * (2 if method == "scaling" else 2 ** n_parameters)
 
 
@@ -219,7 +217,8 @@ def load_plan(path: Path, engine: str = "reference") -> Plan:
     if method.budget < least:
         raise InputError(f"{label}: method.budget = {method.budget}: below the {method.name} method's minimum of "
                          f"{least} runs here ({runs_per_candidate} per candidate: {len(experiments)} experiment(s) "
-                         f"x {method.realisations} realisation(s))")
+                         f"x {method.realisations} realisation(s))" + (
+                             f": {bayes_minimum_reason(len(spec.parameters))}" if method.name == "grainlearning" else ""))
     return Plan(experiments, {k: (float(lo), float(hi)) for k, (lo, hi) in spec.parameters.items()}, method, engine)
 
 
@@ -529,7 +528,7 @@ def write_atomic(path: Path, text: str) -> None:
 
 
 def write_outputs(plan: Plan, runner: Runner, history: list[Candidate], out: Path, best: Candidate,
-                  met: bool) -> dict:
+                  met: bool, extra: dict | None = None) -> dict:
     per_misfit = misfits(best, plan)
     result = {
         "method": plan.method.name,
@@ -546,6 +545,7 @@ def write_outputs(plan: Plan, runner: Runner, history: list[Candidate], out: Pat
         "best_candidate": best.tag,
         "scaled_from": best.scaled_from,
         "experiments": {e.name: e.source for e in plan.experiments},
+        **(extra or {}),  # a method's own results: grainlearning's posterior
     }
     write_atomic(out / "calibration.json", json.dumps(result, indent=2) + "\n")
     calibrated = out / "calibrated"
@@ -638,7 +638,21 @@ def report_html(plan: Plan, history: list[Candidate], best: Candidate, result: d
             f"<th>relative misfit</th></tr>{targets}</table>"
             f"<img src='data:image/png;base64,{base64.b64encode(png.getvalue()).decode()}'>"
             f"<h2>Candidates</h2><table border=1><tr><th>#</th><th>candidate</th><th>stage</th>{head}"
-            f"<th>worst misfit</th></tr>{rows}</table>")
+            f"<th>worst misfit</th></tr>{rows}</table>" + bayes_section(result))
+
+
+def bayes_section(result: dict) -> str:
+    if "posterior" not in result:
+        return ""
+    from .calibrate_bayes import posterior_html
+
+    return posterior_html(result)
+
+
+def bayes_minimum_reason(n_parameters: int) -> str:
+    from .calibrate_bayes import minimum_reason
+
+    return minimum_reason(n_parameters)
 
 
 # ----------------------------------------------------------------------------- entry point
@@ -652,11 +666,17 @@ def calibrate(path: Path, out: Path, engine: str = "reference", cores: int = 2, 
     out.mkdir(parents=True, exist_ok=True)
     runner = Runner(plan, out, cores, profile, slurm)
     tol = plan.method.tolerance
-    history = search_scaling(plan, runner, tol) if plan.method.name == "scaling" else search_grid(plan, runner)
+    extra = {}
+    if plan.method.name == "grainlearning":
+        from .calibrate_bayes import search_grainlearning
+
+        history, extra = search_grainlearning(plan, runner, tol)
+    else:
+        history = search_scaling(plan, runner, tol) if plan.method.name == "scaling" else search_grid(plan, runner)
     best = min(history, key=lambda c: worst_misfit(c, plan))
     if not math.isfinite(worst_misfit(best, plan)):
         raise InputError(f"{path}: no candidate gave every target (every run failed or ended before its peak); "
                          f"see {out / 'runs'}")
     met = worst_misfit(best, plan) <= tol
-    result = write_outputs(plan, runner, history, out, best, met)
+    result = write_outputs(plan, runner, history, out, best, met, extra)
     return result, (0 if met else EXIT_NOT_MET)

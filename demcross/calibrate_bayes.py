@@ -1,0 +1,255 @@
+"""`method = "grainlearning"` of `demcross calibrate`: Bayesian calibration with GrainLearning's iterative
+Bayesian filter (issue 15), the candidates run as the other methods run theirs (calibrate.Runner: one
+Snakemake batch per GrainLearning iteration).
+
+Stages.
+  1. The scaling stage, where it applies (`law.bond_stiffness` varied, a modulus target, a numeric dt in every
+     experiment): one run at the geometric middle of every bound, then k rescaled exactly onto the modulus
+     targets (the law's scaling, calibrate.py). k is then not a parameter of the filter: every sample of the
+     filter runs at that k and is replaced by its exact image at the k that meets the modulus targets (no run;
+     a k beyond its bounds is clipped to them, its modulus misfit stays and the filter sees it). The posterior
+     of k is that of the samples' rescaled k.
+  2. GrainLearning's iterative Bayesian filter (grainlearning.IterativeBayesianFilter: sequential Monte Carlo
+     weights whose uncertainty is tuned to an effective sample size, new samples from a Gaussian mixture
+     trained on the weighted ensemble) on the other parameters, in log10 of each parameter within its bounds
+     (the bounds span decades; a Halton sequence uniform in the value would leave the lower decade empty).
+     Observations: every target of every experiment; the likelihood is GrainLearning's, relative to each
+     target (SMC with `scale_cov_with_max = False`: covariance sigma x target^2). A failed sample is given
+     values FAILED_FACTOR x the targets: likelihood 0.
+  Parameters whose bounds are equal are held at that value.
+
+Budget. The candidates left after the stage, C = (budget - runs used) // runs per candidate, are split into
+I = min(MAX_ITERATIONS, C // n_min) iterations of N = C // I samples, n_min = samples_floor(parameters).
+The search stops after the first iteration whose best candidate meets the tolerance, when GrainLearning's
+uncertainty coefficient falls below its tolerance (`sigma_tol`: the ensemble has collapsed), when the budget
+is spent, or when every sample of an iteration failed.
+
+Posterior. The last iteration's samples with GrainLearning's posterior weights: per parameter the weighted
+mean, standard deviation and quantiles (QUANTILES), in the parameter's own unit.
+
+GrainLearning 2.0.5 declares numpy < 2 (a Poetry caret, `^1.23.2`, never lifted on its main branch up to
+2026-01); its code uses nothing numpy 2 removed, and its own unit and integration tests pass on numpy 2.4.6
+(docs/calibration-grainlearning.md). It is installed without its declared dependencies
+(`pip install --no-deps grainlearning==2.0.5`), and its real ones (scipy, scikit-learn, matplotlib) come
+with the `calibrate` extra.
+"""
+
+from __future__ import annotations
+
+import base64
+import contextlib
+import io
+import math
+from importlib import metadata
+
+import numpy as np
+
+from .calibrate import (MODULUS_TARGETS, STIFFNESS, Candidate, Plan, Runner, clip, failed_experiments, geometric_mean,
+                        log_ratio_targets, worst_misfit)
+from .errors import InputError
+
+GRAINLEARNING = "grainlearning==2.0.5"  # the version checked on numpy 2 (install it with --no-deps)
+ESS_TARGET = 0.3  # GrainLearning's default target effective sample size (a fraction of the ensemble)
+GMM_COMPONENTS = 2  # Gaussian mixture components of the proposal (GrainLearning's examples use 1-2)
+MAX_ITERATIONS = 4
+QUANTILES = (0.05, 0.5, 0.95)
+FAILED_FACTOR = 1e3  # a failed sample's observations, in targets: a relative misfit the likelihood gives 0
+
+
+def samples_floor(n_parameters: int) -> int:
+    """The fewest samples of one iteration: one more than the parameters, 3 at least (a Gaussian mixture
+    needs a few distinct weighted points to propose from)."""
+    return max(3, n_parameters + 1)
+
+
+def minimum_budget(n_parameters: int, runs_per_candidate: int) -> int:
+    """The scaling stage's candidate and two iterations of the fewest samples (one to weigh, one drawn from
+    the trained proposal: less is not iterative)."""
+    return runs_per_candidate * (1 + 2 * samples_floor(n_parameters))
+
+
+def minimum_reason(n_parameters: int) -> str:
+    return (f"the scaling stage's candidate and two GrainLearning iterations of {samples_floor(n_parameters)} "
+            f"samples for {n_parameters} parameter(s)")
+
+
+def grainlearning_module():
+    try:
+        import grainlearning
+    except ImportError as exc:
+        raise InputError(f"method.name = 'grainlearning': the GrainLearning package is not installed ({exc}); "
+                         f"install the calibrate extra and `pip install --no-deps {GRAINLEARNING}` (it declares "
+                         "numpy < 2, which it does not need: docs/calibration-grainlearning.md)") from None
+    return grainlearning
+
+
+def scaling_stage_applies(plan: Plan) -> bool:
+    lo, hi = plan.parameters.get(STIFFNESS, (0.0, 0.0))
+    modulus = any(p in MODULUS_TARGETS for e in plan.experiments for p in e.targets)
+    return (STIFFNESS in plan.parameters and lo < hi and modulus
+            and all(e.scenario.time.dt != "auto" for e in plan.experiments))
+
+
+def iteration_plan(candidates: int, n_parameters: int) -> tuple[int, int]:
+    """(iterations, samples per iteration) for the candidates the budget leaves."""
+    n_min = samples_floor(n_parameters)
+    iterations = max(1, min(MAX_ITERATIONS, candidates // n_min))
+    return iterations, candidates // iterations
+
+
+def weighted_summary(values: np.ndarray, weights: np.ndarray) -> dict[str, float]:
+    mean = float(np.sum(weights * values))
+    std = float(math.sqrt(max(float(np.sum(weights * (values - mean) ** 2)), 0.0)))
+    qs = np.quantile(values, QUANTILES, weights=weights, method="inverted_cdf")
+    return {"mean": mean, "std": std, **{f"q{round(q * 100):02d}": float(v) for q, v in zip(QUANTILES, qs)}}
+
+
+def search_grainlearning(plan: Plan, runner: Runner, tolerance: float) -> tuple[list[Candidate], dict]:
+    """The candidates in the order they were made, and calibration.json's `posterior` and `grainlearning`."""
+    gl = grainlearning_module()
+    bounds = plan.parameters
+    fixed = {n: lo for n, (lo, hi) in bounds.items() if lo == hi}
+    stage = scaling_stage_applies(plan)
+    free = [n for n in bounds if n not in fixed and not (stage and n == STIFFNESS)]
+    modulus = [p for e in plan.experiments for p in e.targets if p in MODULUS_TARGETS]
+    observed = [(e.name, p, t) for e in plan.experiments for p, t in e.targets.items()]
+    history: list[Candidate] = []
+    log = io.StringIO()  # GrainLearning prints its progress: kept in DIR/grainlearning.log
+
+    def on_modulus(ran: Candidate) -> Candidate:
+        """The exact image of a finished run at the k that meets the modulus targets (clipped to k's bounds)."""
+        ratios = log_ratio_targets(ran, plan, modulus)
+        k = clip(ran.values[STIFFNESS] * math.exp(-sum(ratios) / len(ratios)), *bounds[STIFFNESS])
+        if abs(k / ran.values[STIFFNESS] - 1) < 1e-9:  # already on them (a sample run at the stage's k): round-off
+            return ran
+        scaled = runner.rescaled(ran, k)
+        if scaled.tag != ran.tag:
+            history.append(scaled)
+        return scaled
+
+    base = dict(fixed)
+    if stage:
+        start = {**fixed, **{n: geometric_mean(*bounds[n]) for n in bounds if n not in fixed}}
+        (ran,) = runner.run([Candidate(start, stage="start")])
+        history.append(ran)
+        failed = failed_experiments(ran, plan)
+        if failed:
+            raise InputError(f"experiment {failed[0]!r} fails on the {plan.engine} engine at the starting point "
+                             f"{ran.values} (runs under {runner.out / 'runs' / failed[0] / ran.tag})")
+        base[STIFFNESS] = on_modulus(ran).values[STIFFNESS]
+    info = {"version": metadata.version("grainlearning"), "scaling_stage": stage, "space": "log10",
+            "filtered": free, "fixed": fixed, "ess_target": ESS_TARGET, "iterations": [], "stop": None}
+    if not free:  # the stage (or the fixed values) leaves nothing to infer
+        info["stop"] = "no parameter left for the filter"
+        return history, {"posterior": point_posterior(history[-1], bounds) if history else {}, "grainlearning": info}
+
+    left = (plan.method.budget - runner.runs_used) // runner.runs_per_candidate()
+    iterations, samples = iteration_plan(left, len(free))
+    system = gl.DynamicSystem(
+        obs_data=np.array([[t] for _, _, t in observed]), num_samples=samples,
+        param_min=[math.log10(bounds[n][0]) for n in free], param_max=[math.log10(bounds[n][1]) for n in free],
+        param_names=free, obs_names=[f"{e}.{p}" for e, p, _ in observed])
+    ibf = gl.IterativeBayesianFilter(gl.SMC(ess_target=ESS_TARGET, scale_cov_with_max=False),
+                                     gl.GaussianMixtureModel(max_num_components=GMM_COMPONENTS, random_state=0))
+    ibf.initialize(system)
+    posterior: dict = {}
+    for it in range(iterations):
+        rows = np.asarray(ibf.param_data_list[-1], dtype=float)[:samples]
+        if runner.runs_used + len(rows) * runner.runs_per_candidate() > plan.method.budget:
+            info["stop"] = "budget spent"
+            break
+        system.param_data, system.num_samples = rows, len(rows)
+        batch = runner.run([Candidate({**base, **{n: float(10.0 ** x) for n, x in zip(free, row)}},
+                                      stage=f"grainlearning-{it}") for row in rows])
+        weighed = []  # what the filter weighs: each run, or with the stage its exact image on the modulus targets
+        for c in batch:
+            history.append(c)
+            weighed.append(on_modulus(c) if stage and not failed_experiments(c, plan) else c)
+        ok = [not failed_experiments(c, plan) for c in weighed]
+        if not any(ok):
+            if it == 0 and not stage:
+                raise InputError(f"experiment {failed_experiments(batch[0], plan)[0]!r} fails on the {plan.engine} "
+                                 f"engine at every sample of GrainLearning's first iteration (e.g. runs under "
+                                 f"{runner.out / 'runs'})")
+            info["stop"] = f"every sample of iteration {it} failed"
+            break
+        system.set_sim_data([[[c.results[e]["mean"][p]] if good else [FAILED_FACTOR * t] for e, p, t in observed]
+                             for c, good in zip(weighed, ok)])
+        with contextlib.redirect_stdout(log):
+            ibf.run_inference(system)
+        weights = np.asarray(ibf.posterior, dtype=float)
+        if not np.all(np.isfinite(weights)):
+            info["stop"] = f"GrainLearning's posterior of iteration {it} is not finite"
+            break
+        values = {n: np.array([c.values[n] for c in weighed]) for n in bounds}
+        posterior = {n: weighted_summary(v, weights) for n, v in values.items()}
+        info["iterations"].append({
+            "iteration": it, "candidates": [c.tag for c in weighed], "weights": weights.tolist(),
+            "values": {n: v.tolist() for n, v in values.items()}, "sigma": float(np.ravel(system.sigma_max)[0]),
+            "ess": float(np.ravel(ibf.Bayes_filter.ess)[-1]), "runs_used": runner.runs_used,
+            "best_worst_misfit": min(worst_misfit(c, plan) for c in weighed)})
+        if info["iterations"][-1]["best_worst_misfit"] <= tolerance:
+            info["stop"] = "tolerance met"
+            break
+        if np.ravel(system.sigma_max)[0] <= system.sigma_tol:
+            info["stop"] = "GrainLearning's uncertainty coefficient reached its tolerance (the ensemble collapsed)"
+            break
+        if it + 1 < iterations:
+            with contextlib.redirect_stdout(log):
+                ibf.run_sampling(system)
+    else:
+        info["stop"] = info["stop"] or "iterations the budget allows are done"
+    (runner.out / "grainlearning.log").write_text(log.getvalue())
+    return history, {"posterior": posterior, "grainlearning": info}
+
+
+def point_posterior(c: Candidate, bounds: dict) -> dict:
+    return {n: {"mean": c.values[n], "std": 0.0, **{f"q{round(q * 100):02d}": c.values[n] for q in QUANTILES}}
+            for n in bounds}
+
+
+def posterior_html(result: dict) -> str:
+    """report.html's section: the posterior table and each parameter's samples per iteration, sized by weight."""
+    import html
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    posterior, info = result.get("posterior") or {}, result.get("grainlearning") or {}
+    heads = ["mean", "std", *(f"q{round(q * 100):02d}" for q in QUANTILES)]
+    rows = "".join(f"<tr><td>{html.escape(n)}</td>" + "".join(f"<td>{s[h]:.5g}</td>" for h in heads) + "</tr>"
+                   for n, s in posterior.items())
+    its = info.get("iterations", [])
+    lines = "".join(f"<tr><td>{i['iteration']}</td><td>{len(i['candidates'])}</td><td>{i['sigma']:.3g}</td>"
+                    f"<td>{i['ess']:.3g}</td><td>{i['best_worst_misfit']:.3g}</td><td>{i['runs_used']}</td></tr>"
+                    for i in its)
+    img = ""
+    names = [n for n in posterior if its and n in its[-1]["values"]]
+    if names:
+        fig, axes = plt.subplots(1, len(names), figsize=(4.2 * len(names), 3.2), squeeze=False)
+        for ax, n in zip(axes[0], names):
+            for i in its:
+                w = np.asarray(i["weights"])
+                ax.scatter(i["values"][n], [i["iteration"]] * len(w), s=10 + 300 * w / max(w.max(), 1e-300),
+                           alpha=0.6)
+            s = posterior[n]
+            ax.axvline(s["mean"], color="k", lw=1, label="posterior mean")
+            ax.axvspan(s["q05"], s["q95"], color="grey", alpha=0.2, label="5-95 %")
+            ax.set(xscale="log", xlabel=n, ylabel="iteration", title="samples (size: posterior weight)")
+            ax.legend(fontsize=7)
+        fig.tight_layout()
+        png = io.BytesIO()
+        fig.savefig(png, format="png", dpi=80)
+        plt.close(fig)
+        img = f"<img src='data:image/png;base64,{base64.b64encode(png.getvalue()).decode()}'>"
+    stage = ("k from the scaling stage: every sample rescaled exactly onto the modulus targets; "
+             if info.get("scaling_stage") else "")
+    return (f"<h2>Posterior (GrainLearning {html.escape(str(info.get('version', '')))})</h2>"
+            f"<p>{stage}iterative Bayesian filter in log10 of {html.escape(', '.join(info.get('filtered', [])))}; "
+            f"stopped: {html.escape(str(info.get('stop')))}. The posterior is the last iteration's samples "
+            "weighted by GrainLearning.</p>"
+            f"<table border=1><tr><th>parameter</th>{''.join(f'<th>{h}</th>' for h in heads)}</tr>{rows}</table>"
+            f"{img}<table border=1><tr><th>iteration</th><th>samples</th><th>sigma</th><th>effective sample size"
+            f"</th><th>best worst misfit</th><th>runs used</th></tr>{lines}</table>")
