@@ -41,7 +41,8 @@ install_python_env() {
     fi
     say "installing demcross and its Python dependencies into $VENV"
     local log="$VENV/pip.log"
-    if ! { "$VENV/bin/python" -m pip install --upgrade pip && "$VENV/bin/python" -m pip install -e '.[all,test]'; } >"$log" 2>&1; then
+    if ! { "$VENV/bin/python" -m pip install --upgrade pip && "$VENV/bin/python" -m pip install -e '.[all,test]' &&
+            "$VENV/bin/python" -m pip install --no-deps 'grainlearning==2.0.5'; } >"$log" 2>&1; then  # see pyproject's calibrate extra
         tail -n 20 "$log" >&2
         say "pip install failed: full log in $log"
         exit 1
