@@ -7,6 +7,7 @@ SLURM. Its own progress lines ("N of M steps done") are what the user sees.
 
 from __future__ import annotations
 
+import glob
 import json
 import shlex
 import shutil
@@ -142,10 +143,12 @@ def expected_runs(config: dict) -> list[tuple[str, dict]]:
 
 
 def slurm_job_of(out: Path, run_dir: Path) -> tuple[str, str, Path] | None:
-    """The last SLURM job of a run (id, state from sacct, log), from the SLURM executor's log folder."""
+    """The last SLURM job of a run (id, state from sacct, log), from the SLURM executor's log folder:
+    slurm_logs/rule_RULE/WILDCARDS/JOBID.log, the wildcards joined by "_" (runs/{a}/{b}/r{real} is rule `run` of
+    runs.smk and rule `candidate` of calibrate_candidates.smk)."""
     scenario, label, real = run_dir.relative_to(out).parts[1:]
-    logs = sorted((out / ".snakemake" / "slurm_logs" / "rule_run" / f"{scenario}_{label}_{real[1:]}").glob("*.log"),
-                  key=lambda p: p.stat().st_mtime)
+    wildcards = glob.escape(f"{scenario}_{label}_{real[1:]}")
+    logs = sorted((out / ".snakemake" / "slurm_logs").glob(f"rule_*/{wildcards}/*.log"), key=lambda p: p.stat().st_mtime)
     if not logs:
         return None
     job = logs[-1].stem

@@ -180,3 +180,78 @@ def shlex_join(argv: list[str]) -> str:
     import shlex
 
     return shlex.join(argv)
+
+
+# ----------------------------------------------------------------------------- demcross calibrate on SLURM
+
+CALIBRATION = """[[experiment]]
+scenario = {scenario}
+targets = {{ youngs_modulus_Pa = 2.372917786383056 }}
+[[experiment]]
+scenario = "brazilian-smoke"
+targets = {{ tensile_strength_Pa = 0.06586181242999682 }}
+[parameters]
+"law.bond_stiffness" = [200.0, 2e4]
+"law.break_tension" = [5e-5, 1e-3]
+"law.break_compression" = [5e-5, 1e-3]
+[method]
+name = "scaling"
+budget = {budget}
+"""
+
+
+def test_calibrate_on_slurm_gives_the_local_result(cluster, tmp_path):
+    """docs/calibration.md's scaling round trip (4 runs: the start and one strength step, 2 experiments), each
+    candidate run a job of the cluster: the same calibration.json as on this machine."""
+    toml = tmp_path / "cal.toml"
+    toml.write_text(CALIBRATION.format(scenario='"ucs-smoke"', budget=12))
+    local = demcross("calibrate", toml, "--out", tmp_path / "local")
+    assert local.returncode == 0, local.stderr[-3000:]
+    slurm = demcross("calibrate", toml, "--out", tmp_path / "slurm", "--profile", "slurm", *FAST_POLL)
+    assert slurm.returncode == 0, slurm.stderr[-3000:]
+    a = json.loads((tmp_path / "local" / "calibration.json").read_text())
+    b = json.loads((tmp_path / "slurm" / "calibration.json").read_text())
+    assert a == b and b["runs"] == 4 and b["met"]
+    states = sacct_states(cluster)
+    jobs = {k: v for k, v in states.items() if k.startswith("rule_candidate_wildcards_")}
+    assert len(jobs) == 4 and set(jobs.values()) == {"COMPLETED"}, states
+    for run in (tmp_path / "slurm").glob("runs/*/*/r0/run.json"):
+        assert json.loads(run.read_text())["status"] == "ok", run
+
+
+def test_calibrate_candidate_whose_job_is_cancelled_is_a_lost_run_named_by_its_job(cluster, tmp_path):
+    """A cancelled candidate job has a stand-in run.json naming its SLURM job and state (found under the
+    executor's rule_candidate logs); at the starting point that is an experiment failing: exit 2 naming it."""
+    from demcross.calibrate import toml_text
+    from demcross.scenario import _read_toml, apply_overrides, resolve_paths
+
+    data, base, _ = _read_toml("ucs-smoke")  # minutes of the reference solver, the platens barely moving
+    slow = apply_overrides(resolve_paths(data, base), ["time.steps=400000", "loading.velocity=1e-7",
+                                                       "output.every=1000", "output.snapshots=[]"])
+    (tmp_path / "slow-ucs.toml").write_text(toml_text(slow))
+    toml = tmp_path / "cal.toml"
+    toml.write_text(CALIBRATION.format(scenario='"slow-ucs.toml"', budget=12))
+
+    def cancel_when_running():
+        deadline = time.monotonic() + 240
+        while time.monotonic() < deadline:
+            jobs = subprocess.run(["squeue", "-h", "-t", "R", "-o", "%i %k"], env=cluster.env(),
+                                  capture_output=True, text=True).stdout.splitlines()
+            ids = [j.split()[0] for j in jobs if "slow-ucs" in j]
+            if ids:
+                time.sleep(3)  # well inside the run
+                subprocess.run(["scancel", *ids], env=cluster.env(), check=True)
+                return
+            time.sleep(1)
+
+    canceller = threading.Thread(target=cancel_when_running, daemon=True)
+    canceller.start()
+    proc = demcross("calibrate", toml, "--out", tmp_path / "out", "--profile", "slurm", *FAST_POLL)
+    canceller.join()
+    assert proc.returncode == 2, proc.stderr[-3000:]
+    assert "e0-slow-ucs" in proc.stderr and "starting point" in proc.stderr and "Traceback" not in proc.stderr
+    assert "1 run(s) ended without a result" in proc.stderr
+    (lost,) = (tmp_path / "out").glob("runs/e0-slow-ucs/*/r0/run.json")
+    meta = json.loads(lost.read_text())
+    assert meta["status"] == "job-lost"
+    assert "SLURM job" in meta["error"] and "CANCELLED" in meta["error"] and "rule_candidate" in meta["error"]
