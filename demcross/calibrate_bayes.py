@@ -138,7 +138,8 @@ def search_grainlearning(plan: Plan, runner: Runner, tolerance: float) -> tuple[
                              f"{ran.values} (runs under {runner.out / 'runs' / failed[0] / ran.tag})")
         base[STIFFNESS] = on_modulus(ran).values[STIFFNESS]
     info = {"version": metadata.version("grainlearning"), "scaling_stage": stage, "space": "log10",
-            "filtered": free, "fixed": fixed, "ess_target": ESS_TARGET, "iterations": [], "stop": None}
+            "filtered": free, "fixed": fixed, "bounds": {n: list(b) for n, b in bounds.items()},
+            "ess_target": ESS_TARGET, "iterations": [], "stop": None}
     if not free:  # the stage (or the fixed values) leaves nothing to infer
         info["stop"] = "no parameter left for the filter"
         return history, {"posterior": point_posterior(history[-1], bounds) if history else {}, "grainlearning": info}
@@ -238,6 +239,8 @@ def posterior_html(result: dict) -> str:
             ax.axvline(s["mean"], color="k", lw=1, label="posterior mean")
             ax.axvspan(s["q05"], s["q95"], color="grey", alpha=0.2, label="5-95 %")
             ax.set(xscale="log", xlabel=n, ylabel="iteration", title="samples (size: posterior weight)")
+            if n in info.get("bounds", {}) and info["bounds"][n][0] < info["bounds"][n][1]:
+                ax.set_xlim(*info["bounds"][n])
             ax.legend(fontsize=7)
         fig.tight_layout()
         png = io.BytesIO()

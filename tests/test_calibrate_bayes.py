@@ -101,3 +101,21 @@ def test_missing_grainlearning_is_input_error(monkeypatch):
     with pytest.raises(InputError) as err:
         grainlearning_module()
     assert "pip install --no-deps grainlearning==2.0.5" in str(err.value)
+
+
+def test_a_failed_sample_weighs_nothing_and_the_search_goes_on(tmp_path):
+    # no stiffness: no scaling stage, the filter samples log10 dt on [0.002, 0.2] (first 0.002, 0.02, 0.0063);
+    # at dt = 0.02 ucs-smoke's run fails on the reference (a failed candidate), dt = 0.002 gives the target E
+    toml = write_calibration(tmp_path / "c.toml", [("ucs-smoke", {"youngs_modulus_Pa": 2.372917786383056})],
+                             {"time.dt": (0.002, 0.2)}, {"name": "grainlearning", "budget": 7})
+    result, status = calibrate(toml, tmp_path / "out")
+    assert status == 0 and result["parameters"]["time.dt"] == pytest.approx(0.002, rel=1e-12)  # 10 ** log10
+    info = result["grainlearning"]
+    assert not info["scaling_stage"] and info["filtered"] == ["time.dt"] and info["stop"] == "tolerance met"
+    (first,) = info["iterations"]
+    table = pd.read_csv(tmp_path / "out" / "calibration.csv")
+    assert "ok" in set(table["statuses"]) and set(table["statuses"]) - {"ok"}  # dt = 0.02: engine-failure
+    failed = set(table.loc[table["statuses"] != "ok", "candidate"])
+    weights = dict(zip(first["candidates"], first["weights"]))
+    assert failed and all(weights[tag] == 0.0 for tag in failed)
+    assert result["runs"] == 3 <= 7
