@@ -164,7 +164,8 @@ def search_grainlearning(plan: Plan, runner: Runner, tolerance: float) -> tuple[
                                       stage=f"grainlearning-{it}") for row in rows])
         weighed = []  # what the filter weighs: each run, or with the stage its exact image on the modulus targets
         for c in batch:
-            history.append(c)
+            if all(c is not h for h in history):  # a sample on a known candidate (reused, no run) is listed once
+                history.append(c)
             weighed.append(on_modulus(c) if stage and not failed_experiments(c, plan) else c)
         ok = [not failed_experiments(c, plan) for c in weighed]
         if not any(ok):

@@ -18,7 +18,7 @@ from test_calibrate import run_ok, write_calibration
 
 # break_tension 0.2 mm: brazilian-smoke's tensile strength is a step function of the break distance (its few
 # hundred spheres fail along one of a few paths; docs/calibration.md), and around 0.2 mm its 2 % window is
-# about 0.195-0.22 mm wide, around the preset's 0.3 mm only 0.2805-0.305 mm
+# between 0.19 and 0.225 mm, around the preset's 0.3 mm only 0.2805-0.305 mm
 KNOWN = {"law.bond_stiffness": 1000.0, "law.break_tension": 2e-4}
 BOUNDS = {"law.bond_stiffness": (200.0, 2e4), "law.break_tension": (1e-4, 1e-3)}
 

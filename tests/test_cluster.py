@@ -123,6 +123,20 @@ def test_liggghts_with_two_ranks_in_a_slurm_job_equals_the_local_run(cluster, tm
                                        err_msg=col)
 
 
+def cancel_when_running(cluster, comment_part: str) -> None:
+    """scancel the running jobs whose comment (rule and wildcards) holds comment_part, once one runs."""
+    deadline = time.monotonic() + 240
+    while time.monotonic() < deadline:
+        jobs = subprocess.run(["squeue", "-h", "-t", "R", "-o", "%i %k"], env=cluster.env(),
+                              capture_output=True, text=True).stdout.splitlines()
+        ids = [j.split()[0] for j in jobs if comment_part in j]
+        if ids:
+            time.sleep(3)  # well inside the run
+            subprocess.run(["scancel", *ids], env=cluster.env(), check=True)
+            return
+        time.sleep(1)
+
+
 def test_cancelled_and_timed_out_jobs_are_one_failed_run_each_and_the_rerun_resumes(cluster, tmp_path):
     out = tmp_path / "faults"
     # minutes of the reference solver, longer than the 1-minute limit; platens barely moving, so no blow-up
@@ -134,19 +148,7 @@ def test_cancelled_and_timed_out_jobs_are_one_failed_run_each_and_the_rerun_resu
               "presets": ["smoke"], "realisations": 1, "missing": []}
     settings = SlurmSettings(account=ACCOUNT, partition=PARTITION, runtime_min=1, poll_s=2)
 
-    def cancel_when_running():
-        deadline = time.monotonic() + 240
-        while time.monotonic() < deadline:
-            jobs = subprocess.run(["squeue", "-h", "-t", "R", "-o", "%i %k"], env=cluster.env(),
-                                  capture_output=True, text=True).stdout.splitlines()
-            ids = [j.split()[0] for j in jobs if "cancel" in j]
-            if ids:
-                time.sleep(3)  # well inside the run
-                subprocess.run(["scancel", *ids], env=cluster.env(), check=True)
-                return
-            time.sleep(1)
-
-    canceller = threading.Thread(target=cancel_when_running, daemon=True)
+    canceller = threading.Thread(target=cancel_when_running, args=(cluster, "cancel"), daemon=True)
     canceller.start()
     run_workflow("reproduce.smk", out, config, profile="slurm", slurm=settings, timeout_s=400)
     canceller.join()
@@ -232,19 +234,7 @@ def test_calibrate_candidate_whose_job_is_cancelled_is_a_lost_run_named_by_its_j
     toml = tmp_path / "cal.toml"
     toml.write_text(CALIBRATION.format(scenario='"slow-ucs.toml"', budget=12))
 
-    def cancel_when_running():
-        deadline = time.monotonic() + 240
-        while time.monotonic() < deadline:
-            jobs = subprocess.run(["squeue", "-h", "-t", "R", "-o", "%i %k"], env=cluster.env(),
-                                  capture_output=True, text=True).stdout.splitlines()
-            ids = [j.split()[0] for j in jobs if "slow-ucs" in j]
-            if ids:
-                time.sleep(3)  # well inside the run
-                subprocess.run(["scancel", *ids], env=cluster.env(), check=True)
-                return
-            time.sleep(1)
-
-    canceller = threading.Thread(target=cancel_when_running, daemon=True)
+    canceller = threading.Thread(target=cancel_when_running, args=(cluster, "slow-ucs"), daemon=True)
     canceller.start()
     proc = demcross("calibrate", toml, "--out", tmp_path / "out", "--profile", "slurm", *FAST_POLL)
     canceller.join()
