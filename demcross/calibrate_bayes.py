@@ -40,6 +40,7 @@ import base64
 import contextlib
 import io
 import math
+import warnings
 from importlib import metadata
 
 import numpy as np
@@ -177,7 +178,7 @@ def search_grainlearning(plan: Plan, runner: Runner, tolerance: float) -> tuple[
             break
         system.set_sim_data([[[c.results[e]["mean"][p]] if good else [FAILED_FACTOR * t] for e, p, t in observed]
                              for c, good in zip(weighed, ok)])
-        with contextlib.redirect_stdout(log):
+        with quiet(log):
             ibf.run_inference(system)
         weights = np.asarray(ibf.posterior, dtype=float)
         if not np.all(np.isfinite(weights)):
@@ -197,12 +198,28 @@ def search_grainlearning(plan: Plan, runner: Runner, tolerance: float) -> tuple[
             info["stop"] = "GrainLearning's uncertainty coefficient reached its tolerance (the ensemble collapsed)"
             break
         if it + 1 < iterations:
-            with contextlib.redirect_stdout(log):
-                ibf.run_sampling(system)
+            try:
+                with quiet(log):
+                    ibf.run_sampling(system)
+            except (ValueError, ArithmeticError, RuntimeError, np.linalg.LinAlgError) as exc:
+                # e.g. one sample holds all the weight: the mixture's normalisation divides by a zero range
+                info["stop"] = f"GrainLearning could not train its proposal after iteration {it}: {exc}"
+                break
     else:
         info["stop"] = info["stop"] or "iterations the budget allows are done"
     (runner.out / "grainlearning.log").write_text(log.getvalue())
     return history, {"posterior": posterior, "grainlearning": info}
+
+
+@contextlib.contextmanager
+def quiet(log: io.StringIO):
+    """GrainLearning's prints and warnings go to its log (DIR/grainlearning.log), not to the user's terminal."""
+    with contextlib.redirect_stdout(log), warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            yield
+        finally:
+            log.writelines(f"{w.category.__name__}: {w.message}\n" for w in caught)
 
 
 def point_posterior(c: Candidate, bounds: dict) -> dict:
