@@ -22,7 +22,7 @@ Budget. The candidates left after the stage, C = (budget - runs used) // runs pe
 I = min(MAX_ITERATIONS, C // n_min) iterations of N = C // I samples, n_min = samples_floor(parameters).
 The search stops after the first iteration whose best candidate meets the tolerance, when GrainLearning's
 uncertainty coefficient falls below its tolerance (`sigma_tol`: the ensemble has collapsed), when the budget
-is spent, or when every sample of an iteration failed.
+is spent, when every sample of an iteration failed, or when GrainLearning cannot train its proposal.
 
 Posterior. The last iteration's samples with GrainLearning's posterior weights: per parameter the weighted
 mean, standard deviation and quantiles (QUANTILES), in the parameter's own unit.
