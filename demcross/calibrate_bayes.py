@@ -50,7 +50,10 @@ from .calibrate import (MODULUS_TARGETS, STIFFNESS, Candidate, Plan, Runner, cli
 from .errors import InputError
 
 GRAINLEARNING = "grainlearning==2.0.5"  # the version checked on numpy 2 (install it with --no-deps)
-ESS_TARGET = 0.3  # GrainLearning's default target effective sample size (a fraction of the ensemble)
+ESS_TARGET = 0.3  # GrainLearning's default target effective sample size (a fraction of the ensemble) ...
+MIN_EFFECTIVE_SAMPLES = 1.2  # ... but more than one sample's worth: the proposal is trained on the weighted
+# samples, and with 3 samples (0.3 x 3 = 0.9) one sample took all the weight and left the mixture nothing to
+# learn (its normalisation divided by a zero range: measured). 1.2 = the default's 0.3 of 4 samples.
 GMM_COMPONENTS = 2  # Gaussian mixture components of the proposal (GrainLearning's examples use 1-2)
 MAX_ITERATIONS = 4
 QUANTILES = (0.05, 0.5, 0.95)
@@ -151,8 +154,10 @@ def search_grainlearning(plan: Plan, runner: Runner, tolerance: float) -> tuple[
         obs_data=np.array([[t] for _, _, t in observed]), num_samples=samples,
         param_min=[math.log10(bounds[n][0]) for n in free], param_max=[math.log10(bounds[n][1]) for n in free],
         param_names=free, obs_names=[f"{e}.{p}" for e, p, _ in observed])
-    ibf = gl.IterativeBayesianFilter(gl.SMC(ess_target=ESS_TARGET, scale_cov_with_max=False),
+    ess_target = max(ESS_TARGET, MIN_EFFECTIVE_SAMPLES / samples)
+    ibf = gl.IterativeBayesianFilter(gl.SMC(ess_target=ess_target, scale_cov_with_max=False),
                                      gl.GaussianMixtureModel(max_num_components=GMM_COMPONENTS, random_state=0))
+    info["ess_target"] = ess_target
     ibf.initialize(system)
     posterior: dict = {}
     for it in range(iterations):
