@@ -19,7 +19,8 @@ Stages.
   Parameters whose bounds are equal are held at that value.
 
 Budget. The candidates left after the stage, C = (budget - runs used) // runs per candidate, are split into
-I = min(MAX_ITERATIONS, C // n_min) iterations of N = C // I samples, n_min = samples_floor(parameters).
+I = max(2, min(MAX_ITERATIONS, C // max(SAMPLES_PREFERRED, n_min))) iterations of N = C // I samples,
+n_min = samples_floor(parameters) (the minimum budget gives C >= 2 n_min).
 The search stops after the first iteration whose best candidate meets the tolerance, when GrainLearning's
 uncertainty coefficient falls below its tolerance (`sigma_tol`: the ensemble has collapsed), when the budget
 is spent, when every sample of an iteration failed, or when GrainLearning cannot train its proposal.
@@ -56,6 +57,8 @@ MIN_EFFECTIVE_SAMPLES = 1.2  # ... but more than one sample's worth: the proposa
 # learn (its normalisation divided by a zero range: measured). 1.2 = the default's 0.3 of 4 samples.
 GMM_COMPONENTS = 2  # Gaussian mixture components of the proposal (GrainLearning's examples use 1-2)
 MAX_ITERATIONS = 4
+SAMPLES_PREFERRED = 6  # GrainLearning's uncertainty coefficient only shrinks from one iteration to the next, so
+# a small ensemble collapses onto one sample: with 3 samples per iteration it did within 3 iterations (measured)
 QUANTILES = (0.05, 0.5, 0.95)
 FAILED_FACTOR = 1e3  # a failed sample's observations, in targets: a relative misfit the likelihood gives 0
 
@@ -95,10 +98,11 @@ def scaling_stage_applies(plan: Plan) -> bool:
 
 
 def iteration_plan(candidates: int, n_parameters: int) -> tuple[int, int]:
-    """(iterations, samples per iteration) for the candidates the budget leaves."""
-    n_min = samples_floor(n_parameters)
-    iterations = max(1, min(MAX_ITERATIONS, candidates // n_min))
-    return iterations, candidates // iterations
+    """(iterations, samples per iteration) for the candidates the budget leaves: SAMPLES_PREFERRED samples per
+    iteration at least where the budget allows, two iterations at least, MAX_ITERATIONS at most."""
+    n = max(SAMPLES_PREFERRED, samples_floor(n_parameters))
+    iterations = max(min(2, candidates), min(MAX_ITERATIONS, candidates // n))
+    return iterations, candidates // max(iterations, 1)
 
 
 def weighted_summary(values: np.ndarray, weights: np.ndarray) -> dict[str, float]:

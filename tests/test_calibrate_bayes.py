@@ -96,6 +96,13 @@ def test_every_budget_from_the_minimum_gives_two_iterations_within_it(n_paramete
             assert (1 + iterations * samples) * runs_per_candidate <= budget
 
 
+def test_the_iteration_plan_prefers_six_samples_per_iteration():
+    assert iteration_plan(8, 1) == (2, 4)  # the round trip above: 18 runs, 2 per candidate, after the stage
+    assert iteration_plan(14, 1) == (2, 7)  # not 4 x 3: a 3-sample ensemble collapsed (docs)
+    assert iteration_plan(40, 2) == (4, 10)
+    assert samples_floor(7) == 8 and iteration_plan(16, 7) == (2, 8)  # the minimum: 2 iterations of 8
+
+
 def test_missing_grainlearning_is_input_error(monkeypatch):
     monkeypatch.setitem(sys.modules, "grainlearning", None)  # import grainlearning raises ImportError
     with pytest.raises(InputError) as err:
