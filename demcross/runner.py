@@ -28,6 +28,7 @@ from .law import initial_platen_z
 from .processes import interruption_reason, run_child, signals_deferred, signals_interrupt_the_run
 from .rundir import RunDir, RunTarget
 from .scenario import Scenario
+from .shapes import ShapeGeometry
 from .specimen import Specimen, build_specimen, inputs_digest
 from .stability import (TimeStep, dt_for_accuracy, dt_limit_upper_bound, engine_stiffness,
                         largest_dt_over_limit_for_accuracy, platen_reach, predicted_error, specimen_stability_limit)
@@ -51,6 +52,9 @@ class RunRequest:
     overrides: list[str] = field(default_factory=list)
     quiet: bool = False
     limits: budget.Limits = budget.Limits()  # size/memory/time bounds (--max-hours, --no-limits)
+    # a rerun's specimen is its source's spheres as a file; this is the shape they were carved as (its
+    # run.json["response"]["geometry"]), so that the response divides by the carved cross-section
+    carved: ShapeGeometry | None = None
 
 
 def check_launch(req: RunRequest) -> None:
@@ -184,6 +188,8 @@ def _execute(req: RunRequest) -> Path:
 
     budget.check(req.scenario, req.engine, req.limits)
     specimen = build_specimen(req.scenario)
+    if req.carved is not None:
+        specimen.extra["geometry"] = req.carved
     loadcases.check(adapter, req.scenario, specimen)  # the engine runs this case; the case's own refusals
     # an engine whose law deviates (ESyS's binned stiffnesses) is held to the limit of its own stiffnesses
     emulated = adapter.emulated_law(req.scenario, specimen, options)
@@ -338,12 +344,14 @@ def rerun_request(run_dir: Path, out: Path, force: bool = False) -> RunRequest:
         "bond_tolerance": data["specimen"]["bond_tolerance"],
     }
     scenario = validate(data, f"{meta_path}")
+    geometry = (meta.get("response") or {}).get("geometry")  # None: a run from before shapes, or a failed one
+    carved = None if geometry is None else ShapeGeometry.from_dict(geometry, f"{meta_path}: response.geometry")
     profile = meta.get("profile", {})
     return RunRequest(
         scenario=scenario, engine=meta["engine"]["name"], out=out, force=force,
         ranks=profile.get("ranks"), threads=profile.get("threads"), timeout_s=profile.get("timeout_s"),
         allow_unstable=meta.get("allow_unstable", False), scenario_source=f"rerun of {run_dir}",
-        overrides=meta.get("overrides", []),
+        overrides=meta.get("overrides", []), carved=carved,
     )
 
 

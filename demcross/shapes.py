@@ -20,7 +20,7 @@ diametral plane).
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 
@@ -45,6 +45,35 @@ class ShapeGeometry:
 
     def as_dict(self) -> dict:
         return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data, label: str) -> "ShapeGeometry":
+        """The inverse of as_dict, for a geometry read back from a run.json (a rerun carries its source run's
+        carved shape); anything else is refused (InputError) naming label's field, its value and why."""
+        if not isinstance(data, dict) or set(data) != {f.name for f in fields(cls)}:
+            raise InputError(f"{label}: expected the fields {', '.join(f.name for f in fields(cls))}")
+        if data["shape"] not in SHAPES:
+            raise InputError(f"{label}.shape = {data['shape']!r}: unknown shape; known: {', '.join(SHAPES)}")
+        out = {"shape": data["shape"]}
+        for name in ("region_lo", "region_hi"):
+            value = data[name]
+            if not (isinstance(value, list) and len(value) == 3 and all(_finite(x) for x in value)):
+                raise InputError(f"{label}.{name} = {value!r}: expected three finite numbers (m)")
+            out[name] = tuple(float(x) for x in value)
+        optional = ("diameter_m", "thickness_m", "volume_m3")
+        for name in ("height_m", "cross_section_m2") + optional:
+            value = data[name]
+            if value is None and name in optional:
+                out[name] = None
+                continue
+            if not (_finite(value) and value > 0):
+                raise InputError(f"{label}.{name} = {value!r}: expected a finite number > 0")
+            out[name] = float(value)
+        return cls(**out)
+
+
+def _finite(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
 
 
 def region(positions: np.ndarray, radii: np.ndarray, box: tuple[float, float, float] | None):

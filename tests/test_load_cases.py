@@ -313,6 +313,45 @@ def test_smoke_presets_run_past_their_peak_on_the_reference(tmp_path, preset):
     assert shown.returncode == 0 and f"{SMOKE_PRESETS[preset]} {props[SMOKE_PRESETS[preset]]:.4g}" in shown.stdout
 
 
+@pytest.mark.parametrize("preset, strength", [("ucs-smoke", "youngs_modulus_Pa"),
+                                              ("brazilian-smoke", "tensile_strength_Pa")])
+def test_a_rerun_of_a_carved_specimen_divides_by_the_carved_cross_section(tmp_path, preset, strength):
+    """The rerun's specimen is the carved spheres as a file (a box to the specimen builder); its response is
+    still that of the cylinder or disc: the same geometry, properties and stress-strain table."""
+    run_ok(preset, "reference", tmp_path / "run", "--set", "output.snapshots=[]")
+    proc = demcross("rerun", tmp_path / "run", "--out", tmp_path / "again", "--quiet")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    first, again = (json.loads((tmp_path / d / "run.json").read_text()) for d in ("run", "again"))
+    assert again["scenario"]["specimen"]["shape"] == "box"  # the specimen read back from its own file
+    assert again["specimen"]["hash"] == first["specimen"]["hash"]
+    shape = {"ucs-smoke": "cylinder", "brazilian-smoke": "disc"}[preset]
+    assert again["response"]["geometry"]["shape"] == shape
+    assert again["response"] == first["response"] and again["response"][strength] > 0
+    bounding = np.ptp(pd.read_csv(tmp_path / "run" / "inputs" / "particles.csv")[["x", "y"]].to_numpy(), axis=0)
+    assert again["response"]["geometry"]["cross_section_m2"] != pytest.approx(float(np.prod(bounding)), rel=0.05)
+    pd.testing.assert_frame_equal(pd.read_csv(tmp_path / "again" / "response.csv"),
+                                  pd.read_csv(tmp_path / "run" / "response.csv"))
+
+
+@pytest.mark.parametrize("field, value, words", [
+    ("cross_section_m2", -1.0, "cross_section_m2 = -1.0: expected a finite number > 0"),
+    ("shape", "torus", "shape = 'torus': unknown shape"),
+    ("region_lo", [0, 0], "region_lo = [0, 0]: expected three finite numbers"),
+    ("diameter_m", "import os", "diameter_m = 'import os': expected a finite number > 0"),
+])
+def test_a_rerun_refuses_a_damaged_carved_geometry(tmp_path, field, value, words):
+    run_ok("brazilian-smoke", "reference", tmp_path / "run", "--set", "output.snapshots=[]", "--set", "time.steps=4",
+           "--set", "output.every=1")
+    meta_path = tmp_path / "run" / "run.json"
+    meta = json.loads(meta_path.read_text())
+    meta["response"]["geometry"][field] = value
+    meta_path.write_text(json.dumps(meta))
+    proc = demcross("rerun", tmp_path / "run", "--out", tmp_path / "again", "--quiet")
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert "response.geometry." + words in proc.stderr, proc.stderr
+    assert not (tmp_path / "again").exists()
+
+
 @pytest.mark.engine("esys")
 @pytest.mark.parametrize("preset", ["brazilian", "brazilian-smoke"])
 def test_regenerating_the_disc_packings_gives_the_shipped_files(tmp_path, preset):
