@@ -288,8 +288,10 @@ def show(run_dir):
 @main.command()
 @click.option("--json", "as_json", is_flag=True)
 def engines(as_json):
-    """List the engines found here, their versions, and each adapter's fidelity to the paper's law."""
+    """List the engines found here, their versions, and each adapter's fidelity to the paper's law and
+    to each load case's parts."""
     from .adapters import engine_names, get_adapter
+    from .loadcases import case_fidelity
     from .scenario import load_scenario
 
     sc = load_scenario("paper-literal")
@@ -301,7 +303,8 @@ def engines(as_json):
             report.append({"name": name, "found": False, "detail": str(exc)})
             continue
         info = adapter.probe(adapter.default_profile())
-        report.append({**info.as_dict(), "supports": adapter.supports, "fidelity": adapter.fidelity_table(sc)})
+        report.append({**info.as_dict(), "supports": adapter.supports, "fidelity": adapter.fidelity_table(sc),
+                       "load_cases": case_fidelity(adapter)})
     if as_json:
         click.echo(json.dumps(report, indent=2))
         return
@@ -310,6 +313,9 @@ def engines(as_json):
         click.echo(f"{e['name']:10s} {mark} {e.get('version') or ''}  {e.get('binary') or ''}  {e.get('detail', '')}")
         for item in e.get("fidelity", []):
             click.echo(f"    {item['part']:26s} {item['level']:13s} {item['how']}")
+        for item in e.get("load_cases", []):
+            part = f"case {item['case']}" + (f": {item['part']}" if item["part"] else "")
+            click.echo(f"    {part:26s} {item['level']:13s} {item['how']}")
 
 
 @main.command()

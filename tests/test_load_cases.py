@@ -313,6 +313,34 @@ def test_smoke_presets_run_past_their_peak_on_the_reference(tmp_path, preset):
     assert shown.returncode == 0 and f"{SMOKE_PRESETS[preset]} {props[SMOKE_PRESETS[preset]]:.4g}" in shown.stdout
 
 
+def test_engines_shows_each_engines_fidelity_to_every_load_cases_parts():
+    from demcross.adapters import engine_names, get_adapter
+    from demcross.loadcases import CASES, case_module
+
+    proc = demcross("engines", "--json")
+    assert proc.returncode == 0, proc.stderr
+    report = {e["name"]: e for e in json.loads(proc.stdout)}
+    expected_rows = [(case, part) for case in CASES for part in (case_module(case).PARTS or [None])]
+    for name in engine_names():
+        adapter = get_adapter(name)
+        rows = report[name]["load_cases"]
+        assert [(r["case"], r["part"]) for r in rows] == expected_rows
+        for row in rows:
+            if row["part"] is not None:
+                assert (row["level"], row["how"]) == adapter.load_case_fidelity[row["part"]]
+    text = demcross("engines").stdout
+    for shown in ("case platens ", "case confined: side_walls ", "case tension: grips "):
+        assert text.count(shown) == len(engine_names()), shown
+    # an adapter that runs the platens only: its other cases are unsupported, saying why
+    from demcross.loadcases import case_fidelity
+
+    only_platens = SimpleNamespace(name="toy", load_cases=("platens",), load_case_fidelity={})
+    rows = {(r["case"], r["part"]): r for r in case_fidelity(only_platens)}
+    assert rows[("platens", None)]["level"] == "exact"
+    assert rows[("confined", "side_walls")]["level"] == "unsupported"
+    assert "toy engine cannot run it yet: its part for the grips is not written" in rows[("tension", "grips")]["how"]
+
+
 @pytest.mark.parametrize("preset, strength", [("ucs-smoke", "youngs_modulus_Pa"),
                                               ("brazilian-smoke", "tensile_strength_Pa")])
 def test_a_rerun_of_a_carved_specimen_divides_by_the_carved_cross_section(tmp_path, preset, strength):

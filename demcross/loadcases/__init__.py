@@ -58,6 +58,27 @@ def boundary(scenario, specimen):
     return case_module(scenario.loading.case).boundary(scenario, specimen)
 
 
+def case_fidelity(adapter) -> list[dict]:
+    """Every load case as this adapter runs it (`demcross engines`): one row per part of each case (a case
+    without parts of its own, platens, one row with part None), level and how as load_case_fidelity
+    declares them; a case the adapter does not run is unsupported, with the refusal check gives."""
+    rows = []
+    for case, module_name in CASES.items():
+        module = importlib.import_module(module_name)
+        runs = case in supported_cases(adapter)
+        if not module.PARTS:
+            rows.append({"case": case, "part": None, "level": "exact" if runs else "unsupported",
+                         "how": "no part of its own: the law's wall_law and platen_motion rows" if runs
+                         else f"the {adapter.name} engine does not run it"})
+        for part in module.PARTS:
+            level, how = (adapter.load_case_fidelity.get(part, ("unsupported", f"the {adapter.name} adapter has no "
+                                                                f"{part.replace('_', ' ')}")) if runs else
+                          ("unsupported", f"the {adapter.name} engine cannot run it yet: its part for the "
+                                          f"{part.replace('_', ' ')} is not written"))
+            rows.append({"case": case, "part": part, "level": level, "how": how})
+    return rows
+
+
 def fidelity_rows(adapter, scenario) -> list[dict]:
     """Rows of the run's fidelity table for the case's own parts (side walls, grips), as the adapter
     declares them in load_case_fidelity; a part it does not declare is unsupported (check refuses it)."""
