@@ -13,6 +13,7 @@ import shutil
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from demcross.adapters import get_adapter
@@ -46,6 +47,8 @@ def runs(tmp_path_factory):
                               "--set", "output.snapshots=[]"),
             "disc0": _run("brazilian-smoke", root / "disc-r0", "--set", "output.snapshots=[]"),
             "disc1": _run("brazilian-smoke", root / "disc-r1", *PERTURBED),
+            "confined0": _run("confined-smoke", root / "confined-r0", "--set", "output.snapshots=[]"),
+            "confined1": _run("confined-smoke", root / "confined-r1", *PERTURBED),
         }
 
 
@@ -144,6 +147,39 @@ def test_the_curves_figure_gains_the_stress_strain_panel_and_no_more_pictures(ru
     assert len(re.findall(r'<img src="data:image/png', report.read_text())) == 1 + len(snapshots)
     height, width = matplotlib.image.imread(tmp_path / "out" / "figures" / "ucs-smoke-curves.png").shape[:2]
     assert height > 0.5 * width  # two rows: the forces above, the stress-strain curves below
+
+
+def test_the_stress_strain_panel_shows_the_confined_lateral_stress(runs, tmp_path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from demcross.validation.report import curve_style, plot_stress_strain
+
+    loaded, _ = load_runs([runs["confined0"], runs["confined1"]])
+    (s,) = compare(loaded).scenarios
+    c = s.engines[0].stress_strain
+    tables = [pd.read_parquet(runs[d] / "response.parquet") for d in ("confined0", "confined1")]
+    assert c.base_lateral == tables[0]["lateral_stress_Pa"].tolist() and max(c.base_lateral) > 0
+    np.testing.assert_array_equal(c.lateral_low, np.minimum(*(t["lateral_stress_Pa"] for t in tables)))
+    np.testing.assert_array_equal(c.lateral_high, np.maximum(*(t["lateral_stress_Pa"] for t in tables)))
+    fig, ax = plt.subplots()
+    plot_stress_strain(s, {e.label: curve_style(i) for i, e in enumerate(s.engines)}, ax)
+    drawn = {line.get_label(): line for line in ax.get_lines()}
+    assert drawn["reference, lateral stress"].get_ydata().tolist() == c.base_lateral
+    assert "lateral" in ax.get_ylabel() and "lateral stress" in ax.get_title()
+    plt.close(fig)
+    # under platens there is no lateral curve
+    loaded, _ = load_runs([runs["ucs0"]])
+    (s,) = compare(loaded).scenarios
+    assert s.engines[0].stress_strain.base_lateral is None
+    fig, ax = plt.subplots()
+    plot_stress_strain(s, {e.label: curve_style(i) for i, e in enumerate(s.engines)}, ax)
+    assert not any("lateral" in line.get_label() for line in ax.get_lines()) and "lateral" not in ax.get_ylabel()
+    plt.close(fig)
+    report, _ = write_report(compare(load_runs([runs["confined0"], runs["confined1"]])[0]), tmp_path / "out")
+    assert (tmp_path / "out" / "figures" / "confined-smoke-curves.png").stat().st_size > 0
 
 
 def test_show_prints_every_column_with_its_value(runs):

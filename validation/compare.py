@@ -226,7 +226,8 @@ class Curve:
 @dataclass
 class StressStrain:
     """One engine's stress-strain ensemble: the unperturbed run, and per step the min-max band of the
-    stress over realisations drawn at the realisations' mean strain, and the unperturbed run's peak."""
+    stress over realisations drawn at the realisations' mean strain, and the unperturbed run's peak; under
+    `confined` the same for the lateral stress (None in the other cases)."""
 
     base_strain: list[float]
     base_stress: list[float]
@@ -235,6 +236,9 @@ class StressStrain:
     high: list[float]
     realisations: int
     base_peak: tuple[float, float] | None = None  # (strain, stress); None where its run ended before the peak
+    base_lateral: list[float] | None = None
+    lateral_low: list[float] | None = None
+    lateral_high: list[float] | None = None
 
 
 @dataclass
@@ -403,7 +407,13 @@ def _stress_strain(g: Group) -> StressStrain | None:
     base = g.base().response
     props = _response_of(g.base())
     peak = (_finite(props.get("strain_at_peak")), _finite(props.get("peak_stress_Pa")))
-    return StressStrain(base_peak=peak if None not in peak else None,
+    lateral = {}
+    if all("lateral_stress_Pa" in r for r in responses):
+        side = pd.concat({i: r.set_index("step")["lateral_stress_Pa"].astype(float) for i, r in enumerate(responses)},
+                         axis=1)
+        lateral = dict(base_lateral=[float(v) for v in base["lateral_stress_Pa"]],
+                       lateral_low=[float(v) for v in side.min(axis=1)], lateral_high=[float(v) for v in side.max(axis=1)])
+    return StressStrain(base_peak=peak if None not in peak else None, **lateral,
                         base_strain=[float(v) for v in base["axial_strain"]],
                         base_stress=[float(v) for v in base["axial_stress_Pa"]],
                         strain=[float(v) for v in strain.mean(axis=1)], low=[float(v) for v in stress.min(axis=1)],

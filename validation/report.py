@@ -34,6 +34,7 @@ PICTURE_QUANTITY = "broken_bonds"
 PICTURE_LABEL = "bonds broken per sphere [count]"
 PICTURE_RANGE = (0, 6)
 PICTURE_CMAP = "inferno_r"
+LATERAL_MARKERS = 12  # triangles along a lateral-stress curve
 
 
 def curve_style(index: int) -> dict:
@@ -207,7 +208,9 @@ def _plt():
 
 def plot_stress_strain(s: ScenarioResult, styles: dict[str, dict], ax) -> None:
     """The macro response, every engine overlaid like figure 17: the unperturbed run, the min-max band of
-    the stress over realisations at each step (drawn at their mean strain), and that run's peak marked."""
+    the stress over realisations at each step (drawn at their mean strain), and that run's peak marked;
+    under `confined` also the lateral stress (triangles, with its band), against the same axial strain."""
+    lateral = False
     for e in s.engines:
         c = e.stress_strain
         if c is None:
@@ -220,8 +223,16 @@ def plot_stress_strain(s: ScenarioResult, styles: dict[str, dict], ax) -> None:
                       + ("" if c.base_peak else f", {PEAK_NOT_REACHED}"))
         if c.base_peak:
             ax.scatter(*c.base_peak, marker="o", s=30, color=style["color"], zorder=5)
-    ax.set(xlabel="axial strain", ylabel="axial stress [Pa]",
-           title=f"stress-strain, {s.case} on a {s.shape} (dot: the unperturbed run's peak)")
+        if c.base_lateral is not None:
+            lateral = True
+            if c.realisations > 1:
+                ax.fill_between(c.strain, c.lateral_low, c.lateral_high, color=style["color"], alpha=0.12, lw=0)
+            # the engines already differ by dash pattern: the lateral curve keeps its engine's and adds triangles
+            ax.plot(c.base_strain, c.base_lateral, **style, marker="v", markersize=4,
+                    markevery=max(1, len(c.base_strain) // LATERAL_MARKERS), label=f"{e.label}, lateral stress")
+    ax.set(xlabel="axial strain", ylabel="axial and lateral stress [Pa]" if lateral else "axial stress [Pa]",
+           title=f"stress-strain, {s.case} on a {s.shape} (dot: the unperturbed run's peak"
+                 + ("; triangles: lateral stress)" if lateral else ")"))
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
 
