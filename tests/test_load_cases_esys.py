@@ -4,7 +4,8 @@ ESyS-Particle cannot break a bond in compression and bins its stiffnesses by rad
 to the reference emulating its law (`[engines.reference] emulate = "esys"`, symplectic Euler), which it
 must match to round-off; the simple-cubic lattice's closed forms (tests/test_load_cases.py) are checked
 on ESyS itself where its law allows them (one radius: no binning; no compression break: the lattice
-under platens or confined never peaks, so its modulus is fitted here over the whole loading).
+under platens or confined never peaks, so its modulus is fitted here over the whole loading, and the
+response's youngs_modulus_Pa, defined before a peak, is null under platens).
 The grips' reaction comes from an ESyS SUM saver that writes 6 significant digits (SAVER_DIGITS).
 """
 
@@ -72,6 +73,32 @@ def test_confined_lattice_has_the_platens_modulus_and_silent_side_walls(tmp_path
     assert fit.sum() >= 10
     slope = np.polyfit(strain[fit], stress[fit], 1)[0]
     assert slope == pytest.approx(lattice_modulus(n, n + 1), rel=1e-4)
+
+
+def test_platens_lattice_never_peaks_on_esys_and_has_the_closed_form_modulus(tmp_path):
+    """Under platens the lattice's bonds are compressed only, and ESyS's bonds never break in compression
+    (fidelity row break_compression: unsupported): no peak, so no youngs_modulus_Pa by the response's rule
+    (null before the peak), where the paper's law peaks at the closed-form strain (n+1) d_c/(2nR). The
+    lattice stays linear: its slope over the whole loading is the closed form n/(n+1) k pi R/2."""
+    n, d_c = 4, 1e-4
+    path = sc_scenario(tmp_path, n=n, case="platens", steps=4400, every=20)
+    esys, emulated = esys_and_emulated(tmp_path, path)
+    for col in ("top_force_N", "bottom_force_N", "platen_gap_m"):
+        assert rel(esys[col], emulated[col]) < ROUND_OFF, col
+    assert (esys["bonds_intact"] == 28).all() and (emulated["bonds_intact"] == 28).all()
+    table, props = response_of(tmp_path / "esys")
+    assert props["peak_reached"] is False and props["youngs_modulus_Pa"] is None
+    strain, stress = table["axial_strain"].to_numpy(), table["axial_stress_Pa"].to_numpy()
+    fit = (strain > 0) & (stress > 0.1 * stress.max()) & (stress < 0.5 * stress.max())
+    assert fit.sum() >= 10
+    slope = np.polyfit(strain[fit], stress[fit], 1)[0]
+    assert slope == pytest.approx(lattice_modulus(n, n + 1), rel=1e-4)
+    # the paper's law on the reference: all vertical bonds break in compression at the closed-form strain
+    run_ok(path, "reference", tmp_path / "paper")
+    _, paper = response_of(tmp_path / "paper")
+    assert paper["peak_reached"] and paper["strain_at_peak"] == pytest.approx((n + 1) * d_c / (2 * n * R), rel=0.01)
+    assert paper["youngs_modulus_Pa"] == pytest.approx(slope, rel=1e-4)
+    assert strain[-1] > paper["strain_at_peak"]  # ESyS is loaded past it with every bond intact
 
 
 def test_a_side_wall_pushes_with_the_wall_law(tmp_path):
