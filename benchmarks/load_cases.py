@@ -121,6 +121,41 @@ def split_profile(run_dir: Path) -> list[dict]:
     return rows
 
 
+def split_figure(run_dir: Path, target: Path, title: str) -> Path:
+    """The disc's stress-strain curve and, per snapshot, its spheres at their starting place in the
+    diametral plane (y, z), coloured by how many of their bonds have broken."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from demcross.snapshots import read_particles_vtu
+
+    response = pd.read_parquet(run_dir / "response.parquet")
+    frames = sorted((run_dir / "snapshots").glob("step_*.vtu"))
+    fig, axes = plt.subplots(1, len(frames) + 1, figsize=(3.6 * (len(frames) + 1), 3.6))
+    axes[0].plot(response.axial_strain, response.axial_stress_Pa, color="k", lw=1)
+    axes[0].set(xlabel="axial strain", ylabel="axial stress F/(D t) [Pa]", title=title)
+    for ax, vtu in zip(axes[1:], frames):
+        step = int(vtu.stem.split("_")[1])
+        points, data = read_particles_vtu(vtu)
+        start = points - data["displacement"]
+        broken = data["broken_bonds"]
+        intact, hit = broken == 0, np.flatnonzero(broken > 0)
+        ax.scatter(start[intact, 1] * 100, start[intact, 2] * 100, s=4, color="0.85")
+        shown = ax.scatter(start[hit, 1] * 100, start[hit, 2] * 100, c=broken[hit], s=7, cmap="inferno_r",
+                           vmin=0, vmax=4)
+        at = response[response.step <= step].iloc[-1]
+        axes[0].plot(at.axial_strain, at.axial_stress_Pa, "o", color="tab:red")
+        ax.set(aspect="equal", xlabel="y at the start [cm]", ylabel="z at the start [cm]",
+               title=f"step {step}, strain {at.axial_strain:.3f}\n{int(broken.sum() / 2)} bonds broken")
+    fig.colorbar(shown, ax=axes[1:], label="bonds broken per sphere", shrink=0.8)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(target, dpi=90, bbox_inches="tight")
+    plt.close(fig)
+    return target
+
+
 def summarise(runs: pd.DataFrame) -> pd.DataFrame:
     rows = []
     ok = runs[runs.status == "ok"]
@@ -179,6 +214,8 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=Path("results/bench/load_cases"))
     parser.add_argument("--presets", default=",".join(PRESETS))
     parser.add_argument("--realisations", default=",".join(f"{k}={v}" for k, v in REALISATIONS.items()))
+    parser.add_argument("--figure", type=Path, default=None,
+                        help="where to draw the Brazilian disc's split (its LIGGGHTS realisation 0's snapshots)")
     parser.add_argument("--tag", default="", help="rows go to OUT/runs-TAG.csv, so that two invocations can run "
                         "at once; the table is made from every OUT/runs*.csv")
     args = parser.parse_args()
@@ -219,6 +256,9 @@ def main() -> None:
             run_dir = args.out / "runs" / preset / engine / "r0"
             if (run_dir / "snapshots").is_dir():
                 splits += [{"preset": preset, "engine": engine, **row} for row in split_profile(run_dir)]
+    figure_run = args.out / "runs" / "brazilian" / "liggghts" / "r0"
+    if args.figure is not None and (figure_run / "snapshots").is_dir():
+        print("figure:", split_figure(figure_run, args.figure, "brazilian on LIGGGHTS (realisation 0)"))
     if splits:
         pd.DataFrame(splits).to_csv(args.out / "split.csv", index=False)
         print(pd.DataFrame(splits).to_string(index=False))
