@@ -61,7 +61,7 @@ def boundary(scenario, specimen):
 def case_fidelity(adapter) -> list[dict]:
     """Every load case as this adapter runs it (`demcross engines`): one row per part of each case (a case
     without parts of its own, platens, one row with part None), level and how as load_case_fidelity
-    declares them; a case the adapter does not run is unsupported, with the refusal check gives."""
+    declares them; a case the adapter does not run is unsupported, saying what `check` would refuse."""
     rows = []
     for case, module_name in CASES.items():
         module = importlib.import_module(module_name)
