@@ -35,7 +35,7 @@ from common import engine_solve_seconds, host_record, run_case, uptime  # noqa: 
 
 PRESETS = ("ucs", "brazilian", "confined", "tension")
 REALISATIONS = {"reference": 3, "liggghts": 3, "yade": 2, "esys": 2}
-ORDER = {name: k for k, name in enumerate(PRESETS + tuple(REALISATIONS))}
+ORDER = {name: k for k, name in enumerate(PRESETS + tuple(REALISATIONS) + ("reference~esys",))}
 PERTURBATION = 1e-9  # m, as workflows/runs.smk
 # the property each preset is run for, besides the peak
 MAIN_PROPERTY = {"ucs": "youngs_modulus_Pa", "brazilian": "tensile_strength_Pa", "confined": "constrained_modulus_Pa",
@@ -65,20 +65,39 @@ def parse_realisations(text: str) -> dict[str, int]:
     return out
 
 
-def one_run(preset: str, engine: str, realisation: int, out: Path) -> dict:
-    run_dir = out / "runs" / preset / engine / f"r{realisation}"
+# a run label -> (engine, the --set overrides of its law): the reference emulating ESyS-Particle's law is the
+# oracle ESyS is held to (docs/esys.md)
+EMULATING = "reference~esys"
+
+
+def run_path(out: Path, preset: str, label: str, realisation: int) -> Path:
+    return out / "runs" / preset / label.replace("~", "-emulating-") / f"r{realisation}"
+
+
+def engine_of(label: str) -> tuple[str, list[str]]:
+    if label == EMULATING:
+        from demcross.adapters import emulation_overrides
+
+        return "reference", emulation_overrides("esys")
+    return label, []
+
+
+def one_run(preset: str, label: str, realisation: int, out: Path) -> dict:
+    engine, law = engine_of(label)
+    run_dir = run_path(out, preset, label, realisation)
     before = uptime()
     done = run_dir / "run.json"
     if done.is_file() and json.loads(done.read_text()).get("status") == "ok":
         meta, wall, status, error, stepping = json.loads(done.read_text()), None, "ok", "", None
         reused = True
     else:
-        res = run_case(engine, run_dir, overrides(preset, realisation), base=preset, ranks=1, threads=1, timeout_s=3600)
+        res = run_case(engine, run_dir, law + overrides(preset, realisation), base=preset, ranks=1, threads=1,
+                       timeout_s=3600)
         meta, wall, status, error, stepping = res.meta, res.wall_s, res.status, res.error, engine_solve_seconds(res)
         reused = False
     response = meta.get("response") or {}
     timings = meta.get("timings_s") or {}
-    row = {"preset": preset, "engine": engine, "realisation": realisation, "status": status, "error": error[:200],
+    row = {"preset": preset, "engine": label, "realisation": realisation, "status": status, "error": error[:200],
            "reused": reused, "peak_reached": response.get("peak_reached"), "peak_step": response.get("peak_step"),
            "bonds_initial": (meta.get("specimen") or {}).get("bonds"),
            "bonds_intact_end": (meta.get("summary") or {}).get("bonds_intact_last"),
@@ -168,11 +187,19 @@ def summarise(runs: pd.DataFrame) -> pd.DataFrame:
             row[f"{name}_sd"] = float(values.std(ddof=1)) if len(values) > 1 else np.nan
         rows.append(row)
     summary = pd.DataFrame(rows)
+    # each engine against its oracle: ESyS against the reference emulating its law where that was run
+    summary["oracle"] = [EMULATING if r.engine == "esys" and ((summary.preset == r.preset) & (summary.engine == EMULATING)).any()
+                         else "reference" for _, r in summary.iterrows()]
+    # the mean over the realisations both have (realisation r is the same specimen on every engine)
     for name in PROPERTIES:
-        ref = summary[summary.engine == "reference"].set_index("preset")[f"{name}_mean"]
-        summary[f"{name}_vs_reference"] = [
-            (r[f"{name}_mean"] / ref[r.preset] - 1.0) if r.preset in ref and np.isfinite(ref[r.preset]) and ref[r.preset] else np.nan
-            for _, r in summary.iterrows()]
+        values = []
+        for _, r in summary.iterrows():
+            mine = ok[(ok.preset == r.preset) & (ok.engine == r.engine)].set_index("realisation")[name]
+            theirs = ok[(ok.preset == r.preset) & (ok.engine == r.oracle)].set_index("realisation")[name]
+            both = pd.concat([mine, theirs], axis=1, join="inner").apply(pd.to_numeric, errors="coerce").dropna()
+            a, b = (both.iloc[:, k].mean() if len(both) else np.nan for k in (0, 1))
+            values.append(a / b - 1.0 if np.isfinite(b) and b else np.nan)
+        summary[f"{name}_vs_reference"] = values
     return summary
 
 
@@ -182,14 +209,14 @@ def cell(mean: float, sd: float, diff: float | None = None, digits: int = 4) -> 
     text = f"{mean:.{digits}g}"
     if np.isfinite(sd):
         text += f" ± {sd:.2g}"
-    if diff is not None and np.isfinite(diff) and diff != 0:
-        text += f" ({100 * diff:+.2g} %)"
+    if diff is not None and np.isfinite(diff):
+        text += f" ({100 * diff:+.2g} %)" if diff else " (0 %)"
     return text
 
 
 def markdown(summary: pd.DataFrame, runs: pd.DataFrame) -> str:
-    lines = ["| preset | engine | runs (peaked) | peak stress (Pa) | strain at peak | property (Pa) | solve time (s) |",
-             "| --- | --- | --- | --- | --- | --- | --- |"]
+    lines = ["| preset | engine | runs (peaked) | peak stress (Pa) | strain at peak | property (Pa) | solve time (s) | held to |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- |"]
     for _, r in summary.iterrows():
         prop = MAIN_PROPERTY.get(r.preset.removesuffix("-smoke"), "youngs_modulus_Pa")
         label = {"youngs_modulus_Pa": "E", "tensile_strength_Pa": "tensile strength",
@@ -199,7 +226,7 @@ def markdown(summary: pd.DataFrame, runs: pd.DataFrame) -> str:
             f"| {cell(r.peak_stress_Pa_mean, r.peak_stress_Pa_sd, r.peak_stress_Pa_vs_reference)} "
             f"| {cell(r.strain_at_peak_mean, r.strain_at_peak_sd, r.strain_at_peak_vs_reference, 3)} "
             f"| {label} {cell(r[prop + '_mean'], r[prop + '_sd'], r[prop + '_vs_reference'])} "
-            f"| {cell(r.solve_s_mean, r.solve_s_sd, None, 3)} |")
+            f"| {cell(r.solve_s_mean, r.solve_s_sd, None, 3)} | {'—' if r.engine == r.oracle else r.oracle} |")
     loads = [float(u.split("load average:")[1].split(",")[0]) for u in pd.concat([runs.uptime_before, runs.uptime_after])
              if isinstance(u, str) and "load average:" in u]
     if loads:
@@ -253,7 +280,7 @@ def main() -> None:
     splits = []
     for preset in SPLIT_STEPS:
         for engine in counts:
-            run_dir = args.out / "runs" / preset / engine / "r0"
+            run_dir = run_path(args.out, preset, engine, 0)
             if (run_dir / "snapshots").is_dir():
                 splits += [{"preset": preset, "engine": engine, **row} for row in split_profile(run_dir)]
     figure_run = args.out / "runs" / "brazilian" / "liggghts" / "r0"
