@@ -243,6 +243,7 @@ def main() -> None:
     parser.add_argument("--realisations", default=",".join(f"{k}={v}" for k, v in REALISATIONS.items()))
     parser.add_argument("--figure", type=Path, default=None,
                         help="where to draw the Brazilian disc's split (its LIGGGHTS realisation 0's snapshots)")
+    parser.add_argument("--table-only", action="store_true", help="run nothing: the table of the runs so far")
     parser.add_argument("--tag", default="", help="rows go to OUT/runs-TAG.csv, so that two invocations can run "
                         "at once; the table is made from every OUT/runs*.csv")
     args = parser.parse_args()
@@ -254,7 +255,7 @@ def main() -> None:
     runs_csv = args.out / (f"runs-{args.tag}.csv" if args.tag else "runs.csv")
     previous = pd.read_csv(runs_csv) if runs_csv.is_file() else pd.DataFrame()
     rows = []
-    for realisation in range(max(counts.values())):
+    for realisation in range(0 if args.table_only else max(counts.values())):
         for preset in presets:
             for engine, count in counts.items():
                 if realisation >= count:
