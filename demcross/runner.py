@@ -344,7 +344,11 @@ def rerun_request(run_dir: Path, out: Path, force: bool = False) -> RunRequest:
         "bond_tolerance": data["specimen"]["bond_tolerance"],
     }
     scenario = validate(data, f"{meta_path}")
-    geometry = (meta.get("response") or {}).get("geometry")  # None: a run from before shapes, or a failed one
+    response = meta.get("response")  # None: a run from before shapes, or a failed one
+    if response is not None and not isinstance(response, dict):
+        raise InputError(f"{meta_path}: response is a {type(response).__name__}: expected a table with the "
+                         "specimen's carved geometry")
+    geometry = None if response is None else response.get("geometry")
     carved = None if geometry is None else ShapeGeometry.from_dict(geometry, f"{meta_path}: response.geometry")
     profile = meta.get("profile", {})
     return RunRequest(

@@ -366,17 +366,21 @@ def test_a_rerun_of_a_carved_specimen_divides_by_the_carved_cross_section(tmp_pa
     ("shape", "torus", "shape = 'torus': unknown shape"),
     ("region_lo", [0, 0], "region_lo = [0, 0]: expected three finite numbers"),
     ("diameter_m", "import os", "diameter_m = 'import os': expected a finite number > 0"),
+    (None, [1, 2], "response is a list: expected a table"),
 ])
 def test_a_rerun_refuses_a_damaged_carved_geometry(tmp_path, field, value, words):
     run_ok("brazilian-smoke", "reference", tmp_path / "run", "--set", "output.snapshots=[]", "--set", "time.steps=4",
            "--set", "output.every=1")
     meta_path = tmp_path / "run" / "run.json"
     meta = json.loads(meta_path.read_text())
-    meta["response"]["geometry"][field] = value
+    if field is None:
+        meta["response"] = value
+    else:
+        meta["response"]["geometry"][field] = value
     meta_path.write_text(json.dumps(meta))
     proc = demcross("rerun", tmp_path / "run", "--out", tmp_path / "again", "--quiet")
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
-    assert "response.geometry." + words in proc.stderr, proc.stderr
+    assert (words if field is None else "response.geometry." + words) in proc.stderr, proc.stderr
     assert not (tmp_path / "again").exists()
 
 
