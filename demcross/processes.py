@@ -40,12 +40,25 @@ class _Signals:
 
     deferring = False
     pending: int | None = None
+    # Python drops an exception raised where it cannot propagate (an at-fork hook inside Popen, a
+    # __del__): the signal is kept here too, so the engine's watch loop still acts on it.
+    received: int | None = None
 
     def handle(self, signum, frame):
         if self.deferring:
             self.pending = self.pending or signum
             return
+        self.received = self.received or signum
+        self.interrupt(signum)
+
+    @staticmethod
+    def interrupt(signum: int):
         raise Termination(signum) if signum != signal.SIGINT else KeyboardInterrupt()
+
+    def reraise_lost(self) -> None:
+        """A signal whose exception Python swallowed ends the run now."""
+        if self.received is not None:
+            self.interrupt(self.received)
 
 
 _signals = _Signals()
@@ -63,6 +76,7 @@ def signals_interrupt_the_run():
         yield
         return
     previous = {}
+    _signals.received = None
     for sig in _HANDLED:
         current = signal.getsignal(sig)
         if current in (signal.SIG_DFL, signal.default_int_handler):
@@ -145,6 +159,7 @@ def run_child(argv, env_extra, cwd: Path, log_path: Path, timeout_s, progress=No
             try:
                 polls = 0
                 while not _exited(proc.pid):
+                    _signals.reraise_lost()
                     time.sleep(0.05)
                     polls += 1
                     if progress and polls % 5 == 0:

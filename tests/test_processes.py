@@ -383,3 +383,30 @@ def test_the_guard_ends_a_session_when_its_parent_dies_and_not_when_released(tmp
     leader.wait(timeout=10)
     assert in_session(leader.pid) == []
 
+
+
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")  # the swallowed Termination
+def test_a_sigterm_whose_exception_python_swallowed_still_stops_the_engine(tmp_path):
+    """A signal can land where Python drops the handler's exception (an at-fork hook inside Popen, as a
+    benchmark saw, or a __del__ as here); the engine's watch loop must still stop the engine."""
+    from demcross.processes import Termination, run_child, signals_interrupt_the_run
+
+    class SignalledWhileFinalised:
+        def __del__(self):
+            os.kill(os.getpid(), signal.SIGTERM)
+            for _ in range(1000):  # the handler runs between these bytecodes; its exception is dropped
+                pass
+
+    pid_file = tmp_path / "engine.pid"
+    started = time.perf_counter()
+    with signals_interrupt_the_run():
+        SignalledWhileFinalised()  # collected at once: SIGTERM arrives and its Termination is swallowed
+        with pytest.raises(Termination):
+            run_child(["sh", "-c", f"echo $$ > {pid_file}; exec sleep 60"], {}, tmp_path, tmp_path / "log", None)
+    assert time.perf_counter() - started < 30
+    for _ in range(100):
+        if pid_file.exists() and pid_file.read_text().strip():
+            break
+        time.sleep(0.05)
+    if pid_file.exists() and pid_file.read_text().strip():
+        assert not alive(int(pid_file.read_text())), "the engine outlived the interrupted run"
