@@ -7,7 +7,7 @@
     "law.bond_stiffness" = [3e3, 3e4]
     "law.break_tension" = [1e-4, 1e-3]
     [method]
-    name = "scaling"                     # or "grid"
+    name = "scaling"                     # or "grid", or "grainlearning" (demcross/calibrate_bayes.py)
     realisations = 1                     # runs per candidate and experiment; targets are met in the mean
     budget = 12                          # engine runs at most
     tolerance = 0.02                     # relative, on every target
