@@ -119,6 +119,14 @@ def test_round_trip_quasistatic_recovers_k_and_the_break_distances(tmp_path):
     check_round_trip(toml, tmp_path, "reference")
 
 
+def test_round_trip_ucs_brazilian_recovers_k_and_the_tensile_break(tmp_path):
+    """examples/calibration/ucs-brazilian.toml: ucs-quasistatic's E and peak and brazilian-quasistatic's
+    tensile strength, measured at k = 1000 N/m^3 and breaks 0.3 mm, as targets from a start at k = 1732,
+    breaks 0.224 mm: met (tolerance 0.02) in 6 engine runs with k and the break distances within 5 %
+    (measured: k -1.4 %, breaks +4.7 %; docs/calibration.md says why this is the edge, not a margin)."""
+    check_round_trip(EXAMPLES / "ucs-brazilian.toml", tmp_path, "reference", runs=6, tolerance=0.02)
+
+
 @pytest.mark.engine("liggghts")
 def test_round_trip_quasistatic_on_liggghts(tmp_path, liggghts):
     """The same round trip on LIGGGHTS, its targets measured on LIGGGHTS at the known parameters."""
@@ -154,15 +162,15 @@ def test_the_example_calibrations_and_scenarios_load():
     assert paper.limits == {"max_platen_penetration_ratio": 0.8, "dt_over_limit": 0.5}
 
 
-def check_round_trip(toml: Path, tmp_path: Path, engine: str) -> None:
+def check_round_trip(toml: Path, tmp_path: Path, engine: str, runs: int = 3, tolerance: float = 0.01) -> None:
     result, status = calibrate(toml, tmp_path / "cal", engine=engine, cores=2)
     assert status == 0 and result["met"]
-    assert result["runs"] == 3
+    assert result["runs"] == runs
     for name, value in result["parameters"].items():
         assert abs(value / KNOWN[name] - 1) < 0.05, (name, value)
     for per in result["targets"].values():
         for v in per.values():
-            assert v["relative_misfit"] <= 0.01
+            assert v["relative_misfit"] <= tolerance
 
 
 def test_experiment_failing_at_the_start_is_exit_2(tmp_path):
