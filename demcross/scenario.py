@@ -81,6 +81,11 @@ class SpecimenSpec(_Strict):
         "csv", description="format of `file`: csv (x,y,z,r header), yade-text (yade.export.text), liggghts-data "
         "(read_data, atom_style sphere), esys-geo (gengeo/ESyS-Particle .geo); demcross/formats.py",
     )
+    tiles: tuple[Int, Int, Int] = Field(
+        (1, 1, 1), description="copies of the packing side by side along x, y, z (each shifted by the packing "
+        "box, or the spheres' bounding box for a file), bonds found by gap over the whole set; e.g. [10, 10, 3] "
+        "of the paper's 3348-sphere packing = 1004400 spheres; demcross/specimen.py",
+    )
 
     @field_validator("box")
     @classmethod
@@ -115,6 +120,10 @@ class SpecimenSpec(_Strict):
             raise ValueError("`bonds_file` needs `file`")
         if self.format != "csv" and self.file is None:
             raise ValueError(f"`format = {self.format!r}` is the format of `file`; a generator makes its own packing")
+        if any(t < 1 for t in self.tiles):
+            raise ValueError(f"tiles = {list(self.tiles)}: each count must be a whole number >= 1")
+        if self.bonds_file is not None and self.tiles != (1, 1, 1):
+            raise ValueError("`tiles` needs bonds found by gap: a `bonds_file` names the rows of one packing")
         return self
 
 

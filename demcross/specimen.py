@@ -12,7 +12,9 @@ import math
 import os
 import re
 import subprocess
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
+from functools import cached_property
 from importlib import resources
 from pathlib import Path
 
@@ -22,7 +24,7 @@ from scipy.spatial import cKDTree
 
 from .errors import EngineFailure, InputError
 from .formats import read_particles
-from .shapes import carve
+from .shapes import carve, region
 from .law import contact_area, sphere_mass
 from .scenario import INT64_MAX, RADIUS_RANGE_M, Scenario, SpecimenSpec, decode_text, describe_path, shown_value
 
@@ -46,8 +48,9 @@ class Specimen:
     def n(self) -> int:
         return len(self.radii)
 
-    @property
+    @cached_property
     def hash(self) -> str:
+        # cached: a specimen is built once and never changed (at 1e6 spheres one digest takes 0.3 s)
         h = hashlib.sha256()
         arrays = [
             self.positions.astype("<f8"),
@@ -97,21 +100,28 @@ class Specimen:
         folder.mkdir(parents=True, exist_ok=True)
         particles = folder / "particles.csv"
         bonds = folder / "bonds.csv"
-        with open(particles, "w") as f:
-            moving = self.velocities is not None
-            f.write("id,x,y,z,r,vx,vy,vz\n" if moving else "id,x,y,z,r\n")
-            for k in range(self.n):
-                x, y, z = self.positions[k].tolist()
-                row = f"{self.ids[k]},{x!r},{y!r},{z!r},{float(self.radii[k])!r}"
-                if moving:
-                    vx, vy, vz = self.velocities[k].tolist()
-                    row += f",{vx!r},{vy!r},{vz!r}"
-                f.write(row + "\n")
-        with open(bonds, "w") as f:
-            f.write("i,j,l0\n")
-            for (i, j), l0 in zip(self.bonds.tolist(), self.rest_lengths.tolist()):
-                f.write(f"{i},{j},{l0!r}\n")
+        columns = {"id": self.ids, "x": self.positions[:, 0], "y": self.positions[:, 1], "z": self.positions[:, 2],
+                   "r": self.radii}
+        if self.velocities is not None:
+            columns.update(vx=self.velocities[:, 0], vy=self.velocities[:, 1], vz=self.velocities[:, 2])
+        bond_columns = {"i": self.bonds[:, 0], "j": self.bonds[:, 1], "l0": self.rest_lengths}
+        # two threads: pyarrow formats without the GIL (1e6 spheres and 3e6 bonds in half the time)
+        with ThreadPoolExecutor(2) as pool:
+            jobs = [pool.submit(write_text_table, particles, columns), pool.submit(write_text_table, bonds, bond_columns)]
+            for job in jobs:
+                job.result()
         return particles, bonds
+
+    def pairs_within(self, tolerance: float):
+        """pairs_within(positions, radii, tolerance), taken from the bond search's own result when that
+        covers it (build_specimen keeps it while the centres are those it searched): the blow-up check's
+        initial contacts cost no second search."""
+        searched = self.extra.get("searched_pairs")
+        if searched is not None and tolerance <= searched[2]:
+            pairs, gap, _ = searched
+            keep = gap <= tolerance
+            return pairs[keep], gap[keep]
+        return pairs_within(self.positions, self.radii, tolerance)
 
     def write_vtu(self, path: Path) -> Path:
         from .snapshots import write_particles_vtu
@@ -125,24 +135,79 @@ class Specimen:
 # ----------------------------------------------------------------------------- bonds
 
 
-def pairs_within(positions: np.ndarray, radii: np.ndarray, tolerance: float):
-    """All pairs (i<j) with gap <= tolerance, and their gaps (negative = overlap)."""
-    tree = cKDTree(positions)
-    cutoff = 2.0 * float(radii.max()) + tolerance
-    pairs = tree.query_pairs(cutoff, output_type="ndarray")
+def write_text_table(path: Path, columns: dict, delimiter: str = ",", header: bool = True) -> Path:
+    """A numeric table as text, one row per line, every float in its shortest form that reads back to the
+    same bits (pyarrow's writer: 1e6 rows of five columns in about 1 s, 5x pandas' to_csv)."""
+    import pyarrow as pa
+    import pyarrow.csv as pacsv
+
+    table = pa.table({name: np.ascontiguousarray(values) for name, values in columns.items()})
+    with open(path, "wb") as f:
+        if header:
+            f.write((delimiter.join(columns) + "\n").encode())
+        if table.num_rows:
+            pacsv.write_csv(table, f, pacsv.WriteOptions(include_header=False, delimiter=delimiter,
+                                                         quoting_style="none"))
+    return path
+
+
+#: radius classes of the bond search (geometric between the smallest and largest radius)
+SEARCH_CLASSES = 3
+#: each search radius is widened by this fraction, so that the tree's own round-off never drops a pair
+#: that the gap test below keeps; the gap test alone decides
+SEARCH_MARGIN = 1e-9
+
+
+def candidate_pairs(positions: np.ndarray, radii: np.ndarray, tolerance: float, boxsize=None) -> np.ndarray:
+    """Every pair (each once, unordered) whose centre distance may be <= r_i + r_j + tolerance: one k-d tree
+    per radius class, each pair of classes searched to the sum of their largest radii plus tolerance. One
+    search to 2 r_max + tolerance over all spheres returned 17x more candidates than bonds on the paper's
+    packing (radii 1-5 mm, median 1.3 mm). `boxsize`: periodic along each axis (cKDTree's)."""
+    n = len(radii)
+    if n < 2:
+        return np.zeros((0, 2), dtype=np.int64)
+    rmin, rmax = float(radii.min()), float(radii.max())
+    bounds = np.geomspace(rmin, rmax, SEARCH_CLASSES + 1)[1:] if rmax > rmin else np.array([rmax])
+    bounds[-1] = rmax
+    kind = np.minimum(np.searchsorted(bounds, radii), len(bounds) - 1)
+    members = [np.flatnonzero(kind == c) for c in range(len(bounds))]
+    trees = [cKDTree(positions[m], boxsize=boxsize) if len(m) else None for m in members]
+    found = [np.zeros((0, 2), dtype=np.int64)]
+    for a in range(len(bounds)):
+        for b in range(a, len(bounds)):
+            if trees[a] is None or trees[b] is None:
+                continue
+            cutoff = (bounds[a] + bounds[b] + tolerance) * (1.0 + SEARCH_MARGIN)
+            if a == b:
+                found.append(members[a][trees[a].query_pairs(cutoff, output_type="ndarray")])
+            else:
+                near = trees[a].sparse_distance_matrix(trees[b], cutoff, output_type="ndarray")
+                found.append(np.column_stack([members[a][near["i"]], members[b][near["j"]]]))
+    return np.concatenate(found).astype(np.int64)
+
+
+def gap_filter(positions: np.ndarray, radii: np.ndarray, pairs: np.ndarray, tolerance: float):
+    """The pairs (i<j, sorted by i then j) whose gap is <= tolerance, and their gaps (negative = overlap)."""
     if len(pairs) == 0:
         return np.zeros((0, 2), dtype=np.int64), np.zeros(0)
-    d = np.linalg.norm(positions[pairs[:, 0]] - positions[pairs[:, 1]], axis=1)
-    gap = d - radii[pairs[:, 0]] - radii[pairs[:, 1]]
+    i, j = np.minimum(pairs[:, 0], pairs[:, 1]), np.maximum(pairs[:, 0], pairs[:, 1])
+    d = np.linalg.norm(positions[i] - positions[j], axis=1)
+    gap = d - radii[i] - radii[j]
     keep = gap <= tolerance
-    pairs, gap = pairs[keep], gap[keep]
-    order = np.lexsort((pairs[:, 1], pairs[:, 0]))
-    return pairs[order].astype(np.int64), gap[order]
+    i, j, gap = i[keep], j[keep], gap[keep]
+    order = np.argsort(i.astype(np.int64) * len(radii) + j)  # each pair once: by i, then j
+    return np.column_stack([i[order], j[order]]).astype(np.int64), gap[order]
 
 
-def check_penetration(positions, radii, tolerance: float, label: str, ids=None):
-    """The paper's validity rule: no pair may penetrate by more than d0."""
-    pairs, gap = pairs_within(positions, radii, tolerance)
+def pairs_within(positions: np.ndarray, radii: np.ndarray, tolerance: float):
+    """All pairs (i<j) with gap <= tolerance, and their gaps (negative = overlap)."""
+    return gap_filter(positions, radii, candidate_pairs(positions, radii, tolerance), tolerance)
+
+
+def check_penetration(positions, radii, tolerance: float, label: str, ids=None, found=None):
+    """The paper's validity rule: no pair may penetrate by more than d0. `found`: the pairs_within result
+    when it is already known (a tiled packing's, tiled_pairs)."""
+    pairs, gap = pairs_within(positions, radii, tolerance) if found is None else found
     ids = np.arange(len(radii)) if ids is None else ids
     distance = gap + radii[pairs[:, 0]] + radii[pairs[:, 1]]
     coincident = distance <= COINCIDENT * (radii[pairs[:, 0]] + radii[pairs[:, 1]])
@@ -217,6 +282,60 @@ def rest_lengths(positions, bonds):
     if len(bonds) == 0:
         return np.zeros(0)
     return np.linalg.norm(positions[bonds[:, 1]] - positions[bonds[:, 0]], axis=1)
+
+
+# ----------------------------------------------------------------------------- tiles
+
+
+def tile_packing(ids, xyz, r, v, lo, period, tiles, label: str):
+    """tiles[0] x tiles[1] x tiles[2] copies of a packing, copy (a, b, c) shifted by (a, b, c) x period, in
+    that order (c fastest); each copy's ids are the packing's plus its index times the ids' span."""
+    count = int(np.prod(tiles))
+    grid = np.array([[a, b, c] for a in range(tiles[0]) for b in range(tiles[1]) for c in range(tiles[2])], dtype=float)
+    shifts = grid * np.asarray(period, dtype=float)
+    positions = (xyz[None, :, :] + shifts[:, None, :]).reshape(-1, 3)
+    span = int(ids.max()) - int(ids.min()) + 1
+    if int(ids.max()) + (count - 1) * span > INT64_MAX:
+        raise InputError(f"{label}: tiles = {list(tiles)}: the ids of {count} copies (span {span} each) do not fit "
+                         "a 64-bit integer; renumber the packing's ids from 0")
+    tiled_ids = (ids[None, :] + (np.arange(count, dtype=np.int64) * span)[:, None]).reshape(-1)
+    tiled_v = None if v is None else np.tile(v, (count, 1))
+    check_coordinates(positions, r, f"{label} tiled {list(tiles)}")
+    return tiled_ids, positions, np.tile(r, count), tiled_v
+
+
+def tiled_pairs(base_xyz, base_r, lo, period, tiles, tolerance: float, xyz, r):
+    """pairs_within(xyz, r, tolerance) of a tiled packing, found on the packing alone: a periodic search
+    (period along each tiled axis) gives each candidate pair and the tile offset of its second sphere,
+    repeated over the tiles; the gap test then runs on the tiled centres, so the result is that of the
+    search over the whole set, bit for bit. 1e6 spheres: ~0.5 s against ~7 s (benchmarks/scaling.py).
+    A packing whose centres leave its box, or a period not more than twice the longest bond, is searched
+    as a whole instead."""
+    tiles = np.asarray(tiles)
+    period = np.asarray(period, dtype=float)
+    u = base_xyz - np.asarray(lo, dtype=float)
+    reach = (2.0 * float(base_r.max()) + tolerance) * (1.0 + SEARCH_MARGIN)
+    tiled = tiles > 1
+    if np.any((u < 0) | (u >= period)) or np.any(period[tiled] <= 2.0 * reach):
+        return pairs_within(xyz, r, tolerance)
+    # an untiled axis is not periodic: its box is wider than the packing by more than any search radius
+    boxsize = np.where(tiled, period, period + 2.0 * reach)
+    base = candidate_pairs(u, base_r, tolerance, boxsize=boxsize)
+    offset = np.where(tiled, -np.round((u[base[:, 1]] - u[base[:, 0]]) / period), 0.0)
+    # the gap test on the packing first, widened by SEARCH_MARGIN (a tiled centre differs from its copy by
+    # round-off only): the tiles repeat the few candidates that can be bonds
+    d = np.linalg.norm(u[base[:, 1]] + offset * period - u[base[:, 0]], axis=1)
+    near = d - base_r[base[:, 0]] - base_r[base[:, 1]] <= tolerance + SEARCH_MARGIN * reach
+    base, offset = base[near], offset[near].astype(np.int64)
+    n0, count = len(base_r), int(np.prod(tiles))
+    grid = np.array(np.unravel_index(np.arange(count), tuple(tiles))).T  # (count, 3), c fastest as tile_packing
+    other = grid[:, None, :] + offset[None, :, :]
+    valid = np.all((other >= 0) & (other < tiles), axis=2)
+    other_index = np.ravel_multi_index(tuple(np.where(valid[..., None], other, 0).transpose(2, 0, 1)), tuple(tiles))
+    first = np.arange(count)[:, None] * n0 + base[None, :, 0]
+    second = other_index * n0 + base[None, :, 1]
+    pairs = np.column_stack([first[valid], second[valid]])
+    return gap_filter(xyz, r, pairs, tolerance)
 
 
 # ----------------------------------------------------------------------------- readers
@@ -478,12 +597,23 @@ def build_specimen(scenario: Scenario) -> Specimen:
             f"{float(r.min()):.3g} m: spheres would pass through each other (ensembles move centres by "
             "tiny amounts, 1e-9 m in demcross reproduce)"
         )
-    pairs, _ = check_penetration(xyz, r, tol, label, ids)
+    found = None
+    if spec.tiles != (1, 1, 1):
+        lo, hi = region(xyz, r, box)
+        base_xyz, base_r = xyz, r
+        ids, xyz, r, v = tile_packing(ids, xyz, r, v, lo, hi - lo, spec.tiles, label)
+        found = tiled_pairs(base_xyz, base_r, lo, hi - lo, spec.tiles, tol, xyz, r)
+        box = None if box is None else tuple(float(e) * t for e, t in zip(box, spec.tiles))
+        origin += f" tiled {list(spec.tiles)}"
+    pairs, gap = check_penetration(xyz, r, tol, label, ids, found)
     bonds, l0 = read_bond_file(Path(spec.bonds_file), len(r)) if spec.bonds_file else (pairs, None)
     ids, xyz, r, v, bonds, l0, geometry = carve(spec.shape, ids, xyz, r, v, bonds, l0, box, label)
     # The bond topology is that of the stated packing; a perturbation (ensembles) moves the centres
     # afterwards and l0 follows, so every realisation starts stress-free with the same bonds.
     xyz = perturb(xyz, spec.perturbation, spec.seed)
+    extra = {"geometry": geometry}
+    if spec.shape == "box" and spec.perturbation == 0:  # the centres searched are the specimen's
+        extra["searched_pairs"] = (pairs, gap, tol)
     return Specimen(
         ids=ids,
         positions=xyz,
@@ -493,7 +623,7 @@ def build_specimen(scenario: Scenario) -> Specimen:
         velocities=v,
         box=box,
         origin=origin,
-        extra={"geometry": geometry},
+        extra=extra,
     )
 
 

@@ -162,7 +162,7 @@ def pair_stiffness(length, rest_length, law, area, stiffness: dict | None = None
     return k_axial, k_sideways
 
 
-def stiffness_matrix(positions, radii, bonds, k_axial, k_sideways, k_wall) -> sp.csr_matrix:
+def stiffness_matrix(positions, radii, bonds, k_axial, k_sideways, k_wall) -> sp.bsr_matrix:
     """K = sum over bonds of k_axial n n^T + k_sideways (I - n n^T) (as +block on ii, jj and -block on
     ij, ji), plus k_wall on each sphere's diagonal; per-bond and per-sphere arrays in N/m."""
     n = len(radii)
@@ -172,18 +172,43 @@ def stiffness_matrix(positions, radii, bonds, k_axial, k_sideways, k_wall) -> sp
     nn = nrm[:, :, None] * nrm[:, None, :]
     block = (np.asarray(k_axial) - np.asarray(k_sideways))[:, None, None] * nn
     block += np.asarray(k_sideways)[:, None, None] * np.eye(3)[None]
-    rows, cols, vals = [], [], []
-    a, b = np.meshgrid(np.arange(3), np.arange(3), indexing="ij")
-    for p, q, sign in ((i, i, 1.0), (j, j, 1.0), (i, j, -1.0), (j, i, -1.0)):
-        rows.append((3 * p[:, None, None] + a).ravel())
-        cols.append((3 * q[:, None, None] + b).ravel())
-        vals.append((sign * block).ravel())
-    rows.append(np.arange(3 * n))
-    cols.append(np.arange(3 * n))
-    vals.append(np.repeat(np.broadcast_to(np.asarray(k_wall, dtype=float), (n,)), 3))
-    return sp.csr_matrix(
-        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(3 * n, 3 * n)
-    )
+    return assemble_pair_blocks(n, i, j, block, np.broadcast_to(np.asarray(k_wall, dtype=float), (n,)))
+
+
+def assemble_pair_blocks(n: int, i: np.ndarray, j: np.ndarray, blocks: np.ndarray, diagonal: np.ndarray) -> sp.bsr_matrix:
+    """The 3n x 3n matrix with +blocks[b] on the (i_b, i_b) and (j_b, j_b) 3x3 blocks, -blocks[b] on
+    (i_b, j_b) and (j_b, i_b) (each pair once), and diagonal[k] x I added on (k, k), as 3x3 block rows
+    (BSR). Built in O(M) with one sort of the 2M + n blocks: at 1e6 spheres the coordinate-list assembly
+    (4 x 9 entries per bond, then duplicates summed) took 85 s and 8.6 GB (benchmarks/scaling.py)."""
+    diag = np.zeros((n, 3, 3))
+    for a in range(3):
+        for b in range(3):
+            diag[:, a, b] = np.bincount(i, blocks[:, a, b], minlength=n) + np.bincount(j, blocks[:, a, b], minlength=n)
+    diag[:, [0, 1, 2], [0, 1, 2]] += np.asarray(diagonal, dtype=float)[:, None]
+    rows = np.concatenate([np.arange(n), i, j])
+    cols = np.concatenate([np.arange(n), j, i])
+    order = np.argsort(rows.astype(np.int64) * n + cols)
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(rows, minlength=n), out=indptr[1:])
+    data = np.concatenate([diag, -blocks, -blocks])[order]
+    return sp.bsr_matrix((data, cols[order], indptr), shape=(3 * n, 3 * n))
+
+
+def largest_eigenvalue(K, masses: np.ndarray) -> tuple[float, float]:
+    """lambda_max of M^-1 K (K symmetric, from assemble_pair_blocks; masses per degree of freedom) and
+    Gershgorin's bound of it, the largest absolute row sum of M^-1/2 K M^-1/2: a dense solve up to 60
+    degrees of freedom, else ARPACK's Lanczos (eigsh) on the scaled block matrix."""
+    A = K.tobsr(blocksize=(3, 3), copy=True) if sp.issparse(K) else sp.bsr_matrix(np.asarray(K), blocksize=(3, 3))
+    scale = (1.0 / np.sqrt(np.asarray(masses, dtype=float))).reshape(-1, 3)
+    block_rows = np.repeat(np.arange(len(scale)), np.diff(A.indptr))
+    A.data *= scale[block_rows][:, :, None] * scale[A.indices][:, None, :]
+    row_sums = np.abs(A.data).sum(axis=2)  # (blocks, 3)
+    gershgorin = max((float(np.bincount(block_rows, row_sums[:, a], minlength=len(scale)).max()) for a in range(3)),
+                     default=0.0)
+    if A.shape[0] <= 60:
+        return float(np.linalg.eigvalsh(A.toarray()).max()), gershgorin
+    lam = eigsh(A, k=1, which="LA", return_eigenvectors=False, tol=1e-6, v0=np.ones(A.shape[0]))[0]
+    return float(lam), gershgorin
 
 
 def stability_limit(positions, radii, bonds, law, rest_lengths=None, in_platen_reach=None,
@@ -205,14 +230,8 @@ def stability_limit(positions, radii, bonds, law, rest_lengths=None, in_platen_r
     k_wall = np.where(reach, (stiffness or {}).get("wall_k", law.wall_stiffness * wall_area(radii)), 0.0)
     m = np.repeat(sphere_mass(radii, law.density), 3)
     K = stiffness_matrix(positions, radii, bonds, k_axial, k_sideways, k_wall)
-    inv_sqrt_m = sp.diags(1.0 / np.sqrt(m))
-    A = (inv_sqrt_m @ K @ inv_sqrt_m).tocsr()
     # Gershgorin: every eigenvalue lies below the largest absolute row sum.
-    gersh = float(np.max(np.abs(A).sum(axis=1)))
-    if A.shape[0] <= 60:
-        lam = float(np.linalg.eigvalsh(A.toarray()).max())
-    else:
-        lam = float(eigsh(A, k=1, which="LA", return_eigenvectors=False, tol=1e-6, v0=np.ones(A.shape[0]))[0])
+    lam, gersh = largest_eigenvalue(K, m)
     ksum = np.zeros(n)
     np.add.at(ksum, i, k_axial)
     np.add.at(ksum, j, k_axial)
