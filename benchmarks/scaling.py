@@ -34,7 +34,7 @@ from demcross.scenario import load_scenario  # noqa: E402
 from demcross.specimen import build_specimen  # noqa: E402
 
 SIZES = {"1e3": ("pack", 0.0335), "3e3": ("pack", 0.05), "1e4": ("tile", (3, 1, 1)), "3e4": ("tile", (3, 3, 1)),
-         "1e5": ("tile", (4, 4, 2))}
+         "1e5": ("tile", (4, 4, 2)), "1e6": ("tile", (10, 10, 3))}
 MAX_RUN_S = 240.0
 LARGEST = {"liggghts": "1e5", "reference": "3e4", "yade": "3e4", "esys": "1e4"}
 
@@ -44,24 +44,18 @@ SMALL_STEPS, LARGE_STEPS = 500, 200
 
 
 def specimen_scenario(size: str, folder: Path) -> Path:
-    """A scenario file: the quasistatic preset's law and loading on the specimen of this size."""
+    """A scenario file: the quasistatic preset's law and loading on the specimen of this size (the packer
+    on a smaller box, or `specimen.tiles` of the paper's packing)."""
     kind, arg = SIZES[size]
     folder.mkdir(parents=True, exist_ok=True)
-    if kind == "pack":
-        sp = build_specimen(load_scenario("quasistatic", [f"specimen.box={[arg] * 3}"]))
-        pos, r = sp.positions, sp.radii
-    else:
-        sp = build_specimen(load_scenario("quasistatic"))
-        edge = np.array(sp.box)
-        shifts = [np.array([i, j, k]) * edge for i in range(arg[0]) for j in range(arg[1]) for k in range(arg[2])]
-        pos = np.vstack([sp.positions + s for s in shifts])
-        r = np.tile(sp.radii, len(shifts))
-    particles = folder / f"particles_{size}.csv"
-    pd.DataFrame({"id": np.arange(len(r)), "x": pos[:, 0], "y": pos[:, 1], "z": pos[:, 2], "r": r}).to_csv(
-        particles, index=False, float_format="%.17g")
     qs = load_scenario("quasistatic")
-    lines = [f'name = "scaling-{size}"', "", "[specimen]", f'file = "{particles}"',
-             f"bond_tolerance = {qs.specimen.bond_tolerance!r}", "", "[law]"]
+    spec = qs.specimen
+    lines = [f'name = "scaling-{size}"', "", "[specimen]", f'generator = "{spec.generator}"',
+             f"box = {list(spec.box) if kind == 'tile' else [arg] * 3}", f"radius = {list(spec.radius)}",
+             f"bond_tolerance = {spec.bond_tolerance!r}"]
+    if kind == "tile":
+        lines.append(f"tiles = {list(arg)}")
+    lines += ["", "[law]"]
     lines += [f"{k} = {v!r}" for k, v in qs.law.model_dump().items()]
     lines += ["", "[loading]", f'motion = "{qs.loading.motion}"', f"velocity = {qs.loading.velocity!r}",
               "platen_gap = 0.0"]

@@ -33,7 +33,7 @@ import numpy as np
 import pandas as pd
 
 from .law import contact_area, platen_travel, sphere_mass
-from .specimen import Specimen, pairs_within
+from .specimen import Specimen
 
 # A stable run stays within its budget up to the energy error of the integrator (1e-3 at the "auto"
 # dt, more near the limit) and the under-sampling of the platen work between output rows; an unstable
@@ -56,10 +56,10 @@ def initial_energy(specimen: Specimen, law, kinetic0: float) -> float:
         i, j = specimen.bonds[:, 0], specimen.bonds[:, 1]
         length = np.linalg.norm(x[j] - x[i], axis=1)
         energy += 0.5 * float(np.sum(law.bond_stiffness * contact_area(r[i], r[j]) * (length - specimen.rest_lengths) ** 2))
-    pairs, gap = pairs_within(x, r, 0.0)
+    pairs, gap = specimen.pairs_within(0.0)  # the bond search's own contacts where it has them
     if len(pairs):
         n = len(r)
-        bonded = np.isin(pairs[:, 0] * n + pairs[:, 1], specimen.bonds[:, 0] * n + specimen.bonds[:, 1])
+        bonded = np.isin(pairs[:, 0] * n + pairs[:, 1], specimen.bonds[:, 0] * n + specimen.bonds[:, 1], kind="sort")
         overlap = np.maximum(-gap[~bonded], 0.0)
         p = pairs[~bonded]
         energy += 0.5 * float(np.sum(law.repulsion_stiffness * contact_area(r[p[:, 0]], r[p[:, 1]]) * overlap**2))

@@ -63,18 +63,21 @@ PACKER_FIT_SPREAD = "within -22 %/+30 % on ten measured packings"
 
 
 def estimated_particles(spec: SpecimenSpec) -> tuple[float, str]:
-    """The number of spheres, and how it was found (a file's rows, or the packer fit for a generator)."""
+    """The number of spheres, and how it was found (a file's rows, or the packer fit for a generator),
+    times the copies `tiles` asks for."""
+    copies = math.prod(spec.tiles)
+    tiled = f" x {copies} tiles" if copies > 1 else ""
     if spec.file is not None:
         try:
             with open(spec.file, "rb") as f:
                 lines = sum(chunk.count(b"\n") for chunk in iter(lambda: f.read(1 << 20), b""))
         except OSError:
             return 0.0, "unreadable file (reported when it is read)"
-        return float(max(lines - 1, 0)), f"the rows of {Path(spec.file).name}"
+        return float(max(lines - 1, 0)) * copies, f"the rows of {Path(spec.file).name}{tiled}"
     c, p, q = PACKER_FIT
     lo, hi = spec.radius
-    with_log = c + math.log(math.prod(spec.box)) + p * math.log(lo) + q * math.log(hi)
-    return math.exp(min(with_log, 700.0)), f"estimated from the box and radii ({PACKER_FIT_SPREAD})"
+    with_log = c + math.log(math.prod(spec.box)) + p * math.log(lo) + q * math.log(hi) + math.log(copies)
+    return math.exp(min(with_log, 700.0)), f"estimated from the box and radii ({PACKER_FIT_SPREAD}){tiled}"
 
 
 def machine_memory_bytes() -> float:

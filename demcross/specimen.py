@@ -135,14 +135,15 @@ class Specimen:
 # ----------------------------------------------------------------------------- bonds
 
 
-def write_text_table(path: Path, columns: dict, delimiter: str = ",", header: bool = True) -> Path:
+def write_text_table(path: Path, columns: dict, delimiter: str = ",", header: bool = True, append: bool = False) -> Path:
     """A numeric table as text, one row per line, every float in its shortest form that reads back to the
-    same bits (pyarrow's writer: 1e6 rows of five columns in about 1 s, 5x pandas' to_csv)."""
+    same bits (pyarrow's writer, outside the GIL: 1e6 rows of five columns in 0.6 s of CPU, 5x pandas'
+    to_csv); `append` adds it to the end of the file (a section of a LAMMPS data file)."""
     import pyarrow as pa
     import pyarrow.csv as pacsv
 
     table = pa.table({name: np.ascontiguousarray(values) for name, values in columns.items()})
-    with open(path, "wb") as f:
+    with pa.OSFile(str(path), "a" if append else "w") as f:
         if header:
             f.write((delimiter.join(columns) + "\n").encode())
         if table.num_rows:
@@ -638,14 +639,19 @@ def read_specimen_folder(folder: Path) -> Specimen:
                     origin=str(folder))
 
 
+def file_sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 22), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
 def inputs_digest(folder: Path) -> dict[str, str]:
-    """sha256 of every file under a run's inputs/, by relative path: what `rerun` checks for edits."""
+    """sha256 of every file under a run's inputs/, by relative path: what `rerun` checks for edits. Two
+    files at a time (hashlib works without the GIL): at 1e6 spheres the inputs are ~0.4 GB."""
     folder = Path(folder)
-    out = {}
-    for path in sorted(p for p in folder.rglob("*") if p.is_file() and not p.is_symlink()):
-        h = hashlib.sha256()
-        with open(path, "rb") as f:
-            for chunk in iter(lambda: f.read(1 << 20), b""):
-                h.update(chunk)
-        out[path.relative_to(folder).as_posix()] = h.hexdigest()
-    return out
+    paths = sorted(p for p in folder.rglob("*") if p.is_file() and not p.is_symlink())
+    with ThreadPoolExecutor(2) as pool:
+        digests = list(pool.map(file_sha256, paths))
+    return {path.relative_to(folder).as_posix(): digest for path, digest in zip(paths, digests)}
