@@ -136,6 +136,22 @@ def resolve_dt(scenario: Scenario, specimen: Specimen, allow_unstable: bool,
                               predicted_error=predicted_error(dt, limit))
 
 
+class Stages:
+    """Seconds per stage of the set-up and the parse, each from the end of the one before."""
+
+    def __init__(self, t0: float):
+        self.last = t0
+        self.parts: dict[str, dict[str, float]] = {"setup": {}, "parse": {}}
+
+    def restart(self, t: float) -> None:
+        self.last = t
+
+    def mark(self, phase: str, stage: str) -> None:
+        now = time.perf_counter()
+        self.parts[phase][stage] = now - self.last
+        self.last = now
+
+
 def host_info() -> dict:
     try:
         load = os.getloadavg()
@@ -182,19 +198,23 @@ def _execute(req: RunRequest) -> Path:
     out.prepare_parent()
     target = out.path
 
+    stages = Stages(t0)  # where set-up and parse spend their time: run.json timings_breakdown_s
     budget.check(req.scenario, req.engine, req.limits)
     specimen = build_specimen(req.scenario)
+    stages.mark("setup", "specimen")
     loadcases.check(adapter, req.scenario, specimen)  # the engine runs this case; the case's own refusals
     # an engine whose law deviates (ESyS's binned stiffnesses) is held to the limit of its own stiffnesses
     emulated = adapter.emulated_law(req.scenario, specimen, options)
     scenario, limit = resolve_dt(req.scenario, specimen, req.allow_unstable, emulated)
+    stages.mark("setup", "stability")
     info = adapter.probe(profile)
     if not info.found:
         raise EngineFailure(f"engine {req.engine!r} is not available: {info.detail}")
     z0 = initial_platen_z(specimen.positions[:, 2], specimen.radii, scenario.loading.platen_gap)
 
     try:
-        return _execute_locked(req, adapter, options, profile, target, specimen, scenario, limit, info, z0, t0)
+        return _execute_locked(req, adapter, options, profile, target, specimen, scenario, limit, info, z0, t0,
+                               stages)
     except OSError as exc:
         # disk full or a folder made read-only mid-run: the partial folder is gone, earlier runs untouched
         raise EngineFailure(
@@ -203,7 +223,8 @@ def _execute(req: RunRequest) -> Path:
         ) from None
 
 
-def _execute_locked(req, adapter, options, profile, target, specimen, scenario, limit, info, z0, t0) -> Path:
+def _execute_locked(req, adapter, options, profile, target, specimen, scenario, limit, info, z0, t0,
+                    stages: Stages) -> Path:
     from demcross.adapters.base import Job
 
     out = RunTarget(target)
@@ -230,8 +251,10 @@ def _execute_locked(req, adapter, options, profile, target, specimen, scenario, 
         }
         log_lines: list[str] = []
         status, failure = STATUS_OK, None
+        stages.mark("setup", "probe_and_run_json")
         try:
             specimen.write_csv(job.inputs)
+            stages.mark("setup", "specimen_csv")
             warnings = adapter.check(job)
             adapter.write_inputs(job)
             argv, env_extra = adapter.command(job)
@@ -244,7 +267,9 @@ def _execute_locked(req, adapter, options, profile, target, specimen, scenario, 
                 f'cd "$(dirname "$0")/.."\n{env_words + " " if env_words else ""}{shlex.join(argv)}\n'
             )
             rerun.chmod(0o755)
+            stages.mark("setup", "engine_inputs")
             meta["inputs_sha256"] = inputs_digest(job.inputs)  # what `demcross rerun` checks for edits
+            stages.mark("setup", "inputs_digest")
             meta["warnings"] = warnings
             for w in warnings:
                 log_lines.append(f"warning: {w}")
@@ -261,21 +286,27 @@ def _execute_locked(req, adapter, options, profile, target, specimen, scenario, 
                 tail = "\n".join(adapter.filter_log(engine_text).strip().splitlines()[-15:])
                 raise EngineFailure(f"{req.engine} exited with code {rc}; last lines of its log:\n{tail}")
             t1 = time.perf_counter()
+            stages.restart(t1)
             try:
                 results = adapter.read_outputs(job)
                 df = dataset.normalise(results.dataset)
             except (ValueError, KeyError) as exc:
                 raise EngineFailure(f"{req.engine} output under raw/ is malformed: {exc}") from None
+            stages.mark("parse", "read_outputs")
             snapshots.write_frames(tmp, results.snapshots, specimen.radii, specimen.positions)
+            stages.mark("parse", "snapshots")
             check_output_steps(df, scenario, req.engine)
             blowup = dataset.finite_or_blowup(df) or detect_blowup(df, scenario, specimen)
             if blowup:
                 raise EngineFailure(f"{req.engine} blew up: {blowup}")
+            stages.mark("parse", "blowup_check")
             dataset.write(df, tmp)
             meta["response"] = response.write(df, scenario, specimen, tmp)
+            stages.mark("parse", "dataset_and_response")
             t_parse = time.perf_counter() - t1
             meta["timings_s"] = {"setup": t_setup, "solve": t_solve, "parse": t_parse,
                                  "total": time.perf_counter() - t0, **results.engine_timings}
+            meta["timings_breakdown_s"] = stages.parts
             meta["summary"] = summarise(df)
         except EngineFailure as exc:
             status, failure = STATUS_ENGINE_FAILURE, exc
