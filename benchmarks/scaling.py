@@ -1,19 +1,29 @@
 """Cost against specimen size: time per particle-step and peak memory per engine, serial and 2 ranks/threads.
 
 Specimens: ~1e3 spheres from the ESyS packer on a 33.5 mm box, the paper's 50 mm packing (3348), and
-tiles of that packing (3x1x1 = 10044, 3x3x1 = 30132, 4x4x2 = 107136 spheres) side by side; the bonds
-are found by gap over the whole tiled set (bonds across tile faces included), exactly as for any file
-specimen. Law and loading are the `quasistatic` preset's (dt 0.002, platens at 0.5 mm/s), a fixed number
-of steps per size (the platens barely touch: this measures the stepping cost of the bonded solid).
+`specimen.tiles` of that packing (3x1x1 = 10044, 3x3x1 = 30132, 4x4x2 = 107136, 10x10x3 = 1004400 spheres)
+side by side; the bonds are found by gap over the whole tiled set (bonds across tile faces included),
+exactly as for any specimen. Law and loading are the `quasistatic` preset's (dt 0.002, platens at
+0.5 mm/s), a fixed number of steps per size (the platens barely touch: this measures the stepping cost of
+the bonded solid).
 
 Time per particle-step = the engine's own stepping time / (N x steps): LIGGGHTS' "Loop time", YADE's
 and ESyS's timers (yade_solve_s / esys_solve_s), the reference's whole child process. Peak memory =
-the largest summed RSS of the engine's process tree (all ranks), sampled every 0.1 s. The wrapper's
-share: the runner's set-up (specimen, stability limit, rendering the inputs) and parse (reading the
-output, dataset) against the engine's time. An engine stops at the first size whose run exceeds
-MAX_RUN_S (said so in the table); only LIGGGHTS goes to 1e5.
+the largest summed RSS of the engine's process tree (all ranks), sampled every 0.1 s, also per sphere.
+The wrapper's share: the runner's set-up (specimen, stability limit, writing the inputs) plus parse
+(reading the output, dataset) over the engine's time, with the runner's own breakdown of both
+(run.json timings_breakdown_s). An engine stops at the first size whose run exceeds MAX_RUN_S (said so
+in the table) unless --steps is given; only LIGGGHTS goes to 1e5 by default (--all-sizes: every engine).
 
     .venv/bin/python benchmarks/scaling.py --out results/bench/scaling [--engines ...] [--sizes 1e3,3e3,...]
+    # peak memory only, few steps, every engine to 1e6:
+    .venv/bin/python benchmarks/scaling.py --out results/bench/scaling_memory --sizes 1e4,1e5,1e6 --parallel 1 \
+        --engines reference,yade,esys --steps 20 --all-sizes
+    # one `demcross run` end to end, demcross's and the engine's memory apart (docs/benchmarks.md, the 1e6 run):
+    .venv/bin/python benchmarks/scaling.py --out results/bench/scaling_1e6 --end-to-end benchmarks/scaling_1e6.toml \
+        --engines liggghts --parallel 2 --steps 2000
+    # the figure from several tables:
+    .venv/bin/python benchmarks/scaling.py --out results/bench/scaling_all --replot A/scaling.csv B/scaling.csv
 """
 
 from __future__ import annotations

@@ -248,6 +248,7 @@ def _execute_locked(req, adapter, options, profile, target, specimen, scenario, 
             "fidelity": adapter.fidelity_table(scenario, options) + loadcases.fidelity_rows(adapter, scenario),
             "host": host_info(),
             "allow_unstable": req.allow_unstable,
+            "timings_breakdown_s": stages.parts,  # filled in as the run goes, so a failed run has its part too
         }
         log_lines: list[str] = []
         status, failure = STATUS_OK, None
@@ -306,7 +307,6 @@ def _execute_locked(req, adapter, options, profile, target, specimen, scenario, 
             t_parse = time.perf_counter() - t1
             meta["timings_s"] = {"setup": t_setup, "solve": t_solve, "parse": t_parse,
                                  "total": time.perf_counter() - t0, **results.engine_timings}
-            meta["timings_breakdown_s"] = stages.parts
             meta["summary"] = summarise(df)
         except EngineFailure as exc:
             status, failure = STATUS_ENGINE_FAILURE, exc

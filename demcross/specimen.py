@@ -328,14 +328,16 @@ def tiled_pairs(base_xyz, base_r, lo, period, tiles, tolerance: float, xyz, r):
     d = np.linalg.norm(u[base[:, 1]] + offset * period - u[base[:, 0]], axis=1)
     near = d - base_r[base[:, 0]] - base_r[base[:, 1]] <= tolerance + SEARCH_MARGIN * reach
     base, offset = base[near], offset[near].astype(np.int64)
-    n0, count = len(base_r), int(np.prod(tiles))
-    grid = np.array(np.unravel_index(np.arange(count), tuple(tiles))).T  # (count, 3), c fastest as tile_packing
-    other = grid[:, None, :] + offset[None, :, :]
-    valid = np.all((other >= 0) & (other < tiles), axis=2)
-    other_index = np.ravel_multi_index(tuple(np.where(valid[..., None], other, 0).transpose(2, 0, 1)), tuple(tiles))
-    first = np.arange(count)[:, None] * n0 + base[None, :, 0]
-    second = other_index * n0 + base[None, :, 1]
-    pairs = np.column_stack([first[valid], second[valid]])
+    n0 = len(base_r)
+    tile_index = np.arange(int(np.prod(tiles))).reshape(tuple(tiles))  # c fastest, as tile_packing
+    first, second = [np.zeros(0, dtype=np.int64)], [np.zeros(0, dtype=np.int64)]
+    for o in np.unique(offset, axis=0):  # per offset (at most 27): the tiles whose neighbour there exists
+        pick = np.all(offset == o, axis=1)
+        source = tile_index[tuple(slice(max(0, -k), t - max(0, k)) for k, t in zip(o, tiles))].ravel()
+        target = tile_index[tuple(slice(max(0, k), t - max(0, -k)) for k, t in zip(o, tiles))].ravel()
+        first.append((source[:, None] * n0 + base[pick, 0][None, :]).ravel())
+        second.append((target[:, None] * n0 + base[pick, 1][None, :]).ravel())
+    pairs = np.column_stack([np.concatenate(first), np.concatenate(second)])
     return gap_filter(xyz, r, pairs, tolerance)
 
 
