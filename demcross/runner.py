@@ -16,6 +16,7 @@ import shlex
 import shutil
 import sys
 import time
+from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from datetime import datetime, timezone
@@ -254,10 +255,15 @@ def _execute_locked(req, adapter, options, profile, target, specimen, scenario, 
         status, failure = STATUS_OK, None
         stages.mark("setup", "probe_and_run_json")
         try:
-            specimen.write_csv(job.inputs)
-            stages.mark("setup", "specimen_csv")
-            warnings = adapter.check(job)
-            adapter.write_inputs(job)
+            # the specimen's CSVs are formatted outside the GIL while the adapter writes its own inputs (no
+            # adapter reads them before the engine starts): at 1e6 spheres both take seconds
+            with ThreadPoolExecutor(1) as pool:
+                csv_written = pool.submit(specimen.write_csv, job.inputs)
+                warnings = adapter.check(job)
+                adapter.write_inputs(job)
+                stages.mark("setup", "engine_inputs")
+                csv_written.result()
+                stages.mark("setup", "specimen_csv_after_engine_inputs")
             argv, env_extra = adapter.command(job)
             meta["command"] = argv
             meta["command_env"] = env_extra
@@ -268,7 +274,6 @@ def _execute_locked(req, adapter, options, profile, target, specimen, scenario, 
                 f'cd "$(dirname "$0")/.."\n{env_words + " " if env_words else ""}{shlex.join(argv)}\n'
             )
             rerun.chmod(0o755)
-            stages.mark("setup", "engine_inputs")
             meta["inputs_sha256"] = inputs_digest(job.inputs)  # what `demcross rerun` checks for edits
             stages.mark("setup", "inputs_digest")
             meta["warnings"] = warnings
