@@ -267,9 +267,11 @@ def plot(df, out: Path) -> None:
 
     ok = df[df["status"] == "ok"].sort_values("particles")
     fig, axes = plt.subplots(1, 3, figsize=(16, 4.5))
-    for (engine, par), g in ok.groupby(["engine", "parallel"]):
-        style = "-" if par == 1 else "--"
-        label = f"{engine} x{par}"
+    if "measured" not in ok:
+        ok = ok.assign(measured="")
+    for (engine, par, measured), g in ok.fillna({"measured": ""}).groupby(["engine", "parallel", "measured"]):
+        style = ("-" if par == 1 else "--") if not measured else ":"
+        label = f"{engine} x{par}" + (f" ({measured})" if measured else "")
         timed = g[g["s_per_particle_step"].notna() & (g["steps"] >= 100)]  # a 20-step memory run times little
         memory = g[g["peak_rss_mb"].notna()]
         share = g[g["wrapper_over_engine"].notna() & (g["engine_solve_s"] > 10)]
