@@ -269,8 +269,12 @@ def plot(df, out: Path) -> None:
     fig, axes = plt.subplots(1, 3, figsize=(16, 4.5))
     if "measured" not in ok:
         ok = ok.assign(measured="")
+    colours = {"liggghts": "C0", "reference": "C1", "yade": "C2", "esys": "C3"}
+    sessions = sorted(set(ok["measured"].fillna("")))
     for (engine, par, measured), g in ok.fillna({"measured": ""}).groupby(["engine", "parallel", "measured"]):
-        style = ("-" if par == 1 else "--") if not measured else ":"
+        latest = measured == sessions[-1]
+        style = dict(color=colours.get(engine, "k"), ls="-" if par == 1 else "--", marker="o" if latest else "x",
+                     alpha=1.0 if latest else 0.45)
         label = f"{engine} x{par}" + (f" ({measured})" if measured else "")
         timed = g[g["s_per_particle_step"].notna() & (g["steps"] >= 100)]  # a 20-step memory run times little
         memory = g[g["peak_rss_mb"].notna()]
@@ -279,7 +283,7 @@ def plot(df, out: Path) -> None:
                             (axes[1], memory, memory["peak_rss_mb"] * 1024 / memory["particles"]),
                             (axes[2], share, share["wrapper_over_engine"])):
             if len(part):
-                ax.plot(part["particles"], y, "o" + style, label=label)
+                ax.plot(part["particles"], y, label=label, **style)
     axes[2].axhline(0.05, color="grey", lw=0.8, ls=":")
     labels = ("engine time per particle-step, s", "peak RSS of the engine processes per sphere, KB",
               "(set-up + parse) / engine time, runs > 10 s")

@@ -642,11 +642,8 @@ def read_specimen_folder(folder: Path) -> Specimen:
 
 
 def file_sha256(path: Path) -> str:
-    h = hashlib.sha256()
     with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 22), b""):
-            h.update(chunk)
-    return h.hexdigest()
+        return hashlib.file_digest(f, "sha256").hexdigest()
 
 
 def inputs_digest(folder: Path) -> dict[str, str]:
