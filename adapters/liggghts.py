@@ -62,6 +62,7 @@ from demcross.loadcases import boundary as load_case_boundary
 from demcross.loadcases.base import BOTTOM_GRIP, TOP_GRIP
 from demcross.scenario import Scenario
 from demcross.snapshots import SnapshotFrame, broken_bonds_per_particle
+from demcross.specimen import write_text_table
 
 from . import liggghts_build
 from .base import TEMPLATES, Adapter, EngineInfo, FidelityItem, Job, Level, Mpirun, Profile, Results, render_template
@@ -420,22 +421,31 @@ class LiggghtsAdapter(Adapter):
         for axis, a, b in zip("xyz", lo, hi):
             lines.append(f"{float(a)!r} {float(b)!r} {axis}lo {axis}hi")
         lines += ["", "Bond Coeffs", "", "1", "", "Atoms", ""]
-        density = _number(sc.law.density)
         types = np.full(n, FREE_TYPE)
         if grip is not None:
             types[grip == TOP_GRIP], types[grip == BOTTOM_GRIP] = TOP_TYPE, BOTTOM_TYPE
-        for k in range(n):
-            x, y, z = sp.positions[k].tolist()
-            lines.append(f"{k + 1} {int(types[k])} {x!r} {y!r} {z!r} {2.0 * float(sp.radii[k])!r} {density} 1")
+        path = job.inputs / "specimen.data"
+        path.write_text("\n".join(lines) + "\n")
+        # Sections by columns (write_text_table, every float to the last bit): a line per atom and per bond
+        # in Python took 9 s of the set-up at 1e5 spheres on a loaded machine.
+        atom = np.arange(1, n + 1)
+        write_text_table(path, {"atom": atom, "type": types, "x": sp.positions[:, 0], "y": sp.positions[:, 1],
+                                "z": sp.positions[:, 2], "diameter": 2.0 * sp.radii,
+                                "density": np.full(n, float(sc.law.density)), "molecule": np.ones(n, dtype=np.int64)},
+                         delimiter=" ", header=False, append=True)
         if sp.velocities is not None:
-            lines += ["", "Velocities", ""]
-            for k in range(n):
-                vx, vy, vz = sp.velocities[k].tolist()
-                lines.append(f"{k + 1} {vx!r} {vy!r} {vz!r} 0 0 0")
+            with open(path, "a") as f:
+                f.write("\nVelocities\n\n")
+            zero = np.zeros(n)
+            write_text_table(path, {"atom": atom, "vx": sp.velocities[:, 0], "vy": sp.velocities[:, 1],
+                                    "vz": sp.velocities[:, 2], "wx": zero, "wy": zero, "wz": zero},
+                             delimiter=" ", header=False, append=True)
         if m:
-            lines += ["", "Bonds", ""]
-            lines += [f"{b + 1} 1 {i + 1} {j + 1}" for b, (i, j) in enumerate(sp.bonds.tolist())]
-        (job.inputs / "specimen.data").write_text("\n".join(lines) + "\n")
+            with open(path, "a") as f:
+                f.write("\nBonds\n\n")
+            write_text_table(path, {"bond": np.arange(1, m + 1), "type": np.ones(m, dtype=np.int64),
+                                    "atom1": sp.bonds[:, 0] + 1, "atom2": sp.bonds[:, 1] + 1},
+                             delimiter=" ", header=False, append=True)
         write_rest_lengths(sp.n, sp.bonds, sp.rest_lengths, job.inputs / REST_LENGTHS)
 
     @staticmethod
