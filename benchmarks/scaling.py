@@ -272,9 +272,9 @@ def plot(df, out: Path) -> None:
     colours = {"liggghts": "C0", "reference": "C1", "yade": "C2", "esys": "C3"}
     sessions = sorted(set(ok["measured"].fillna("")))
     for (engine, par, measured), g in ok.fillna({"measured": ""}).groupby(["engine", "parallel", "measured"]):
-        latest = measured == sessions[-1]
-        style = dict(color=colours.get(engine, "k"), ls="-" if par == 1 else "--", marker="o" if latest else "x",
-                     alpha=1.0 if latest else 0.45)
+        first = len(sessions) > 1 and measured == sessions[0]  # the oldest series, faded
+        style = dict(color=colours.get(engine, "k"), ls="-" if par == 1 else "--",
+                     marker="xos^v"[sessions.index(measured) % 5], alpha=0.45 if first else 1.0)
         label = f"{engine} x{par}" + (f" ({measured})" if measured else "")
         timed = g[g["s_per_particle_step"].notna() & (g["steps"] >= 100)]  # a 20-step memory run times little
         memory = g[g["peak_rss_mb"].notna()]
