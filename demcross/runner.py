@@ -16,6 +16,7 @@ import shlex
 import shutil
 import sys
 import time
+from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from datetime import datetime, timezone
@@ -142,6 +143,22 @@ def resolve_dt(scenario: Scenario, specimen: Specimen, allow_unstable: bool,
                               predicted_error=predicted_error(dt, limit))
 
 
+class Stages:
+    """Seconds per stage of the set-up and the parse, each from the end of the one before."""
+
+    def __init__(self, t0: float):
+        self.last = t0
+        self.parts: dict[str, dict[str, float]] = {"setup": {}, "parse": {}}
+
+    def restart(self, t: float) -> None:
+        self.last = t
+
+    def mark(self, phase: str, stage: str) -> None:
+        now = time.perf_counter()
+        self.parts[phase][stage] = now - self.last
+        self.last = now
+
+
 def host_info() -> dict:
     try:
         load = os.getloadavg()
@@ -188,21 +205,25 @@ def _execute(req: RunRequest) -> Path:
     out.prepare_parent()
     target = out.path
 
+    stages = Stages(t0)  # where set-up and parse spend their time: run.json timings_breakdown_s
     budget.check(req.scenario, req.engine, req.limits)
     specimen = build_specimen(req.scenario)
     if req.carved is not None:
         specimen.extra["geometry"] = req.carved
+    stages.mark("setup", "specimen")
     loadcases.check(adapter, req.scenario, specimen)  # the engine runs this case; the case's own refusals
     # an engine whose law deviates (ESyS's binned stiffnesses) is held to the limit of its own stiffnesses
     emulated = adapter.emulated_law(req.scenario, specimen, options)
     scenario, limit = resolve_dt(req.scenario, specimen, req.allow_unstable, emulated)
+    stages.mark("setup", "stability")
     info = adapter.probe(profile)
     if not info.found:
         raise EngineFailure(f"engine {req.engine!r} is not available: {info.detail}")
     z0 = initial_platen_z(specimen.positions[:, 2], specimen.radii, scenario.loading.platen_gap)
 
     try:
-        return _execute_locked(req, adapter, options, profile, target, specimen, scenario, limit, info, z0, t0)
+        return _execute_locked(req, adapter, options, profile, target, specimen, scenario, limit, info, z0, t0,
+                               stages)
     except OSError as exc:
         # disk full or a folder made read-only mid-run: the partial folder is gone, earlier runs untouched
         raise EngineFailure(
@@ -211,7 +232,8 @@ def _execute(req: RunRequest) -> Path:
         ) from None
 
 
-def _execute_locked(req, adapter, options, profile, target, specimen, scenario, limit, info, z0, t0) -> Path:
+def _execute_locked(req, adapter, options, profile, target, specimen, scenario, limit, info, z0, t0,
+                    stages: Stages) -> Path:
     from demcross.adapters.base import Job
 
     out = RunTarget(target)
@@ -235,13 +257,21 @@ def _execute_locked(req, adapter, options, profile, target, specimen, scenario, 
             "fidelity": adapter.fidelity_table(scenario, options) + loadcases.fidelity_rows(adapter, scenario),
             "host": host_info(),
             "allow_unstable": req.allow_unstable,
+            "timings_breakdown_s": stages.parts,  # filled in as the run goes, so a failed run has its part too
         }
         log_lines: list[str] = []
         status, failure = STATUS_OK, None
+        stages.mark("setup", "probe_and_run_json")
         try:
-            specimen.write_csv(job.inputs)
-            warnings = adapter.check(job)
-            adapter.write_inputs(job)
+            # the specimen's CSVs are formatted outside the GIL while the adapter writes its own inputs (no
+            # adapter reads them before the engine starts): at 1e6 spheres both take seconds
+            with ThreadPoolExecutor(1) as pool:
+                csv_written = pool.submit(specimen.write_csv, job.inputs)
+                warnings = adapter.check(job)
+                adapter.write_inputs(job)
+                stages.mark("setup", "engine_inputs")
+                csv_written.result()
+                stages.mark("setup", "specimen_csv_after_engine_inputs")
             argv, env_extra = adapter.command(job)
             meta["command"] = argv
             meta["command_env"] = env_extra
@@ -253,6 +283,7 @@ def _execute_locked(req, adapter, options, profile, target, specimen, scenario, 
             )
             rerun.chmod(0o755)
             meta["inputs_sha256"] = inputs_digest(job.inputs)  # what `demcross rerun` checks for edits
+            stages.mark("setup", "inputs_digest")
             meta["warnings"] = warnings
             for w in warnings:
                 log_lines.append(f"warning: {w}")
@@ -269,18 +300,23 @@ def _execute_locked(req, adapter, options, profile, target, specimen, scenario, 
                 tail = "\n".join(adapter.filter_log(engine_text).strip().splitlines()[-15:])
                 raise EngineFailure(f"{req.engine} exited with code {rc}; last lines of its log:\n{tail}")
             t1 = time.perf_counter()
+            stages.restart(t1)
             try:
                 results = adapter.read_outputs(job)
                 df = dataset.normalise(results.dataset)
             except (ValueError, KeyError) as exc:
                 raise EngineFailure(f"{req.engine} output under raw/ is malformed: {exc}") from None
+            stages.mark("parse", "read_outputs")
             snapshots.write_frames(tmp, results.snapshots, specimen.radii, specimen.positions)
+            stages.mark("parse", "snapshots")
             check_output_steps(df, scenario, req.engine)
             blowup = dataset.finite_or_blowup(df) or detect_blowup(df, scenario, specimen)
             if blowup:
                 raise EngineFailure(f"{req.engine} blew up: {blowup}")
+            stages.mark("parse", "blowup_check")
             dataset.write(df, tmp)
             meta["response"] = response.write(df, scenario, specimen, tmp)
+            stages.mark("parse", "dataset_and_response")
             t_parse = time.perf_counter() - t1
             meta["timings_s"] = {"setup": t_setup, "solve": t_solve, "parse": t_parse,
                                  "total": time.perf_counter() - t0, **results.engine_timings}
