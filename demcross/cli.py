@@ -152,8 +152,7 @@ def stability(scenario, overrides, as_json, no_limits):
     budget.check(sc, None, _limits(None, no_limits))
     sp = build_specimen(sc)
     _, step = resolve_dt(sc, sp, allow_unstable=True)
-    auto = sc.model_copy(deep=True)
-    auto.time.dt = "auto"
+    auto = sc.model_copy(update={"time": sc.time.model_copy(update={"dt": "auto"})})  # scenarios are frozen
     _, auto_step = resolve_dt(auto, sp, allow_unstable=True)
     limit = {**step.as_dict(), "dt_auto": auto_step.dt,
              "dt_auto_predicted_error": auto_step.predicted_error}

@@ -380,3 +380,11 @@ def test_the_predicted_error_of_an_absurd_dt_is_infinite_not_an_overflow():
     limit = StabilityLimit(dt_limit=math.inf, omega_max=0.0, dt_gershgorin=math.inf, dt_single_spring=math.inf,
                            spheres_in_platen_reach=2.0, omega_platen=1.0e3)
     assert predicted_error(1e300, limit) == math.inf
+
+
+def test_the_stability_command_reports_the_limit_and_the_auto_dt():
+    proc = demcross_in_process("stability", "smoke", "--json")
+    assert proc.returncode == 0, proc.stderr
+    limit = json.loads(proc.stdout)
+    assert 0 < limit["dt_gershgorin"] <= limit["dt_limit"]
+    assert 0 < limit["dt_auto"] <= 0.5 * limit["dt_limit"] and limit["dt_auto_predicted_error"] <= 1e-4
