@@ -252,9 +252,10 @@ def test_simple_cubic_lattice_modulus_under_platens_and_confined(tmp_path, case)
         assert df["side_force_N"].isna().all()
 
 
-def test_simple_cubic_lattice_in_tension_breaks_whole_layers_at_the_closed_form_strain(tmp_path):
-    n, d_t = 4, 1e-4
-    df, table, props = run_response(tmp_path, n=n, case="tension", steps=3600, every=1)
+def check_lattice_tension(df, table, props, n: int, d_t: float, modulus_rel: float = 1e-4) -> int:
+    """The closed forms of an n-layer simple-cubic lattice pulled by its grips (every engine's test):
+    whole layers of vertical bonds break in one step, at the strain where n - 1 bonds share the grips'
+    travel; the modulus is the series one; the grips are pulled. Returns the first row with a break."""
     columns = 4
     broken = df["bonds_broken_tension"].to_numpy()
     first = int(np.flatnonzero(broken > 0)[0])
@@ -265,10 +266,18 @@ def test_simple_cubic_lattice_in_tension_breaks_whole_layers_at_the_closed_form_
     closed_form = (n - 1) * d_t / (2 * n * R)  # n - 1 bonds share the grips' travel
     step_strain = strain[first] - strain[first - 1]
     assert abs(strain[first] - closed_form) <= 1e-3 * closed_form + step_strain
-    assert props["youngs_modulus_Pa"] == pytest.approx(lattice_modulus(n, n - 1), rel=1e-4)
-    assert props["peak_stress_Pa"] == pytest.approx(K * math.pi * R * R * d_t / (2 * R) ** 2, rel=0.01)
+    assert props["youngs_modulus_Pa"] == pytest.approx(lattice_modulus(n, n - 1), rel=modulus_rel)
     # the grips: compression-positive columns, so the specimen in tension pulls them (negative)
     assert df["top_force_N"].iloc[first - 1] < 0 and df["bottom_force_N"].iloc[first - 1] < 0
+    return first
+
+
+def test_simple_cubic_lattice_in_tension_breaks_whole_layers_at_the_closed_form_strain(tmp_path):
+    n, d_t = 4, 1e-4
+    # dt = "auto" is 2.86 ms here: the break comes in step 2707 of the 3600
+    df, table, props = run_response(tmp_path, n=n, case="tension", steps=3600, every=1)
+    check_lattice_tension(df, table, props, n, d_t)
+    assert props["peak_stress_Pa"] == pytest.approx(K * math.pi * R * R * d_t / (2 * R) ** 2, rel=0.01)
     assert df["platen_gap_m"].iloc[-1] > df["platen_gap_m"].iloc[0] == pytest.approx(2 * n * R, rel=1e-12)
 
 

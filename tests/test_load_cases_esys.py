@@ -20,7 +20,7 @@ import pytest
 
 from demcross.law import platen_travel, sphere_mass
 from helpers import demcross, run_ok, write_scenario
-from test_load_cases import K, R, lattice_modulus, sc_scenario
+from test_load_cases import K, R, check_lattice_tension, lattice_modulus, sc_scenario
 
 pytestmark = pytest.mark.engine("esys")
 
@@ -181,20 +181,11 @@ def test_tension_lattice_breaks_whole_layers_at_the_closed_form_strain(tmp_path)
     path = sc_scenario(tmp_path, n=n, case="tension", steps=900, every=1, acceleration=8e-5)
     esys, emulated = esys_and_emulated(tmp_path, path)
     assert (esys["bonds_intact"] == emulated["bonds_intact"]).all()
-    broken = esys["bonds_broken_tension"].to_numpy()
-    first = int(np.flatnonzero(broken > 0)[0])
-    columns = 4
-    assert broken[first] % columns == 0 and 0 < broken[first] <= (n - 1) * columns
-    assert int(esys["bonds_intact"].iloc[-1]) >= n * 4  # the horizontal bonds hold
     table, props = response_of(tmp_path / "esys")
-    strain = table["axial_strain"].to_numpy()
-    closed_form = (n - 1) * d_t / (2 * n * R)
-    assert abs(strain[first] - closed_form) <= 1e-3 * closed_form + (strain[first] - strain[first - 1])
-    assert props["youngs_modulus_Pa"] == pytest.approx(lattice_modulus(n, n - 1), rel=1e-3)
+    first = check_lattice_tension(esys, table, props, n, d_t, modulus_rel=1e-3)
     assert props["peak_stress_Pa"] == pytest.approx(K * math.pi * R * R * d_t / (2 * R) ** 2, rel=0.01)
     for col in ("top_force_N", "bottom_force_N"):
         assert rel(esys[col].iloc[:first], emulated[col].iloc[:first]) < SAVER_DIGITS, col
-    assert esys["top_force_N"].iloc[first - 1] < 0 and esys["bottom_force_N"].iloc[first - 1] < 0
     assert rel(esys["platen_gap_m"], emulated["platen_gap_m"]) < ROUND_OFF
 
 

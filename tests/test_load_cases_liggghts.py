@@ -15,7 +15,7 @@ import pandas as pd
 import pytest
 from helpers import run_ok, write_scenario
 from test_liggghts import liggghts, liggghts_binary, ranks_args  # noqa: F401 (fixtures)
-from test_load_cases import K, R, lattice_modulus, sc_scenario
+from test_load_cases import K, R, check_lattice_tension, lattice_modulus, sc_scenario
 
 from demcross.law import sphere_mass
 
@@ -106,20 +106,11 @@ def test_confined_smoke_matches_the_reference_to_round_off_before_the_first_brea
 @pytest.mark.parametrize("ranks", RANKS)
 def test_simple_cubic_lattice_in_tension_breaks_whole_layers_at_the_closed_form_strain(tmp_path, liggghts, ranks):
     n, d_t = 4, 1e-4
-    # 3500 steps: past the break (s = 1.5e-4 m) at the auto dt (2.31 ms today; the break near step 3350)
+    # 3500 steps: past the break (s = 1.5e-4 m) at the auto dt (2.86 ms; the break in step 2707)
     path = sc_scenario(tmp_path, n=n, case="tension", steps=3500, every=1)
     lig, ref = run_pair(tmp_path, path, ranks)
     table = pd.read_parquet(tmp_path / "lig" / "response.parquet")
-    props = response_of(tmp_path / "lig")
-    broken = lig["bonds_broken_tension"].to_numpy()
-    first = int(np.flatnonzero(broken > 0)[0])
-    assert broken[first] % 4 == 0 and 0 < broken[first] <= (n - 1) * 4  # whole layers of vertical bonds
-    assert int(lig["bonds_intact"].iloc[-1]) >= n * 4  # the horizontal bonds hold
-    strain = table["axial_strain"].to_numpy()
-    closed_form = (n - 1) * d_t / (2 * n * R)
-    assert abs(strain[first] - closed_form) <= 1e-3 * closed_form + (strain[first] - strain[first - 1])
-    assert props["youngs_modulus_Pa"] == pytest.approx(lattice_modulus(n, n - 1), rel=1e-4)
-    assert lig["top_force_N"].iloc[first - 1] < 0 and lig["bottom_force_N"].iloc[first - 1] < 0
+    first = check_lattice_tension(lig, table, response_of(tmp_path / "lig"), n, d_t)
     # the reference: the same break step, the same grip forces and the grips' faces to round-off
     assert same_counts(lig, ref)
     assert (lig["platen_gap_m"].to_numpy() == ref["platen_gap_m"].to_numpy()).all()

@@ -18,7 +18,7 @@ import pytest
 
 from demcross.law import sphere_mass
 from helpers import run_ok, write_scenario
-from test_load_cases import K, R, lattice_modulus, sc_scenario
+from test_load_cases import K, R, check_lattice_tension, sc_scenario
 
 pytestmark = pytest.mark.engine("yade")
 
@@ -103,21 +103,12 @@ def test_simple_cubic_lattice_confined_has_the_platen_modulus_and_silent_side_wa
 
 
 def test_simple_cubic_lattice_in_tension_breaks_a_whole_layer_in_one_step(tmp_path):
-    n, d_t, columns = 4, 1e-4, 4
-    # the break comes near step 3354 at the accuracy rule's dt (2.3 ms): run a little past it
+    n, d_t = 4, 1e-4
+    # the break comes in step 2707 at the accuracy rule's dt (2.86 ms): 3600 steps run past it
     path = sc_scenario(tmp_path, n=n, case="tension", steps=3600, every=1)
     df = run_ok(path, "yade", tmp_path / "run")
-    props = response(tmp_path / "run")
     table = pd.read_parquet(tmp_path / "run" / "response.parquet")
-    broken = df["bonds_broken_tension"].to_numpy()
-    first = int(np.flatnonzero(broken > 0)[0])
-    assert broken[first] % columns == 0 and 0 < broken[first] <= (n - 1) * columns
-    assert int(df["bonds_intact"].iloc[-1]) >= n * 4  # the horizontal bonds hold
-    strain = table["axial_strain"].to_numpy()
-    closed_form = (n - 1) * d_t / (2 * n * R)
-    assert abs(strain[first] - closed_form) <= 1e-3 * closed_form + (strain[first] - strain[first - 1])
-    assert props["youngs_modulus_Pa"] == pytest.approx(lattice_modulus(n, n - 1), rel=1e-4)
-    assert df["top_force_N"].iloc[first - 1] < 0 and df["bottom_force_N"].iloc[first - 1] < 0
+    check_lattice_tension(df, table, response(tmp_path / "run"), n, d_t)
 
 
 # ----------------------------------------------------------------------------- the presets
