@@ -746,7 +746,7 @@ def calibrate(path: Path, out: Path, engine: str = "reference", cores: int = 2, 
     if plan.method.name == "grainlearning":
         from .calibrate_bayes import search_grainlearning
 
-        history, extra = search_grainlearning(plan, runner, tol)
+        history, extra = search_grainlearning(plan, runner)
     else:
         history = search_scaling(plan, runner, tol) if plan.method.name == "scaling" else search_grid(plan, runner)
     best = min(history, key=lambda c: ranking(c, plan))

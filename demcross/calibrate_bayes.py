@@ -21,7 +21,8 @@ Stages.
 Budget. The candidates left after the stage, C = (budget - runs used) // runs per candidate, are split into
 I = max(2, min(MAX_ITERATIONS, C // max(SAMPLES_PREFERRED, n_min))) iterations of N = C // I samples,
 n_min = samples_floor(parameters) (the minimum budget gives C >= 2 n_min).
-The search stops after the first iteration whose best candidate meets the tolerance, when GrainLearning's
+The search stops after the first iteration in which a candidate meets the calibration (calibrate.meets:
+the tolerance and every limit), when GrainLearning's
 uncertainty coefficient falls below its tolerance (`sigma_tol`: the ensemble has collapsed), when the budget
 is spent, when every sample of an iteration failed, or when GrainLearning cannot train its proposal.
 
@@ -47,7 +48,7 @@ from importlib import metadata
 import numpy as np
 
 from .calibrate import (MODULUS_TARGETS, STIFFNESS, Candidate, Plan, Runner, clip, failed_experiments, geometric_mean,
-                        log_ratio_targets, worst_misfit)
+                        log_ratio_targets, meets, worst_misfit)
 from .errors import InputError
 
 GRAINLEARNING = "grainlearning==2.0.5"  # the version checked on numpy 2 (install it with --no-deps)
@@ -112,7 +113,7 @@ def weighted_summary(values: np.ndarray, weights: np.ndarray) -> dict[str, float
     return {"mean": mean, "std": std, **{f"q{round(q * 100):02d}": float(v) for q, v in zip(QUANTILES, qs)}}
 
 
-def search_grainlearning(plan: Plan, runner: Runner, tolerance: float) -> tuple[list[Candidate], dict]:
+def search_grainlearning(plan: Plan, runner: Runner) -> tuple[list[Candidate], dict]:
     """The candidates in the order they were made, and calibration.json's `posterior` and `grainlearning`."""
     gl = grainlearning_module()
     bounds = plan.parameters
@@ -200,7 +201,7 @@ def search_grainlearning(plan: Plan, runner: Runner, tolerance: float) -> tuple[
             "values": {n: v.tolist() for n, v in values.items()}, "sigma": float(np.ravel(system.sigma_max)[0]),
             "ess": float(np.ravel(ibf.Bayes_filter.ess)[-1]), "runs_used": runner.runs_used,
             "best_worst_misfit": min(worst_misfit(c, plan) for c in weighed)})
-        if info["iterations"][-1]["best_worst_misfit"] <= tolerance:
+        if any(meets(c, plan) for c in weighed):  # the test calibrate() judges the result by, limits included
             info["stop"] = "tolerance met"
             break
         if np.ravel(system.sigma_max)[0] <= system.sigma_tol:
