@@ -8,7 +8,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from demcross.blowup import break_energies, detect_blowup, initial_energy
+from demcross.blowup import break_energies, detect_blowup, initial_energy, is_bonded
 from demcross.law import contact_area
 from demcross.scenario import validate
 from demcross.specimen import Specimen, cache_dir
@@ -81,6 +81,27 @@ def test_strain_energy_of_a_prestretched_bond_counts_as_put_in():
     ke = np.array([0.0, 0.9 * e0, 0.5 * e0, 0.9 * e0])  # the bond's energy turning into motion
     assert detect_blowup(table(ke), scenario(), sp) is None
     assert detect_blowup(table(ke), scenario(), two_spheres()) is not None  # same motion from rest: impossible
+
+
+def test_an_unbonded_overlap_counts_its_repulsion_energy_and_a_bonded_one_its_bond_energy_only():
+    # three spheres in a row, 1e-5 m overlaps; 0-1 is bonded (listed as 1, 0), 1-2 is not
+    x = np.array([[0.0, 0.0, 0.0], [2 * R - 1e-5, 0.0, 0.0], [4 * R - 2e-5, 0.0, 0.0]])
+    sp = Specimen(ids=np.arange(3), positions=x, radii=np.full(3, R), bonds=np.array([[1, 0]]),
+                  rest_lengths=np.array([2 * R - 1e-5]))
+    law = scenario(repulsion_stiffness=3000.0).law
+    assert initial_energy(sp, law, 0.0) == pytest.approx(0.5 * 3000 * contact_area(R, R) * 1e-10)
+
+
+def test_is_bonded_agrees_with_a_set_lookup_whichever_way_bonds_are_listed():
+    rng = np.random.default_rng(7)
+    n = 50
+    pairs = np.unique(np.sort(rng.integers(0, n, size=(300, 2)), axis=1), axis=0)
+    pairs = pairs[pairs[:, 0] < pairs[:, 1]]
+    bonds = pairs[rng.random(len(pairs)) < 0.5]
+    bonds = np.where(rng.random((len(bonds), 1)) < 0.5, bonds[:, ::-1], bonds)  # some listed j, i
+    wanted = {(int(min(a, b)), int(max(a, b))) for a, b in bonds}
+    assert is_bonded(pairs, bonds, n).tolist() == [(int(a), int(b)) in wanted for a, b in pairs]
+    assert not is_bonded(pairs, np.zeros((0, 2), int), n).any()
 
 
 def test_breaks_with_no_load_are_spurious():
