@@ -13,7 +13,7 @@ Runs go realisation by realisation (every preset and engine once, then the secon
 so an interrupted benchmark still has one of each; a run whose run.json says ok is not run again.
 
     nice -n 10 .venv/bin/python benchmarks/load_cases.py --out results/bench/load_cases \
-        [--presets ucs,brazilian,confined,tension] [--realisations reference=3,liggghts=3,yade=2,esys=2]
+        [--presets ucs,brazilian,confined,tension] [--realisations reference=3,liggghts=3,yade=2,esys=2] [--first 1]
 
 Writes OUT/runs.csv (one row per run), OUT/summary.csv and OUT/table.md (printed too).
 """
@@ -244,6 +244,8 @@ def main() -> None:
     parser.add_argument("--figure", type=Path, default=None,
                         help="where to draw the Brazilian disc's split (its LIGGGHTS realisation 0's snapshots)")
     parser.add_argument("--table-only", action="store_true", help="run nothing: the table of the runs so far")
+    parser.add_argument("--first", type=int, default=0, help="the first realisation to run (the earlier ones are "
+                        "another invocation's, e.g. the other core's)")
     parser.add_argument("--tag", default="", help="rows go to OUT/runs-TAG.csv, so that two invocations can run "
                         "at once; the table is made from every OUT/runs*.csv")
     args = parser.parse_args()
@@ -255,7 +257,7 @@ def main() -> None:
     runs_csv = args.out / (f"runs-{args.tag}.csv" if args.tag else "runs.csv")
     previous = pd.read_csv(runs_csv) if runs_csv.is_file() else pd.DataFrame()
     rows = []
-    for realisation in range(0 if args.table_only else max(counts.values())):
+    for realisation in range(args.first, args.first if args.table_only else max(counts.values())):
         for preset in presets:
             for engine, count in counts.items():
                 if realisation >= count:
