@@ -48,6 +48,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import eigsh
+from threadpoolctl import threadpool_limits
 
 from .law import contact_area, initial_platen_z, platen_travel, sphere_mass, wall_area
 from .loadcases.base import FREE
@@ -260,7 +261,11 @@ def largest_eigenvalue(K, masses: np.ndarray) -> tuple[float, float]:
                      default=0.0)
     if A.shape[0] <= 60:
         return float(np.linalg.eigvalsh(A.toarray()).max()), gershgorin
-    lam = eigsh(A, k=1, which="LA", return_eigenvectors=False, tol=1e-6, v0=np.ones(A.shape[0]))[0]
+    # ARPACK's vector operations gain nothing from OpenBLAS's threads, which spin: at 1e5 spheres the
+    # limit took 3.0-3.4 s of CPU and 4.6-5.1 s wall with them, 2.0-2.1 s and 3.0-3.4 s with one
+    # (docs/benchmarks.md, section 4c).
+    with threadpool_limits(limits=1, user_api="blas"):
+        lam = eigsh(A, k=1, which="LA", return_eigenvectors=False, tol=1e-6, v0=np.ones(A.shape[0]))[0]
     return float(lam), gershgorin
 
 
