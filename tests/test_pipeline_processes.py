@@ -115,10 +115,20 @@ def command(kind: str, tmp_path: Path, overrides: dict) -> list[str]:
             "--preset", "smoke", "--realisations", "1", "--cores", "1", "--out", out]
 
 
+def default_signals() -> None:
+    """In the child: the signals these tests send at their defaults, whatever ran the suite.
+
+    pytest under `nohup` (or a shell's background job) passes SIG_IGN for SIGHUP (SIGINT) on to every child, and
+    demcross honours an ignored signal, so without this the tests would test the runner's shell, not demcross.
+    """
+    for sig in (signal.SIGINT, signal.SIGHUP, signal.SIGTERM):
+        signal.signal(sig, signal.SIG_DFL)
+
+
 def start(argv: list[str], tmp_path: Path) -> subprocess.Popen:
-    # its own process group (a terminal's foreground job), SIGINT at its default whatever ran the tests
+    # its own process group, as a terminal's foreground job
     return subprocess.Popen(argv, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+                            start_new_session=True, preexec_fn=default_signals)
 
 
 KINDS = ["calibrate", "reproduce"]
