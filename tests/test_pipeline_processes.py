@@ -1,4 +1,4 @@
-"""Issue 22: `demcross calibrate` and `demcross reproduce` own their processes as `demcross run` does.
+"""Issue 22: `demcross calibrate`, `demcross reproduce` and `demcross envelope` own their processes as `demcross run` does.
 
 Any signal stops Snakemake, its jobs and their engines; SIGINT (to demcross alone, or to its process
 group as a terminal's Ctrl-C) exits 130 and the same command then resumes; a Snakemake lock left by a
@@ -111,6 +111,13 @@ def command(kind: str, tmp_path: Path, overrides: dict) -> list[str]:
     if kind == "calibrate":
         return [sys.executable, "-m", "demcross.cli", "calibrate", str(calibration(tmp_path, overrides)), "--out", out,
                 "--cores", "1"]
+    if kind == "envelope":
+        campaign = tmp_path / "campaign.toml"
+        # output at the servo's consolidation steps (400), which the response needs as a row
+        sets = ", ".join(json.dumps(f"{k}={v}") for k, v in {**overrides, "output.every": "100"}.items())
+        campaign.write_text(f'scenario = "pbm-envelope-smoke"\nconfining_stress_Pa = [5e6, 2e7]\nrealisations = 1\n'
+                            f'set = [{sets}]\n')
+        return [sys.executable, "-m", "demcross.cli", "envelope", str(campaign), "--out", out, "--cores", "1"]
     return [sys.executable, "-c", REPRODUCE, json.dumps(overrides), "reproduce", "--engine", "reference",
             "--preset", "smoke", "--realisations", "1", "--cores", "1", "--out", out]
 
@@ -159,8 +166,10 @@ def test_sigint_stops_everything_exits_130_and_the_same_command_resumes(tmp_path
     wait_until_nothing_is_left(tmp_path, 10)
 
 
-@pytest.mark.parametrize("kind", KINDS)
-@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP, signal.SIGKILL], ids=lambda s: s.name)
+@pytest.mark.parametrize("kind,sig", [(kind, sig) for kind in KINDS
+                                      for sig in (signal.SIGTERM, signal.SIGHUP, signal.SIGKILL)]
+                         + [("envelope", signal.SIGTERM)],  # the same pipeline code: one signal for it
+                         ids=lambda v: v.name if isinstance(v, signal.Signals) else v)
 def test_any_signal_stops_snakemake_its_jobs_and_their_engines(tmp_path, kind, sig):
     proc = start(command(kind, tmp_path, ENDLESS), tmp_path)
     wait_for_engine(proc, tmp_path)
