@@ -28,8 +28,10 @@ How the loading branch is found: an undamped specimen whose bonds fail together 
 rebound's force can exceed the failure stress (a simple-cubic lattice with k_r = 0.01 k measured 208 Pa
 after failing at 157 Pa), so the peak is not the maximum of the whole run. The branch ends at the first
 row where the stress has fallen below (1 - PEAK_DROP) of its running maximum while bonds have broken
-(bonds_intact below its first value; where an engine does not count bonds, the drop alone); the peak is
-that running maximum's row. A run whose stress never drops so is still loading: peak_reached = False.
+since that maximum (bonds_intact below its value at the maximum's row; where an engine does not count
+bonds, the drop alone); the peak is that running maximum's row. Breaks before the maximum do not count: a
+bond that breaks in the first steps (ESyS's bonds made across a gap start stretched by it) is not the
+failure of the specimen, and the wobble of the first rows after it is not a peak. A run whose stress never drops so is still loading: peak_reached = False.
 An oscillation without breaking, however large, does not end the branch. PEAK_DROP is 10 % because a
 quasi-static random packing softens gradually after its peak (`ucs` on LIGGGHTS, run for 9000 steps:
 only 8 % below its peak at the end), while a rebound follows a fall of most of the stress.

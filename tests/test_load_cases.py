@@ -148,6 +148,23 @@ def test_an_oscillation_without_breaking_does_not_end_the_loading_branch():
     assert measures.loading_branch_end(stress, None) is not None
 
 
+def test_bonds_broken_before_the_running_maximum_do_not_make_a_wobble_a_peak():
+    # ESyS's pbm-ucs (emulate = "esys"): gapped bonds break in the first steps, then the stress wobbles 10 %
+    # below its first maximum (4.24 -> 3.80 MPa) with no further break, and goes on to its real failure
+    strain, stress, intact, k = failing_curve()
+    intact = intact.copy()
+    intact[1:] -= 2  # two bonds gone by the second row, none more until the failure
+    stress[1], stress[2], stress[3] = 2.0 * stress[3], 2.1 * stress[3], 1.85 * stress[3]
+    assert stress[3] < 0.9 * stress[2] and stress[2] < stress[k]
+    assert measures.loading_branch_end(stress, intact) == k
+    df = platen_dataset(strain, stress, intact)
+    props = response.properties(response.response_table(df, scenario(), BOX), df, scenario(), BOX)
+    assert props["peak_stress_Pa"] == pytest.approx(stress[k], rel=1e-12)
+    # the same wobble with a bond broken since its maximum is a fall at breaking: the branch ends there
+    intact[3] -= 1
+    assert measures.loading_branch_end(stress, intact) == 2
+
+
 def test_disc_gives_the_brazilian_tensile_strength():
     d, t = 0.05, 0.02
     disc = ShapeGeometry("disc", (0.0, 0.0, 0.0), (t, d, d), d, d * t, diameter_m=d, thickness_m=t)

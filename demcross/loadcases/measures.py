@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 FIT_WINDOW = (0.10, 0.50)  # fractions of the peak stress between which the modulus is fitted
-PEAK_DROP = 0.10  # fall below the running maximum, with bonds broken, that ends the loading branch
+PEAK_DROP = 0.10  # fall below the running maximum, with bonds broken since it, that ends the loading branch
 MIN_FIT_ROWS = 2
 
 
@@ -46,7 +46,10 @@ class Curve:
 
 def loading_branch_end(stress: np.ndarray, intact: np.ndarray | None = None) -> int | None:
     """Row of the failure peak (demcross/response.py's docstring says why), or None while the run is still
-    loading: the first row whose stress is below (1 - PEAK_DROP) of the running maximum once bonds broke."""
+    loading: the first row whose stress is below (1 - PEAK_DROP) of the running maximum with bonds broken since
+    that maximum's row. Since, not since the start: breaks before the maximum are not its failure (ESyS's
+    gapped bonds break in the first steps, and the wobble of the first rows then ended the branch at 4 MPa on
+    pbm-ucs, whose stress went on to 120 MPa)."""
     stress = np.asarray(stress, dtype=float)
     if intact is not None:
         intact = np.asarray(intact, dtype=float)
@@ -57,7 +60,7 @@ def loading_branch_end(stress: np.ndarray, intact: np.ndarray | None = None) -> 
         if stress[k] > stress[best]:
             best = k
         peak = stress[best]
-        broken = intact is None or intact[k] < intact[0]
+        broken = intact is None or intact[k] < intact[best]
         if peak > 0 and stress[k] < (1.0 - PEAK_DROP) * peak and broken:
             return best
     return None
