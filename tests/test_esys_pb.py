@@ -20,7 +20,8 @@ import pytest
 
 from demcross.snapshots import read_particles_vtu
 from helpers import demcross, run_ok, write_scenario
-from test_parallel_bond import AREA, INERTIA, KN, MODES, M, R, V, discrete_theta, first_step_above, law, sphere
+from test_parallel_bond import (AREA, INERTIA, KN, KS, MODES, M, R, SPIN, V, discrete_theta, first_step_above, law,
+                                sphere)
 
 pytestmark = pytest.mark.engine("esys")
 
@@ -77,16 +78,29 @@ def test_a_tumbling_dimer_is_the_emulated_law_bit_for_bit(tmp_path):
     assert len(law_df) == 201
 
 
-@pytest.mark.parametrize("mode", ["axial", "twist"])
-def test_axial_and_twisting_modes_oscillate_at_their_closed_form(tmp_path, mode):
-    """Along a fixed line of centres Wang's normal force and twisting moment are the parallel bond's: the
-    modes keep the discrete frequency of their closed form, seen through ESyS's half-step kinetic energy
-    (6 significant digits in its savers)."""
-    first, second, omega2 = MODES[mode]
-    if mode == "twist":
-        # 1e4 x the reference test's 1e-8 rad: Wang's twist is 2 acos(cos(angle/2)), which rounds to 0 below
-        # 3e-8 rad (pinned by the first assertion) and is resolved to 1e-16/angle^2 above
-        first, second = {"wx": -1e4 * 0.1}, {"wx": 1e4 * 0.1}
+# Wang's angles are acos of numbers near 1, which rounds to 0 below 3e-8 rad: the modes of the angles run at
+# 1e4 x the reference tests' amplitudes (1e-7 m, 1e-4 rad), where acos resolves them to 1e-16/angle^2
+RESOLVED = 1e4
+TOUCHING_SPIN = -M * R * V / INERTIA  # the shear mode's common spin for touching spheres (no angular momentum)
+ESYS_MODES = {
+    # name: (motion of sphere 0, of sphere 1, omega^2), touching spheres (test_parallel_bond's MODES have a
+    # gap, which ESyS's rest length r_i + r_j would pre-stretch)
+    "axial": MODES["axial"],
+    "twist": ({"wx": -RESOLVED * SPIN}, {"wx": RESOLVED * SPIN}, MODES["twist"][2]),
+    # slide and a common spin: no relative rotation, so Wang's shear k_s (r_i + r_j) gamma, with gamma the
+    # angle of the centre line in sphere 0's frame, is the parallel bond's k_s A times the slide at the contact
+    "shear": ({"vy": -RESOLVED * V, "wz": RESOLVED * TOUCHING_SPIN}, {"vy": RESOLVED * V, "wz": RESOLVED * TOUCHING_SPIN},
+              KS * AREA * (2 / M + 2 * R * R / INERTIA)),
+}
+SHEAR_RATE = 2 * RESOLVED * V * (1 + M * R * R / INERTIA)  # d/dt of the slide at the contact, 2u - 2R theta
+
+
+@pytest.mark.parametrize("mode", list(ESYS_MODES))
+def test_axial_twisting_and_shear_modes_oscillate_at_their_closed_form(tmp_path, mode):
+    """Along a fixed line of centres Wang's normal force and twisting moment are the parallel bond's, and so
+    is its shear force while the spheres turn together: the modes keep the discrete frequency of their
+    closed form, seen through ESyS's half-step kinetic energy (6 significant digits in its savers)."""
+    first, second, omega2 = ESYS_MODES[mode]
     omega = math.sqrt(omega2)
     dt = 0.02 / omega
     steps = int(0.45 * math.pi / (omega * dt))
@@ -100,7 +114,7 @@ def test_axial_and_twisting_modes_oscillate_at_their_closed_form(tmp_path, mode)
     np.testing.assert_allclose(energy / energy[0], half_step_energy(discrete_theta(omega, dt), n), rtol=2e-5, atol=2e-6)
 
 
-def test_the_bending_and_shear_modes_are_wangs_not_the_parallel_bonds(tmp_path):
+def test_the_bending_mode_is_wangs_not_the_parallel_bonds(tmp_path):
     """Wang's bond turns a relative rotation into half the bending moment and a shear force: the bending
     mode of the parallel bond is not an eigenmode of ESyS's bond, whose motion the emulated law follows."""
     first, second, omega2 = MODES["bending"]
@@ -137,6 +151,53 @@ def test_a_dimer_breaks_in_tension_at_its_tensile_strength(tmp_path):
     assert df["bonds_broken_tension"].isna().all() and df["bonds_broken_shear"].isna().all()
 
 
+def test_a_dimer_breaks_in_shear_at_its_cohesion(tmp_path):
+    """The shear mode (no tensile strength): F_s/S_max > 1 with S_max = c A exactly per bond, in the step
+    the closed form says, as the emulated law, which says it was the shear test (ESyS does not)."""
+    first, second, omega2 = ESYS_MODES["shear"]
+    omega = math.sqrt(omega2)
+    dt = 0.02 / omega
+    theta = discrete_theta(omega, dt)
+    cohesion = 0.5 * KS * SHEAR_RATE / omega  # half the peak shear stress of the oscillation
+    sc = dimer(tmp_path, "slide", first, second, dt, 60, bond_cohesion=cohesion)
+    df = run_ok(sc, "esys", tmp_path / "slide" / "esys")
+    emulated = run_ok(sc, "reference", tmp_path / "slide" / "emulated", *EMULATE)
+    step = first_step_above(cohesion, KS * SHEAR_RATE * dt, theta, 60)  # tau = |F_s|/A = ks x slide
+    intact = df.set_index("step")["bonds_intact"]
+    assert (intact[step - 1], intact[step]) == (1, 0)
+    assert df["bonds_intact"].tolist() == emulated["bonds_intact"].tolist()
+    breaks = pd.read_csv(tmp_path / "slide" / "emulated" / "raw" / "bond_breaks.csv")
+    assert breaks[["step", "mode"]].values.tolist() == [[step, "shear"]]
+    assert df["bonds_broken_shear"].isna().all()
+
+
+def test_tension_lowers_the_shear_strength_by_esys_coupled_criterion(tmp_path):
+    """Shear and axial modes at once (independent in the linear range): ESyS breaks the bond when
+    F_s/S_max > 1 - F_n/N_max, earlier than the parallel bond's tau > c alone (phi = 0), in the step the
+    two closed-form oscillations say."""
+    first, second, omega2 = ESYS_MODES["shear"]
+    omega_s, omega_a = math.sqrt(omega2), math.sqrt(2 * KN * AREA / M)
+    dt = 0.02 / max(omega_s, omega_a)
+    pull = RESOLVED * V / 4  # each sphere away from the other: tension
+    first, second = {**first, "vx": -pull}, {**second, "vx": pull}
+    n = np.arange(0, 80)
+    theta_s, theta_a = discrete_theta(omega_s, dt), discrete_theta(omega_a, dt)
+    tau = KS * SHEAR_RATE * dt / math.sin(theta_s) * np.sin(n * theta_s)
+    sigma = KN * 2 * pull * dt / math.sin(theta_a) * np.sin(n * theta_a)
+    cohesion, strength = float(0.8 * tau.max()), float(2.0 * sigma.max())
+    coupled = int(n[tau / cohesion > 1 - sigma / strength][0])
+    alone = int(n[tau > cohesion][0])
+    assert coupled < alone
+    sc = dimer(tmp_path, "both", first, second, dt, 80, bond_cohesion=cohesion, bond_tensile_strength=strength,
+               bond_friction_angle=0.0)
+    df = run_ok(sc, "esys", tmp_path / "both" / "esys")
+    intact = df.set_index("step")["bonds_intact"]
+    assert (intact[coupled - 1], intact[coupled]) == (1, 0)
+    law_run = tmp_path / "both" / "law"
+    run_ok(sc, "reference", law_run)
+    assert pd.read_csv(law_run / "raw" / "bond_breaks.csv")[["step", "mode"]].values.tolist() == [[alone, "shear"]]
+
+
 def test_local_damping_is_the_laws(tmp_path):
     """LocalDamping and RotLocalDamping act after every other interaction with the half-step velocity: a
     damped axial dimer takes about the closed-form share per half cycle and equals the emulated law."""
@@ -161,7 +222,9 @@ def test_an_oblique_impact_in_gross_sliding_spins_by_mu_and_the_normal_impulse(t
     """RotFriction at the middle of two equal spheres' overlap, slipping at mu x the normal force."""
     mu, vn, vt = 0.2, 0.02, 0.06
     omega = math.sqrt(2 * KN * AREA / M)
-    dt = 0.001 / omega
+    # 188 steps: the spin and the energy are 7e-5 and 1.2e-5 from the closed form, as at 3769 (dt = 0.001/omega:
+    # 8e-5, 1e-5; ESyS, 2026-12-21 22:23 UTC, load 14), in a sixth of the time
+    dt = 0.02 / omega
     steps = int(1.2 * math.pi / omega / dt)
     sc = write_scenario(tmp_path / "impact", [sphere(-R, vx=vn / 2, vy=-vt / 2), sphere(R, vx=-vn / 2, vy=vt / 2)], [],
                         law=law(friction=mu), time={"dt": dt, "steps": steps}, engines=NO_PLATENS)
