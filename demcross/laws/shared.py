@@ -8,7 +8,9 @@ module (adapters/drivers.py copy_driver).
   wall       F = k_w * pi * r^2 * penetration, one-sided (a platen only pushes);
   platens    move toward the centre along z, exactly s(t) at step boundaries;
   gauge      the mid-height gauge's radial strain (demcross/loadcases/base.py says which spheres), here so
-             that a driver computes it as the reference does.
+             that a driver computes it as the reference does;
+  servo      the servo-controlled walls of `triaxial` (demcross/loadcases/triaxial.py): the two formulas
+             and ServoWalls, their per-step update, which the reference and the YADE and ESyS drivers run.
 """
 
 from __future__ import annotations
@@ -139,3 +141,74 @@ def servo_move(force: float, stiffness: float, target_force: float, gain: float,
 def servo_contacts(penetration, max_move: float):
     """Which spheres count in a servo wall's stiffness (servo_move): penetration > -max_move."""
     return np.asarray(penetration) > -max_move
+
+
+class ServoWalls:
+    """The six servo walls of `triaxial`, step by step (demcross/loadcases/triaxial.py, docs/load-cases.md
+    "The servo walls"): where they are for the next force evaluation, and their update from its forces.
+
+    One home for every engine that moves its walls from Python (the reference, the YADE and ESyS drivers,
+    which get this file beside them). servo: boundary.json's "servo" (stress_Pa, consolidation_steps,
+    ramp_steps, gain, max_move_m); side_walls: its "side_walls" (name, axis, inward, position_m at step 0);
+    bottom_z0, top_z0: the platens at step 0; travel(k): the platens' travel k steps after the consolidation.
+    """
+
+    def __init__(self, servo: dict, side_walls, bottom_z0: float, top_z0: float, travel):
+        self.stress, self.consolidation = servo["stress_Pa"], servo["consolidation_steps"]
+        self.ramp, self.gain, self.max_move = servo["ramp_steps"], servo["gain"], servo["max_move_m"]
+        self.walls = [dict(w) for w in side_walls]  # position_m is updated in place
+        self.z = [float(bottom_z0), float(top_z0)]
+        self.z_consolidated = None
+        self.travel = travel
+        self.step = 0  # the step whose forces are computed next
+        self.at_forces = self.state()
+
+    def position(self, name: str) -> float:
+        return next(w["position_m"] for w in self.walls if w["name"] == name)
+
+    def state(self) -> dict:
+        """The walls where the last forces saw them: gaps and platen heights."""
+        return {"bottom": self.z[0], "top": self.z[1],
+                "gap_x": self.position("x_high") - self.position("x_low"),
+                "gap_y": self.position("y_high") - self.position("y_low")}
+
+    def wall_stiffness(self, x, r, wall_k) -> dict:
+        """Each wall's K for servo_move: wall_k summed over the spheres servo_contacts counts."""
+        x, r, wall_k = np.asarray(x, dtype=float), np.asarray(r, dtype=float), np.asarray(wall_k, dtype=float)
+        planes = [("bottom", 2, +1, self.z[0]), ("top", 2, -1, self.z[1])]
+        planes += [(w["name"], w["axis"], w["inward"], w["position_m"]) for w in self.walls]
+        return {name: float(wall_k[servo_contacts(r - inward * (x[:, axis] - at), self.max_move)].sum())
+                for name, axis, inward, at in planes}
+
+    def after_forces(self, pushes: dict, x, r, wall_k) -> dict:
+        """Move the walls on for the next step from this step's forces; pushes: each wall's push by name
+        (bottom, top, x_low, ...); x, r, wall_k: the spheres now and their wall stiffnesses k_w pi r^2.
+        Returns the dataset's wall columns of this step."""
+        n = self.step
+        self.at_forces = self.state()
+        stiffness = self.wall_stiffness(x, r, wall_k)
+        target = servo_target(self.stress, n, self.ramp)
+        height, gap_x, gap_y = self.z[1] - self.z[0], self.at_forces["gap_x"], self.at_forces["gap_y"]
+        area = {"x": height * gap_y, "y": height * gap_x, "bottom": gap_x * gap_y, "top": gap_x * gap_y}
+
+        def move(name, area_key):
+            return servo_move(pushes[name], stiffness[name], target * area[area_key], self.gain, self.max_move)
+
+        moves = {w["name"]: move(w["name"], w["name"][0]) for w in self.walls}
+        consolidating = n + 1 <= self.consolidation
+        if consolidating:
+            platen_moves = [move("bottom", "bottom"), move("top", "top")]
+        for wall in self.walls:
+            wall["position_m"] += wall["inward"] * moves[wall["name"]]
+        if consolidating:
+            self.z = [self.z[0] + platen_moves[0], self.z[1] - platen_moves[1]]
+            if n + 1 == self.consolidation:
+                self.z_consolidated = list(self.z)
+        else:
+            travel = float(self.travel(n + 1 - self.consolidation))
+            self.z = [self.z_consolidated[0] + travel, self.z_consolidated[1] - travel]
+        self.step = n + 1
+        s = self.at_forces
+        return {"side_force_x_N": 0.5 * (pushes["x_low"] + pushes["x_high"]),
+                "side_force_y_N": 0.5 * (pushes["y_low"] + pushes["y_high"]),
+                "side_gap_x_m": s["gap_x"], "side_gap_y_m": s["gap_y"], "platen_gap_m": s["top"] - s["bottom"]}

@@ -8,7 +8,7 @@ side walls keep holding the confining stress. Refused: a shape other than a box 
 platen gap, a consolidation that is not a multiple of output.every or leaves no step to load.
 
 The servo, step by step (every engine does exactly this; the formulas are demcross.laws.shared's
-servo_target and servo_move, which the drivers get a copy of):
+servo_target and servo_move, and the steps below are its ServoWalls, which the drivers get a copy of):
   1. the forces of step n are computed with every wall at its step-n position;
   2. each servo wall's push F (sum of k_w pi r^2 p over the spheres it penetrates by p > 0) and the sum K
      of those spheres' k_w pi r^2 are summed over the spheres;
@@ -44,7 +44,7 @@ from __future__ import annotations
 import numpy as np
 
 from demcross.errors import InputError
-from demcross.laws.shared import platen_travel, servo_contacts, servo_move, servo_target
+from demcross.laws.shared import ServoWalls, platen_travel
 
 from . import confined
 from .base import Boundary, Servo
@@ -209,66 +209,12 @@ def properties(curve: Curve, geometry, scenario) -> dict:
 # ----------------------------------------------------------------------------- the reference engine's part
 
 
-class ReferenceServo:
-    """The servo walls inside the reference solvers: where the six walls are for the next force evaluation,
-    and their update from its forces (the module's docstring, steps 1-4)."""
+class ReferenceServo(ServoWalls):
+    """The servo walls inside the reference solvers: demcross.laws.shared.ServoWalls (the module's
+    docstring, steps 1-4, in its one home, which the YADE and ESyS drivers run too) with the platens'
+    travel of the scenario's motion law."""
 
     def __init__(self, servo_params: dict, side_walls: list[dict], platens: dict, dt: float):
-        self.stress, self.consolidation = servo_params["stress_Pa"], servo_params["consolidation_steps"]
-        self.ramp, self.gain, self.max_move = servo_params["ramp_steps"], servo_params["gain"], servo_params["max_move_m"]
-        self.walls = [dict(w) for w in side_walls]  # position_m is updated in place
-        self.z = [float(platens["bottom_z0"]), float(platens["top_z0"])]
-        self.z_consolidated: list[float] | None = None
-        self.motion = (platens["motion"], platens["acceleration"], platens["velocity"])
-        self.dt = dt
-        self.step = 0  # the step whose forces are computed next
-        self.at_forces = self.state()
-
-    def position(self, name: str) -> float:
-        return next(w["position_m"] for w in self.walls if w["name"] == name)
-
-    def state(self) -> dict:
-        """The walls where the last forces saw them: gaps and platen heights."""
-        return {"bottom": self.z[0], "top": self.z[1],
-                "gap_x": self.position("x_high") - self.position("x_low"),
-                "gap_y": self.position("y_high") - self.position("y_low")}
-
-    def wall_stiffness(self, x: np.ndarray, r: np.ndarray, wall_k: np.ndarray) -> dict[str, float]:
-        """Each wall's K for servo_move: wall_k summed over the spheres servo_contacts counts."""
-        planes = [("bottom", 2, +1, self.z[0]), ("top", 2, -1, self.z[1])]
-        planes += [(w["name"], w["axis"], w["inward"], w["position_m"]) for w in self.walls]
-        return {name: float(wall_k[servo_contacts(r - inward * (x[:, axis] - at), self.max_move)].sum())
-                for name, axis, inward, at in planes}
-
-    def after_forces(self, pushes: dict[str, float], x: np.ndarray, r: np.ndarray, wall_k: np.ndarray) -> dict:
-        """Move the walls on for the next step from this step's forces; pushes: each wall's push by name
-        (bottom, top, x_low, ...); x, r, wall_k: the spheres now and their wall stiffnesses k_w pi r^2.
-        Returns the dataset's wall columns of this step."""
-        n = self.step
-        self.at_forces = self.state()
-        stiffness = self.wall_stiffness(x, r, wall_k)
-        target = servo_target(self.stress, n, self.ramp)
-        height, gap_x, gap_y = self.z[1] - self.z[0], self.at_forces["gap_x"], self.at_forces["gap_y"]
-        area = {"x": height * gap_y, "y": height * gap_x, "bottom": gap_x * gap_y, "top": gap_x * gap_y}
-
-        def move(name, area_key):
-            return servo_move(pushes[name], stiffness[name], target * area[area_key], self.gain, self.max_move)
-
-        moves = {w["name"]: move(w["name"], w["name"][0]) for w in self.walls}
-        consolidating = n + 1 <= self.consolidation
-        if consolidating:
-            platen_moves = [move("bottom", "bottom"), move("top", "top")]
-        for wall in self.walls:
-            wall["position_m"] += wall["inward"] * moves[wall["name"]]
-        if consolidating:
-            self.z = [self.z[0] + platen_moves[0], self.z[1] - platen_moves[1]]
-            if n + 1 == self.consolidation:
-                self.z_consolidated = list(self.z)
-        else:
-            travel = float(platen_travel((n + 1 - self.consolidation) * self.dt, *self.motion))
-            self.z = [self.z_consolidated[0] + travel, self.z_consolidated[1] - travel]
-        self.step = n + 1
-        s = self.at_forces
-        return {"side_force_x_N": 0.5 * (pushes["x_low"] + pushes["x_high"]),
-                "side_force_y_N": 0.5 * (pushes["y_low"] + pushes["y_high"]),
-                "side_gap_x_m": s["gap_x"], "side_gap_y_m": s["gap_y"], "platen_gap_m": s["top"] - s["bottom"]}
+        motion = (platens["motion"], platens["acceleration"], platens["velocity"])
+        super().__init__(servo_params, side_walls, platens["bottom_z0"], platens["top_z0"],
+                         lambda k: platen_travel(k * dt, *motion))
