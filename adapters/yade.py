@@ -43,6 +43,10 @@ two-particle test in tests/test_yade.py that fails loudly if a YADE upgrade chan
   platen travel); a grip's force is the sum of the forces on its spheres, and its spheres are left out
   of the kinetic energy, as the reference does. With a mid-height gauge (inputs/gauge.csv) series.csv ends
   with radial_strain: the driver's demcross.laws.shared.radial_strain of the gauge spheres' x, y at the row.
+* servo walls (`triaxial`): the six boxes above, moved by demcross.laws.shared.ServoWalls (copied beside the
+  driver as shared.py, the reference's own ServoWalls) from each step's box forces (read after the contact fix),
+  each box aimed by state.vel at the servo's next position; series.csv then has the servo's columns
+  (SERVO_COLUMNS) after side_force_N, and the platen gap is where the servo put the platens.
 * integrator: NewtonIntegrator (damping 0, gravity 0, rotations blocked) is a leapfrog; at step 0 the
   script takes half a kick back (v(-1/2) = v0 - dt/2*F0/m), which makes it velocity Verlet exactly,
   positions and all. Kinetic energy is reported at step boundaries from v(n) = v(n-1/2) + dt/2*F(n)/m,
@@ -82,6 +86,7 @@ SCRIPT = "crush.py"
 # the parallel bond's driver (CohFrict), which imports crush.py beside it for the boundaries and outputs
 PB_SCRIPT = "parallel_bond.py"
 GRIP_PATH = "grip_path.csv"
+SERVO_PATH = "servo_path.csv"  # triaxial: the platens' travel k steps after the consolidation
 # what the driver writes to raw/series.csv: the dataset columns a platen crush has
 SERIES_COLUMNS = ["step", "time_s", "top_force_N", "bottom_force_N", "platen_gap_m", "bonds_intact",
                   "bonds_broken_tension", "bonds_broken_compression", "kinetic_energy_J"]
@@ -89,6 +94,8 @@ PB_SERIES_COLUMNS = ["step", "time_s", "top_force_N", "bottom_force_N", "platen_
                      "bonds_broken_tension", "bonds_broken_shear", "kinetic_energy_J", "rotational_kinetic_energy_J"]
 SIDE_FORCE_COLUMN = "side_force_N"  # series.csv's last column when the load case has side walls
 RADIAL_STRAIN_COLUMN = "radial_strain"  # and after it, with a mid-height gauge (loadcases/base.py)
+# with servo walls (triaxial), between the side force and the gauge (templates/yade/crush.py SERVO_HEADER)
+SERVO_COLUMNS = ["side_force_x_N", "side_force_y_N", "side_gap_x_m", "side_gap_y_m"]
 # YADE's own start-up lines, on stdout and stderr, which cannot be switched off.
 BANNER = re.compile(
     r"^(Welcome to Yade .*|Using python version: .*|XMLRPC info provider on .*|TCP python prompt on .*"
@@ -96,14 +103,15 @@ BANNER = re.compile(
 )
 
 
-def write_grip_path(job: Job, count: int) -> None:
+def write_grip_path(job: Job, count: int, name: str = GRIP_PATH) -> None:
     """inputs/grip_path.csv: each grip's travel s(t) away from the centre and its speed at steps 0..count-1,
-    the platens' travel law (demcross.laws.nowicki) that the reference's grips follow."""
+    the platens' travel law (demcross.laws.shared.platen_travel) that the reference's grips follow; as
+    inputs/servo_path.csv (name), the platens' travel k steps after a triaxial consolidation."""
     ld = job.scenario.loading
     t = np.arange(count) * job.dt
     motion = (ld.motion, ld.acceleration, ld.velocity)
     pd.DataFrame({"step": np.arange(count), "travel_m": platen_travel(t, *motion),
-                  "speed_m_s": platen_speed(t, *motion)}).to_csv(job.inputs / GRIP_PATH, index=False,
+                  "speed_m_s": platen_speed(t, *motion)}).to_csv(job.inputs / name, index=False,
                                                                   float_format="%.17g")
 
 
@@ -130,6 +138,11 @@ class YadeAdapter(Adapter):
         "grips": ("exact", "gripped spheres with every DOF blocked (blockedDOFs 'xyzXYZ'), state.vel aimed each step "
                            "at z0 +- s(t) of the next step (inputs/grip_path.csv); each grip's force is the sum of "
                            "the forces on its spheres"),
+        "servo_walls": ("exact", "the side walls' and platens' boxes moved by demcross.laws.shared.ServoWalls (the "
+                                 "servo's one home, copied beside the driver) from each step's box forces after the "
+                                 "contact fix, each box aimed by state.vel at its next position (its face rounded to "
+                                 "the ulp of its centre); after the consolidation the platens follow "
+                                 "inputs/servo_path.csv's travel from where it left them"),
     }
 
     # under the parallel bond YADE's CohFrict law is not the law's (yade_pb.VARIANTS): the reference runs it
@@ -241,6 +254,8 @@ class YadeAdapter(Adapter):
         case.write(job.inputs)
         if case.grip is not None:
             write_grip_path(job, steps + 2)
+        if case.servo is not None:
+            write_grip_path(job, steps + 2, SERVO_PATH)
         lo = (sp.positions - sp.radii[:, None]).min(axis=0)
         hi = (sp.positions + sp.radii[:, None]).max(axis=0)
         size = float(max(np.max(hi - lo), 2 * sp.radii.max()))
@@ -289,6 +304,7 @@ class YadeAdapter(Adapter):
         rotates = job.scenario.law.model == "parallel-bond"
         series = PB_SERIES_COLUMNS if rotates else SERIES_COLUMNS
         columns = series + [SIDE_FORCE_COLUMN] if boundary.side_walls else series
+        columns = columns + SERVO_COLUMNS if boundary.servo is not None else columns
         columns = columns + [RADIAL_STRAIN_COLUMN] if boundary.gauge is not None else columns
         df = read_raw_table("yade", job.raw / "series.csv", columns, job.scenario.output_steps())
         if not job.options.platens:

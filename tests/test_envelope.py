@@ -139,10 +139,16 @@ def test_a_bad_campaign_is_refused_naming_the_field(tmp_path, fields, expected):
 
 
 def test_an_engine_without_servo_walls_is_exit_2_before_any_run(tmp_path):
+    from demcross.registry import engine_names, get_adapter
     from helpers import demcross
 
-    proc = demcross("envelope", write_campaign(tmp_path / "c.toml"), "--out", tmp_path / "o", "--engine", "yade")
-    assert proc.returncode == 2 and "Traceback" not in proc.stderr and "--engine 'yade': it cannot run loading.case = 'triaxial'" in proc.stderr
+    without = [name for name in engine_names() if "servo_walls" not in get_adapter(name).boundary_parts]
+    if not without:
+        pytest.skip("every engine has servo walls")
+    engine = without[0]
+    proc = demcross("envelope", write_campaign(tmp_path / "c.toml"), "--out", tmp_path / "o", "--engine", engine)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert f"--engine '{engine}': it cannot run loading.case = 'triaxial'" in proc.stderr
     assert "servo_walls" in proc.stderr and not (tmp_path / "o" / "runs").exists()
 
 

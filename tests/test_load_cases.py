@@ -230,6 +230,12 @@ def test_tension_signs_extension_and_tension_positive():
 
 R = 0.002
 K = 1000.0
+# the paper's law under servo walls, in seconds: confined-smoke's packing and law as a triaxial test at 0.02 Pa,
+# slow enough to break bonds after its consolidation (first break at step 412 of 600 on the reference); each
+# engine with servo walls equals the reference on it (tests/test_load_cases_ENGINE.py)
+NOWICKI_TRIAXIAL = ("confined-smoke", "--set", 'loading.case="triaxial"', "--set", "loading.confining_stress=0.02",
+                    "--set", "loading.velocity=0.001", "--set", "loading.consolidation_steps=200",
+                    "--set", "time.steps=600")
 
 
 def lattice(n: int, columns: int = 2, r: float = R) -> list[dict]:

@@ -1,4 +1,5 @@
-"""YADE's part of the `confined` (side walls) and `tension` (grips) load cases, against the reference.
+"""YADE's part of the `confined` (side walls), `tension` (grips) and `triaxial` (servo walls) load cases,
+against the reference.
 
 Side walls are fixed boxes like the platens (adapters/yade.py boundary_parts), grips are spheres with
 every DOF blocked and their velocity aimed at z0 +- s(t). Both are claimed exact: a few spheres, the
@@ -18,7 +19,7 @@ import pytest
 
 from demcross.laws.shared import sphere_mass
 from helpers import run_ok, write_scenario
-from test_load_cases import K, R, check_lattice_tension, sc_scenario
+from test_load_cases import NOWICKI_TRIAXIAL, K, R, check_lattice_tension, sc_scenario
 
 pytestmark = pytest.mark.engine("yade")
 
@@ -128,14 +129,33 @@ def test_smoke_presets_match_the_reference_to_round_off_before_the_first_break(t
         assert r["side_force_N"].iloc[:rows].max() > 0  # the walls do push before the first break
 
 
+SERVO = ["side_force_x_N", "side_force_y_N", "side_gap_x_m", "side_gap_y_m", "side_force_N"]
+
+
+def test_servo_walls_under_the_paper_law_match_the_reference_to_round_off_through_the_breaks(tmp_path):
+    """The servo's boxes (shared.ServoWalls in the driver) hold, move and load as the reference's planes:
+    every row's wall forces and gaps to round-off (measured 6e-14 of each column's largest value, 2026-12-21),
+    the same bonds intact in every row, breaks included, and the same response."""
+    scenario, *sets = NOWICKI_TRIAXIAL
+    y = run_ok(scenario, "yade", tmp_path / "yade", *sets)
+    r = run_ok(scenario, "reference", tmp_path / "reference", *sets)
+    assert_round_off(y, r, FORCES + SERVO)
+    assert y["bonds_intact"].tolist() == r["bonds_intact"].tolist()
+    assert 0 < first_break_row(r) < len(r)
+    props_y, props_r = response(tmp_path / "yade"), response(tmp_path / "reference")
+    for name in ("confining_stress_held_Pa", "consolidated_axial_stress_Pa", "deviatoric_peak_Pa", "youngs_modulus_Pa"):
+        assert props_y[name] == pytest.approx(props_r[name], rel=1e-9), name
+
+
 def test_the_driver_writes_the_side_force_and_gauge_columns_the_adapter_reads():
     import ast
 
     from demcross.adapters.base import TEMPLATES
-    from demcross.adapters.yade import RADIAL_STRAIN_COLUMN, SIDE_FORCE_COLUMN
+    from demcross.adapters.yade import RADIAL_STRAIN_COLUMN, SERVO_COLUMNS, SERVO_PATH, SIDE_FORCE_COLUMN
 
     tree = ast.parse((TEMPLATES / "yade" / "crush.py").read_text())
-    for header, column in (("SIDE_FORCE_HEADER", SIDE_FORCE_COLUMN), ("RADIAL_STRAIN_HEADER", RADIAL_STRAIN_COLUMN)):
+    for header, column in (("SIDE_FORCE_HEADER", SIDE_FORCE_COLUMN), ("RADIAL_STRAIN_HEADER", RADIAL_STRAIN_COLUMN),
+                           ("SERVO_HEADER", SERVO_COLUMNS), ("SERVO_PATH", SERVO_PATH)):
         value = next(n.value for n in tree.body if isinstance(n, ast.Assign) and n.targets[0].id == header)
         assert ast.literal_eval(value) == column
 
@@ -180,6 +200,9 @@ assert c == (0.0, 0.7, 2.0) and e == (5.0, 0.5, 5.0), (c, e)
 # spheres push the low wall toward -x and the high wall toward +y: both compression, positive
 assert crush.side_force([(-3.0, 9.0, 9.0), (9.0, 1.0, 9.0)], walls) == 2.0
 assert math.isnan(crush.side_force([], []))
+named = [dict(w, name=n) for w, n in zip(walls, ("x_low", "y_high"))]
+pushes = crush.servo_pushes([(-3.0, 9.0, 9.0), (9.0, 1.0, 9.0)], named, [(0.0, 0.0, -4.0), (0.0, 0.0, 5.0)])
+assert pushes == {"x_low": 3.0, "y_high": 1.0, "bottom": 4.0, "top": 5.0}, pushes
 boundary, grip, path = crush.read_boundary(sys.argv[1])
 assert grip == [1, 0, -1] and path == [(0.0, 0.0), (0.25, 0.5)], (grip, path)
 assert crush.grip_faces(boundary, 0.25) == (-0.25, 1.25)

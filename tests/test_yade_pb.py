@@ -263,3 +263,43 @@ def test_pbm_smoke_equals_the_reference_emulating_yade(smoke):
         assert yade[column].tolist() == emulated[column].tolist(), column
     assert yade["bonds_broken_tension"].iloc[-1] > 0 and yade["bonds_broken_shear"].iloc[-1] > 0
     assert breaks(smoke["tmp"] / "yade") == breaks(smoke["tmp"] / "emulated")
+
+
+# ----------------------------------------------------------------------------- servo walls (triaxial)
+
+# column -> tolerance relative to its largest value (measured 2026-12-21: forces 2.8e-12, gaps 7e-16, kinetic
+# energy 1.0e-11, rotational 8e-11, which sums tiny spins)
+SERVO_COLUMNS = {"top_force_N": 1e-11, "bottom_force_N": 1e-11, "platen_gap_m": 1e-14, "side_force_x_N": 1e-11,
+                 "side_force_y_N": 1e-11, "side_gap_x_m": 1e-14, "side_gap_y_m": 1e-14, "kinetic_energy_J": 1e-9,
+                 "rotational_kinetic_energy_J": 1e-9}
+
+
+def test_pbm_triaxial_smoke_holds_its_confining_stress_within_1_percent_on_yade(tmp_path):
+    """The issue's done-when on YADE: through the axial loading the side walls stay within 1 % of 10 MPa
+    (measured 0.18 %, the reference emulating YADE 0.18 %, the law itself 0.16 %), after a hydrostatic
+    consolidation (the platens were servo walls too)."""
+    df = run_ok("pbm-triaxial-smoke", "yade", tmp_path / "yade")
+    import json
+
+    props = json.loads((tmp_path / "yade" / "run.json").read_text())["response"]
+    assert props["confining_stress_deviation"] < 0.01
+    assert props["consolidated_axial_stress_Pa"] == pytest.approx(1e7, rel=0.01)
+    axial = df["step"] >= props["consolidation_steps"]
+    assert float(df["top_force_N"][axial].iloc[-1]) > 1.5 * float(df["top_force_N"][axial].iloc[0])
+    assert props["youngs_modulus_Pa"] > 0 and 0 < props["poissons_ratio"] < 0.5
+
+
+def test_servo_walls_equal_the_reference_emulating_yade_without_damping(tmp_path):
+    """pbm-triaxial-smoke without local damping, 200 steps of axial loading: every wall force, gap and
+    energy to round-off of the emulated law (SERVO_COLUMNS), the same bonds.
+    With the preset's damping (0.7) the runs part by up to 1e-5 over its 1000 steps (measured): YADE's damping
+    sign rule sign(a (v + dt/2 a)) jumps by 2 x 0.7 |a| when round-off flips a near-zero product, and the
+    specimen's dynamics amplify it."""
+    sets = ["--set", "law.local_damping=0.0", "--set", "time.steps=600", "--set", "output.snapshots=[0, 600]"]
+    yade = run_ok("pbm-triaxial-smoke", "yade", tmp_path / "yade", *sets)
+    emulated = run_ok("pbm-triaxial-smoke", "reference", tmp_path / "emulated", *EMULATE, *sets)
+    assert yade["step"].tolist() == emulated["step"].tolist()
+    for column, tolerance in SERVO_COLUMNS.items():
+        assert largest(yade, emulated, column) < tolerance, column
+    assert yade["bonds_intact"].tolist() == emulated["bonds_intact"].tolist()
+    assert float(emulated["side_force_x_N"].iloc[-1]) > 0

@@ -14,6 +14,9 @@ How JCFpm becomes the paper's law (adapters/yade.py explains each point and test
   true contact (law.contact_area, law.wall_area).
 Load cases (boundary.json): side walls are fixed boxes like the platens, so the same wall law and contact
 fix hold; gripped spheres have every DOF blocked and are aimed by state.vel at z0 +- s(t) each step.
+Servo walls (`triaxial`, boundary.json["servo"]): the same six boxes, moved by shared.ServoWalls (the servo's
+one home, demcross/laws/shared.py) from each step's wall forces, every box aimed by state.vel at the position
+the servo gives it for the next step; after the consolidation the platens follow servo_path.csv's travel.
 
 Under `yade -x` this file runs as __main__ with YADE's names imported, and main() runs the crush.
 Imported as a module (tests/test_drivers.py, on Debian's python3 without YADE), only the pure parts
@@ -45,6 +48,10 @@ SERIES_HEADER = ["step", "time_s", "top_force_N", "bottom_force_N", "platen_gap_
 # the last columns of series.csv when the load case has side walls (confined) and a mid-height gauge
 SIDE_FORCE_HEADER = "side_force_N"
 RADIAL_STRAIN_HEADER = "radial_strain"
+# and, with servo walls (triaxial), after side_force_N: each pair's mean push and the distance between its planes
+SERVO_HEADER = ["side_force_x_N", "side_force_y_N", "side_gap_x_m", "side_gap_y_m"]
+# the platens' travel k steps after the consolidation (demcross.laws.shared.platen_travel), with servo walls
+SERVO_PATH = "servo_path.csv"
 SNAPSHOT_HEADER = ["x", "y", "z", "vx", "vy", "vz", "broken_bonds"]
 # tan(-45 deg), exactly: JCFpm's shear criterion with Fs = 0 becomes l0 - l > FsMax/kn.
 TAN_COMPRESSION_BREAK = -1.0
@@ -74,6 +81,27 @@ def read_gauge(folder, boundary):
     if not gauge:
         return None
     return [int(row["row"]) for row in read_rows(os.path.join(folder, gauge["file"]))]
+
+
+def read_servo_travel(folder, boundary):
+    """The platens' travel k = 0, 1, ... steps after the consolidation (inputs/servo_path.csv, the travel
+    column), or None without servo walls."""
+    if not boundary.get("servo"):
+        return None
+    return [float(row["travel_m"]) for row in read_rows(os.path.join(folder, SERVO_PATH))]
+
+
+def servo_pushes(wall_forces, walls, platen_forces):
+    """Each servo wall's push by name (compression positive, what shared.ServoWalls.after_forces takes):
+    wall_forces, the force vector on each side wall's body; platen_forces, the bottom's and the top's."""
+    pushes = {w["name"]: -w["inward"] * f[w["axis"]] for f, w in zip(wall_forces, walls)}
+    pushes.update(bottom=-platen_forces[0][2], top=platen_forces[1][2])
+    return pushes
+
+
+def servo_row(columns):
+    """series.csv's servo columns (SERVO_HEADER) from the servo's wall columns of the step."""
+    return tuple(columns[name] for name in SERVO_HEADER)
 
 
 def read_boundary(folder):
@@ -185,8 +213,9 @@ def platen_boxes(platen_faces, half_width, half_thickness, centre_xy):
             for face, sign in ((bottom, -1.0), (top, 1.0))]
 
 
-def write_series(folder, rows, side_walls=False, header=SERIES_HEADER, gauge=False):
+def write_series(folder, rows, side_walls=False, header=SERIES_HEADER, gauge=False, servo=False):
     header = header + [SIDE_FORCE_HEADER] if side_walls else header
+    header = header + SERVO_HEADER if servo else header
     header = header + [RADIAL_STRAIN_HEADER] if gauge else header
     write_csv(os.path.join(folder, "series.csv"), header, rows)
 
@@ -219,6 +248,12 @@ class Crush:
         self.boundary = boundary or {"platens": True, "side_walls": [], "grips": None}
         self.walls = list(self.boundary.get("side_walls") or [])
         self.gauge = read_gauge(INPUTS, self.boundary)
+        travel = read_servo_travel(INPUTS, self.boundary)
+        # servo walls: where every wall is (exactly, as the reference has it) and goes next
+        self.servo = None if travel is None else shared.ServoWalls(
+            self.boundary["servo"], self.walls, platen_path[0][0], platen_path[0][1], travel.__getitem__)
+        self.servo_columns = None
+        self.servo_cpu_s = 0.0
         self.grip = grip  # per sphere +1 top, -1 bottom, 0 free; None without grips
         self.grip_path = grip_path  # (travel, speed) at steps 0..steps+1
         self.half_thickness = params["platen_half_thickness"]
@@ -401,8 +436,9 @@ class Crush:
         return intact, tension_rows, compression_rows
 
     def info(self):
-        """The law's own figures for raw/yade_info.json."""
-        return {}
+        """The law's and the load case's own figures for raw/yade_info.json: the servo's share of the solve
+        (CPU time), with servo walls."""
+        return {} if self.servo is None else {"yade_servo_cpu_s": self.servo_cpu_s}
 
     def summary(self):
         """What the run ends with, for the log."""
@@ -484,6 +520,7 @@ class Crush:
             self.broken_tension += len(tension_rows)
             self.broken_compression += len(compression_rows)
             self.broken_rows.update(tension_rows + compression_rows)
+        self.move_servo_walls()
         if step == 0:
             # Leapfrog starts from v(-1/2): half a kick back makes the run velocity Verlet's from any start.
             for k in range(self.n_spheres):
@@ -500,8 +537,9 @@ class Crush:
             zb, zt = self.platen_faces()
             if series_step:
                 intact = self.n_bonds - self.broken_tension - self.broken_compression
-                self.series.append((step, step * dt, top, bottom, zt - zb, intact, self.broken_tension,
-                                    self.broken_compression, kinetic) + side + self.radial_strain())
+                self.series.append((step, step * dt, top, bottom, self.platen_gap(zb, zt), intact,
+                                    self.broken_tension, self.broken_compression, kinetic)
+                                   + side + self.servo_row() + self.radial_strain())
             if step in self.snapshots:
                 positions = [O.bodies[k].state.pos for k in range(self.n_spheres)]
                 write_snapshot(RAW, step, positions, velocities,
@@ -509,6 +547,32 @@ class Crush:
         self.aim_boundaries(step)
         if step % self.progress_every == 0:
             write_progress(os.path.join(RAW, "progress"), step)
+
+    def servo_wall_stiffness(self):
+        """Each sphere's wall stiffness k_w pi r^2 (the servo's K counts them)."""
+        return self.wall_k
+
+    def move_servo_walls(self):
+        """The servo's steps 2-4 (shared.ServoWalls) from this step's wall forces, read after the contact fix
+        made them the law's; aim_boundaries then aims the boxes at the walls' next positions."""
+        if self.servo is None:
+            return
+        started = time.process_time()
+        O = self.O
+        states = self.sphere_states
+        positions = [(st.pos[0], st.pos[1], st.pos[2]) for st in states]
+        pushes = servo_pushes([O.forces.f(b) for b in self.wall_ids], self.walls,
+                              [O.forces.f(b) for b in self.platen_ids])
+        self.servo_columns = self.servo.after_forces(pushes, positions, self.radius, self.servo_wall_stiffness())
+        self.servo_cpu_s += time.process_time() - started
+
+    def servo_row(self):
+        """The step's servo columns (SERVO_HEADER) as a tuple; empty without servo walls."""
+        return () if self.servo is None else servo_row(self.servo_columns)
+
+    def platen_gap(self, zb, zt):
+        """The platen gap of the row: the boxes' faces, or with servo walls where the servo put them."""
+        return zt - zb if self.servo is None else self.servo_columns["platen_gap_m"]
 
     def radial_strain(self):
         """The gauge's radial strain now (shared.radial_strain) as a 1-tuple; empty without a gauge."""
@@ -540,6 +604,9 @@ class Crush:
         """Fixed bodies move by state.vel * dt in NewtonIntegrator: aim each platen, and each gripped sphere
         (x and y kept), exactly at its position of the next step."""
         O, dt = self.O, self.dt
+        if self.servo is not None:
+            self.aim_servo_walls()
+            return
         if self.platens and step < len(self.platen_path) - 1:
             zb, zt = self.platen_faces()
             next_zb, next_zt = self.platen_path[step + 1]
@@ -551,6 +618,22 @@ class Crush:
             for k, sign, z0 in self.grip_z0:
                 st = states[k]
                 st.vel = (0.0, 0.0, (z0 + sign * travel - st.pos[2]) / dt)
+
+
+    def aim_servo_walls(self):
+        """Aim every servo wall's box, by state.vel, at the wall's next position (the servo's, exact; the
+        box's face rounds it to the ulp of its centre)."""
+        O, dt, half = self.O, self.dt, self.half_thickness
+        for wall, body in zip(self.servo.walls, self.wall_ids):
+            st = O.bodies[body].state
+            axis, inward = wall["axis"], wall["inward"]
+            vel = [0.0, 0.0, 0.0]
+            vel[axis] = (wall["position_m"] - (st.pos[axis] + inward * half)) / dt
+            st.vel = tuple(vel)
+        zb, zt = self.platen_faces()
+        next_zb, next_zt = self.servo.z
+        O.bodies[self.platen_ids[0]].state.vel = (0.0, 0.0, (next_zb - zb) / dt)
+        O.bodies[self.platen_ids[1]].state.vel = (0.0, 0.0, (next_zt - zt) / dt)
 
 
 # the YADE classes the paper's law needs (JCFpm), and those every law needs
@@ -592,7 +675,8 @@ def main(crush_class=Crush, names=JCFPM_NAMES, read=read_inputs):
     solve_start, solve_cpu_start = time.perf_counter(), time.process_time()
     O.run(crush.steps + 1, True)  # steps 0..STEPS: the last move is never recorded
     solve_s, solve_cpu_s = time.perf_counter() - solve_start, time.process_time() - solve_cpu_start
-    write_series(RAW, crush.series, bool(crush.walls), crush.series_header, crush.gauge is not None)
+    write_series(RAW, crush.series, bool(crush.walls), crush.series_header, crush.gauge is not None,
+                 crush.servo is not None)
     if crush.blow_up:
         print(crush.blow_up[0], file=sys.stderr)
         sys.exit(3)

@@ -194,6 +194,9 @@ class ParallelBondCrush(crush.Crush):
         b = self.y.utils.box(centre, extents, fixed=True, material=self.platen_mat)
         return self.O.bodies.append(b)
 
+    def servo_wall_stiffness(self):
+        return self.wall_kn
+
     def _engines(self):
         y, O = self.y, self.O
         self.law = y.Law2_ScGeom6D_CohFrictPhys_CohesionMoment(useIncrementalForm=True, always_use_moment_law=False)
@@ -344,6 +347,7 @@ class ParallelBondCrush(crush.Crush):
         started = time.process_time()
         self.fix_pass(step)
         self.fix_cpu_s += time.process_time() - started
+        self.move_servo_walls()
         series_step = crush.is_series_step(step, self.every, self.steps)
         if series_step or step in self.snapshots:
             velocities, spins, kinetic, rotational = self.full_step_velocities()
@@ -355,8 +359,9 @@ class ParallelBondCrush(crush.Crush):
             zb, zt = self.platen_faces()
             if series_step:
                 intact = self.n_bonds - self.broken_tension - self.broken_shear
-                self.series.append((step, step * dt, top, bottom, zt - zb, intact, self.broken_tension,
-                                    self.broken_shear, kinetic, rotational) + side + self.radial_strain())
+                self.series.append((step, step * dt, top, bottom, self.platen_gap(zb, zt), intact,
+                                    self.broken_tension, self.broken_shear, kinetic, rotational)
+                                   + side + self.servo_row() + self.radial_strain())
             if step in self.snapshots:
                 positions = [O.bodies[k].state.pos for k in range(self.n_spheres)]
                 for k in self.top_grip + self.bottom_grip:
@@ -371,7 +376,7 @@ class ParallelBondCrush(crush.Crush):
 
     def info(self):
         # the fix pass's share of the solve (CPU time): what exactness costs in Python
-        return {"yade_fix_pass_cpu_s": self.fix_cpu_s}
+        return {**super().info(), "yade_fix_pass_cpu_s": self.fix_cpu_s}
 
     def summary(self):
         intact = self.n_bonds - self.broken_tension - self.broken_shear
