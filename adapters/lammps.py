@@ -112,6 +112,7 @@ class LammpsAdapter(LiggghtsAdapter):
     name = "lammps"
     title = "LAMMPS"
     log_name = LOG
+    side_positions_in_thermo = False  # its decks print no side wall positions (no servo walls yet)
     turns_bonds = False  # LIGGGHTS' bond_owners, not measured against the plugin's history
     supports = {"ranks": True, "threads": False}
     # declared here, not inherited: the plugin's own styles for each (docs/lammps.md)

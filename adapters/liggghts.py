@@ -79,6 +79,9 @@ THERMO_COLUMNS = ["step", "bottom_force_N", "top_force_N", "bottom_z", "top_z", 
                   "bonds_broken_tension", "bonds_broken_compression", "kinetic_energy_J",
                   "side_x_low_N", "side_x_high_N", "side_y_low_N", "side_y_high_N"]
 SIDE_COLUMNS = THERMO_COLUMNS[-4:]  # fix platens' side walls, in demcross.loadcases.confined's order
+# after them in LIGGGHTS' decks: the side walls' positions where the step's forces saw them (fix platens'
+# vector 9-12: fixed, or the servo's), in the same order
+SIDE_POSITION_COLUMNS = ["side_x_low_m", "side_x_high_m", "side_y_low_m", "side_y_high_m"]
 # after them in LIGGGHTS' decks: the mid-height gauge's sum (the decks' `gauge` lines), 0 without one
 GAUGE_COLUMN = "gauge_sum"
 # the thermo columns of the parallel-bond deck (templates/liggghts/parallel_bond.in): shear breaks and the
@@ -102,6 +105,9 @@ PLATEN_PATH = "platen_path.bin"
 PATH_CHUNK = 1 << 20
 # fix grips (case tension) reads the grips' travel s and speed s' of every step from here, native doubles
 GRIP_PATH = "grip_path.bin"
+# fix platens ... servo (case triaxial) reads the platens' travel since the consolidation from here instead of
+# PLATEN_PATH: (bottom, top) per step, native doubles (write_servo_travel_binary)
+SERVO_TRAVEL = "servo_travel.bin"
 # fix bond/rest_lengths reads each bond's l0 from here into LIGGGHTS' bond history (write_rest_lengths): one
 # bond type for all bonds, where a type per bond (its coefficient l0) made LIGGGHTS' memory grow with the
 # number of bonds (docs/liggghts.md, "Storage of l0")
@@ -149,6 +155,21 @@ def write_grip_path_binary(job: Job, path: Path, count: int) -> Path:
             travel = platen_travel(t, ld.motion, ld.acceleration, ld.velocity)
             speed = platen_speed(t, ld.motion, ld.acceleration, ld.velocity)
             np.column_stack([travel, speed]).astype(np.float64).tofile(f)
+    return path
+
+
+def write_servo_travel_binary(job: Job, consolidation_steps: int, path: Path, count: int) -> Path:
+    """Case triaxial: each platen's travel toward the centre since the consolidation at steps 0..count-1,
+    platen_travel((step - consolidation_steps) * dt) from step consolidation_steps on and 0 before, twice
+    (bottom, top) per step as native doubles, for fix platens ... servo; the numbers ReferenceServo adds to
+    the consolidated heights (demcross/loadcases/triaxial.py)."""
+    ld = job.scenario.loading
+    with open(path, "wb") as f:
+        for start in range(0, count, PATH_CHUNK):
+            since = np.arange(start, min(count, start + PATH_CHUNK)) - consolidation_steps
+            travel = np.where(since >= 0, platen_travel(np.maximum(since, 0) * job.dt, ld.motion, ld.acceleration,
+                                                        ld.velocity), 0.0)
+            np.column_stack([travel, travel]).astype(np.float64).tofile(f)
     return path
 
 
@@ -337,6 +358,8 @@ class LiggghtsAdapter(Adapter):
     turns_bonds = True
     #: whether the deck's thermo rows end with the mid-height gauge's sum (GAUGE_COLUMN)
     gauge_in_thermo = True
+    #: whether the deck's thermo rows have the side walls' positions after their forces (SIDE_POSITION_COLUMNS)
+    side_positions_in_thermo = True
     supports = {"ranks": True, "threads": False}
     Options = LiggghtsOptions
     laws = ("nowicki", "parallel-bond")
@@ -348,6 +371,12 @@ class LiggghtsAdapter(Adapter):
                            "step's forces (s, s' from inputs/grip_path.bin, the reference's numbers); the sum of "
                            "its atoms' z forces after all forces is the grip's reaction, then zeroed; fix nve "
                            "integrates only the free atoms (tension-smoke matches the reference to round-off)"),
+        "servo_walls": ("exact", "fix platens ... servo (styles/liggghts/servo_walls.h): after each step's forces "
+                                 "every wall's push and stiffness k_w pi r^2 (penetration > -max_move) summed over "
+                                 "the ranks, then servo_target, servo_move of demcross.laws.shared operation for "
+                                 "operation, the platens from the consolidation on by the travel of "
+                                 "inputs/servo_travel.bin (tests/test_triaxial_liggghts.py: pbm-triaxial-smoke and "
+                                 "a nowicki block match the reference to round-off, 1 and 2 ranks)"),
     }
 
     # ------------------------------------------------------------------ profile side
@@ -502,7 +531,10 @@ class LiggghtsAdapter(Adapter):
         case.write(job.inputs)  # boundary.json (and grips.csv): the case as data, as every engine gets it
         self._write_data(job, case.grip)
         # Forces at step n use row n: steps 0..steps, the same path the other engines are given.
-        if case.grip is None:
+        if case.servo is not None:  # the servo moves the walls on after the last step's forces too: steps + 1
+            write_servo_travel_binary(job, case.servo.consolidation_steps, job.inputs / SERVO_TRAVEL,
+                                      sc.time.steps + 2)
+        elif case.grip is None:
             write_platen_path_binary(job, job.inputs / PLATEN_PATH, sc.time.steps + 1)
         else:
             write_grip_faces_binary(job, case.grip_faces_z0, job.inputs / PLATEN_PATH, sc.time.steps + 1)
@@ -522,7 +554,8 @@ class LiggghtsAdapter(Adapter):
             ("gripped", "1" if gripped else "0", "grips (case tension)"),
             ("gauge", "1" if gauge else "0", "mid-height gauge"),
             *[(f"gauge_{k}", _number(gauge[k] if gauge else 0.0), f"gauge {what}") for k, what in (
-                ("z_low", "band's low z, m"), ("z_high", "band's high z, m"), ("cx", "mean x0, m"), ("cy", "mean y0, m"))]]
+                ("z_low", "band's low z, m"), ("z_high", "band's high z, m"), ("cx", "mean x0, m"), ("cy", "mean y0, m"))],
+            *servo_parameters(case.servo, job.platen_z0)]
         deck, law_parameters = self._law_parameters(sc, break_t, wall_stiffness)
         shutil.copyfile(TEMPLATES / "liggghts" / deck, job.inputs / "deck.in")
         write_deck_parameters(job.inputs / PARAMETERS, [*common, *law_parameters, *case_parameters])
@@ -621,8 +654,8 @@ class LiggghtsAdapter(Adapter):
             return None
         for line in reversed(tail):
             words = line.split()
-            if len(words) - self.gauge_in_thermo in (len(THERMO_COLUMNS), len(PARALLEL_BOND_THERMO_COLUMNS)) and \
-                    words[0].isdigit():
+            extra = self.gauge_in_thermo + len(SIDE_POSITION_COLUMNS) * self.side_positions_in_thermo
+            if len(words) - extra in (len(THERMO_COLUMNS), len(PARALLEL_BOND_THERMO_COLUMNS)) and words[0].isdigit():
                 return int(words[0])
         return None
 
@@ -653,6 +686,7 @@ class LiggghtsAdapter(Adapter):
         sc = job.scenario
         parallel = sc.law.model == "parallel-bond"
         columns = PARALLEL_BOND_THERMO_COLUMNS if parallel else THERMO_COLUMNS
+        columns = columns + SIDE_POSITION_COLUMNS if self.side_positions_in_thermo else columns
         columns = columns + [GAUGE_COLUMN] if self.gauge_in_thermo else columns
         thermo = self.read_thermo(job.raw / self.log_name, columns).set_index("step")
         wanted = sc.output_steps()
@@ -662,8 +696,15 @@ class LiggghtsAdapter(Adapter):
                                 f"(last step written: {int(thermo.index.max())}): truncated run")
         t = thermo.loc[wanted]
         case_columns = {}
-        if load_case_boundary(sc, job.specimen).side_walls:  # their mean, as the reference takes it, row by row
+        boundary = load_case_boundary(sc, job.specimen)
+        if boundary.side_walls:  # their mean, as the reference takes it, row by row
             case_columns["side_force_N"] = np.array([np.mean(row) for row in t[SIDE_COLUMNS].to_numpy()])
+        if boundary.servo is not None:  # the walls move: triaxial's columns, as ReferenceServo records them
+            case_columns.update(
+                side_force_x_N=0.5 * (t["side_x_low_N"] + t["side_x_high_N"]).to_numpy(),
+                side_force_y_N=0.5 * (t["side_y_low_N"] + t["side_y_high_N"]).to_numpy(),
+                side_gap_x_m=(t["side_x_high_m"] - t["side_x_low_m"]).to_numpy(),
+                side_gap_y_m=(t["side_y_high_m"] - t["side_y_low_m"]).to_numpy())
         counted = ("bonds_intact", "bonds_broken_tension", "bonds_broken_shear" if parallel else "bonds_broken_compression")
         counts = {c: t[c].round().astype("int64").to_numpy() for c in counted}
         if parallel:
@@ -698,6 +739,19 @@ class LiggghtsAdapter(Adapter):
         if parallel:
             fields["angular_velocity"] = atoms[:, 10:13]
         return SnapshotFrame(step, atoms[:, 1:4], broken, fields)
+
+
+def servo_parameters(servo, platen_z0: tuple[float, float]) -> list[tuple[str, str, str]]:
+    """The decks' servo numbers (fix platens ... servo; case triaxial, demcross/loadcases/triaxial.py), as
+    (name, value, what): its flag, then the Servo's fields and the platens' heights at step 0 (zeros
+    without a servo)."""
+    values = ([servo.stress_Pa, servo.consolidation_steps, servo.ramp_steps, servo.gain, servo.max_move_m,
+               *platen_z0] if servo is not None else [0.0, 1, 0, 0.5, 0.0, 0.0, 0.0])
+    names = (("servo_stress", "confining stress, Pa"), ("servo_consolidation", "consolidation, steps"),
+             ("servo_ramp", "target's ramp, steps"), ("servo_gain", "gain"), ("servo_max_move", "largest move, m"),
+             ("servo_bottom0", "bottom platen at step 0, m"), ("servo_top0", "top platen at step 0, m"))
+    return [("servo", "1" if servo is not None else "0", "servo walls (case triaxial)"),
+            *[(name, str(int(v)) if isinstance(v, int) else _number(v), what) for (name, what), v in zip(names, values)]]
 
 
 def gauge_numbers(specimen, boundary) -> dict | None:

@@ -77,6 +77,9 @@ REQUIRED_STYLES = {
     "fix platens": RequiredStyle(("fix p all platens path platen_path.bin stiffness 1000",)),
     "fix platens ... sides": RequiredStyle(("fix s all platens path platen_path.bin stiffness 1000 sides -1 1 -1 1",),
                                            parts=("side_walls",)),
+    "fix platens ... servo": RequiredStyle(
+        ("fix sv all platens path platen_path.bin stiffness 1000 sides -1 1 -1 1 servo 1 1 0 0.5 1e-6 -1 1",),
+        parts=("servo_walls",)),
     "fix platens ... friction": RequiredStyle(("fix f all platens path platen_path.bin stiffness 1000 friction 0.3 1000",),
                                               laws=PARALLEL_BOND),
     "fix grips": RequiredStyle(("group top id 1", "group bottom id 2",

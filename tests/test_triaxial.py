@@ -169,7 +169,7 @@ def test_pbm_triaxial_smoke_holds_its_confinement_on_the_reference(tmp_path):
 
 
 # the engines with servo walls today (docs/load-cases.md, "What each engine runs")
-RUN_TRIAXIAL = {"reference", "yade"}
+RUN_TRIAXIAL = {"reference", "yade", "liggghts"}
 
 
 @pytest.mark.parametrize("engine", sorted(set(engine_names()) - RUN_TRIAXIAL))
