@@ -43,13 +43,16 @@ from .base import TEMPLATES, EngineInfo, FidelityItem, Job, Level, Mpirun, Profi
 from .liggghts import (
     GRIP_PATH,
     PLATEN_PATH,
+    SERVO_TRAVEL,
     LiggghtsAdapter,
     LiggghtsOptions,
     gauge_numbers,
     run_segments,
+    servo_parameters,
     write_grip_faces_binary,
     write_grip_path_binary,
     write_platen_path_binary,
+    write_servo_travel_binary,
 )
 
 DECK = "deck.in"
@@ -61,15 +64,18 @@ SEGMENT_LENGTHS = "segment_lengths.txt"
 SEGMENT_DUMP_EVERY = "segment_dump_every.txt"
 # the mid-height gauge's flag, band and centre (adapters/liggghts.py gauge_numbers), in both decks
 GAUGE_PARAMETERS = ("gauge", "gauge_z_low", "gauge_z_high", "gauge_cx", "gauge_cy")
+# the servo walls' flag and numbers (adapters/liggghts.py servo_parameters; case triaxial), in both decks
+SERVO_PARAMETERS = ("servo", "servo_stress", "servo_consolidation", "servo_ramp", "servo_gain", "servo_max_move",
+                    "servo_bottom0", "servo_top0")
 # Each deck's parameter files, in the order it reads them.
 PARAMETER_NAMES = {
     "nowicki": ("comm_cutoff", "bond_stiffness", "break_tension", "break_compression", "repulsion_stiffness",
                 "wall_stiffness", "skin", "dt", "every", "sides", "x_low", "x_high", "y_low", "y_high", "gripped",
-                *GAUGE_PARAMETERS),
+                *GAUGE_PARAMETERS, *SERVO_PARAMETERS),
     "parallel-bond": ("comm_cutoff", "skin", "dt", "every", "bond_kn", "bond_ks", "bond_radius_ratio", "bond_tensile",
                       "bond_cohesion", "bond_tan_phi", "contact_kn", "contact_ks", "friction", "wall_kn", "wall_ks",
                       "wall_friction", "damping", "sides", "x_low", "x_high", "y_low", "y_high", "gripped",
-                      *GAUGE_PARAMETERS),
+                      *GAUGE_PARAMETERS, *SERVO_PARAMETERS),
 }
 
 
@@ -112,7 +118,6 @@ class LammpsAdapter(LiggghtsAdapter):
     name = "lammps"
     title = "LAMMPS"
     log_name = LOG
-    side_positions_in_thermo = False  # its decks print no side wall positions (no servo walls yet)
     turns_bonds = False  # LIGGGHTS' bond_owners, not measured against the plugin's history
     supports = {"ranks": True, "threads": False}
     # declared here, not inherited: the plugin's own styles for each (docs/lammps.md)
@@ -126,6 +131,13 @@ class LammpsAdapter(LiggghtsAdapter):
                            "every step's forces (inputs/grip_path.bin, the reference's numbers); the sum of its "
                            "atoms' z forces after all forces is the grip's reaction, then zeroed; fix nve "
                            "integrates only the free atoms (tension-smoke matches the reference to round-off)"),
+        "servo_walls": ("exact", "fix platens ... servo (plugin; styles/lammps/servo_walls.h, the LIGGGHTS styles' "
+                                 "file): after each step's forces every wall's push and stiffness k_w pi r^2 "
+                                 "(penetration > -max_move) summed over the ranks, then servo_target, servo_move of "
+                                 "demcross.laws.shared operation for operation, the platens from the consolidation "
+                                 "on by the travel of inputs/servo_travel.bin (tests/test_triaxial_lammps.py: "
+                                 "pbm-triaxial-smoke and a nowicki box match the reference to round-off, 1 and 2 "
+                                 "ranks)"),
     }
 
     # ------------------------------------------------------------------ profile side
@@ -246,7 +258,10 @@ class LammpsAdapter(LiggghtsAdapter):
         case = load_case_boundary(sc, sp)
         case.write(job.inputs)  # boundary.json (and grips.csv): the case as data, as every engine gets it
         self._write_data(job, case.grip)
-        if case.grip is None:
+        if case.servo is not None:  # the servo moves the walls on after the last step's forces too: steps + 1
+            write_servo_travel_binary(job, case.servo.consolidation_steps, job.inputs / SERVO_TRAVEL,
+                                      sc.time.steps + 2)
+        elif case.grip is None:
             write_platen_path_binary(job, job.inputs / PLATEN_PATH, sc.time.steps + 1)
         else:
             write_grip_faces_binary(job, case.grip_faces_z0, job.inputs / PLATEN_PATH, sc.time.steps + 1)
@@ -264,6 +279,7 @@ class LammpsAdapter(LiggghtsAdapter):
             "gripped": "1" if case.grip is not None else "0",
             "gauge": "1" if gauge else "0",
             **{f"gauge_{k}": _number(gauge[k] if gauge else 0.0) for k in ("z_low", "z_high", "cx", "cy")},
+            **{name: value for name, value, _ in servo_parameters(case.servo, job.platen_z0)},
             **(self._parallel_bond_values(sc.law, wall_stiffness) if model == "parallel-bond" else {
                 "bond_stiffness": _number(sc.law.bond_stiffness),
                 "break_tension": _break_word(break_t),

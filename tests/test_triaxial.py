@@ -169,7 +169,7 @@ def test_pbm_triaxial_smoke_holds_its_confinement_on_the_reference(tmp_path):
 
 
 # the engines with servo walls today (docs/load-cases.md, "What each engine runs")
-RUN_TRIAXIAL = {"reference", "yade", "liggghts"}
+RUN_TRIAXIAL = {"reference", "yade", "liggghts", "lammps"}
 
 
 @pytest.mark.parametrize("engine", sorted(set(engine_names()) - RUN_TRIAXIAL))
@@ -190,3 +190,12 @@ def test_the_engines_with_servo_walls_declare_them(engine):
 
     rows = loadcases.fidelity_rows(get_adapter(engine), load_scenario("pbm-triaxial-smoke"))
     assert [(r["part"], r["level"]) for r in rows] == [("servo_walls", "exact")]
+
+
+def test_liggghts_and_lammps_move_their_walls_with_the_same_servo_file():
+    """styles/liggghts/servo_walls.h and styles/lammps/servo_walls.h are one servo (no engine API in it):
+    an edit of one without the other would let the two engines' walls part."""
+    from pathlib import Path
+
+    styles = Path(__file__).resolve().parent.parent / "styles"
+    assert (styles / "liggghts" / "servo_walls.h").read_bytes() == (styles / "lammps" / "servo_walls.h").read_bytes()

@@ -17,6 +17,7 @@
 #include "atom.h"
 #include "error.h"
 #include "memory.h"
+#include "servo_walls.h"
 #include "step_path.h"
 #include "update.h"
 #include "utils.h"
@@ -28,7 +29,9 @@ FixPlatens::FixPlatens(LAMMPS *lmp, int narg, char **arg) : Fix(lmp, narg, arg)
 {
   path = nullptr;
   shear = nullptr;
-  const char *usage = "fix ID group platens path FILE stiffness KW [sides XLO XHI YLO YHI] [friction MU KWS]";
+  servo = nullptr;
+  const char *usage = "fix ID group platens path FILE stiffness KW [sides XLO XHI YLO YHI] "
+                      "[servo STRESS CONSOLIDATION RAMP GAIN MAXMOVE BOTTOM0 TOP0] [friction MU KWS]";
   if (narg < 7 || strcmp(arg[3], "path") != 0 || strcmp(arg[5], "stiffness") != 0)
     error->all(FLERR, "Illegal fix platens command: {}", usage);
   sides = friction = false;
@@ -43,6 +46,17 @@ FixPlatens::FixPlatens(LAMMPS *lmp, int narg, char **arg) : Fix(lmp, narg, arg)
       error->all(FLERR, "Illegal fix platens command: side walls need XLO < XHI and YLO < YHI");
     iarg += 5;
   }
+  double servo_args[7];
+  bool servoed = false;
+  if (iarg < narg && strcmp(arg[iarg], "servo") == 0) {
+    if (iarg + 8 > narg) error->all(FLERR, "Illegal fix platens command: {}", usage);
+    for (int k = 0; k < 7; k++) servo_args[k] = utils::numeric(FLERR, arg[iarg + 1 + k], false, lmp);
+    if (!sides || !(servo_args[3] > 0.0 && servo_args[3] <= 1.0) || !(servo_args[4] > 0.0) ||
+        servo_args[2] < 0.0 || servo_args[1] < 1.0)
+      error->all(FLERR, "Fix platens servo needs sides, 0 < GAIN <= 1, MAXMOVE > 0, RAMP >= 0, CONSOLIDATION >= 1");
+    servoed = true;
+    iarg += 8;
+  }
   if (iarg < narg && strcmp(arg[iarg], "friction") == 0) {
     if (iarg + 3 > narg) error->all(FLERR, "Illegal fix platens command: {}", usage);
     friction = true;
@@ -56,10 +70,17 @@ FixPlatens::FixPlatens(LAMMPS *lmp, int narg, char **arg) : Fix(lmp, narg, arg)
   wall_stiffness = utils::numeric(FLERR, arg[6], false, lmp);
   if (wall_stiffness < 0.0) error->all(FLERR, "Illegal fix platens command: KW < 0");
   if (!atom->radius_flag) error->all(FLERR, "Fix platens requires atom attribute radius");
-  path = new StepPath(error, arg[4], "Fix platens", "platen path", "(bottom, top)");
+  if (servoed) {
+    path = new StepPath(error, arg[4], "Fix platens", "platen travel", "(bottom, top)");
+    const double start[6] = {servo_args[5], servo_args[6], side_at[0], side_at[1], side_at[2], side_at[3]};
+    servo = new ServoWalls(servo_args[0], (long long) servo_args[1], (long long) servo_args[2], servo_args[3],
+                           servo_args[4], start);
+  } else
+    path = new StepPath(error, arg[4], "Fix platens", "platen path", "(bottom, top)");
+  for (int k = 0; k < 12; k++) local_servo[k] = total_servo[k] = 0.0;
 
   vector_flag = 1;
-  size_vector = 8;
+  size_vector = 12;
   global_freq = 1;
   extvector = 0;
 
@@ -80,12 +101,35 @@ FixPlatens::~FixPlatens()
   if (friction) atom->delete_callback(id, Atom::GROW);
   memory->destroy(shear);
   delete path;
+  delete servo;
 }
 
 // Heights at this step: positions are already at this step's time when forces are computed.
 const double *FixPlatens::heights()
 {
   return path->at(update->ntimestep);
+}
+
+// The six walls (bottom, top, x low, x high, y low, y high) for this step's forces: the path's heights and
+// the fixed sides, or the servo's positions (those of the last forces in a set-up at a step already done).
+void FixPlatens::walls_at(double *at)
+{
+  if (servo) {
+    const bigint n = update->ntimestep;
+    const double *from = nullptr;
+    if (n == servo->next_step())
+      from = servo->positions();
+    else if (n + 1 == servo->next_step())
+      from = servo->last_positions();
+    else
+      error->all(FLERR, "Fix platens servo: step {} is neither the next step nor the last one done", n);
+    for (int k = 0; k < 6; k++) at[k] = from[k];
+    return;
+  }
+  const double *z = heights();
+  at[0] = z[0];
+  at[1] = z[1];
+  for (int k = 0; k < 4; k++) at[2 + k] = side_at[k];
 }
 
 int FixPlatens::setmask()
@@ -106,17 +150,32 @@ void FixPlatens::post_force(int)
   const int *mask = atom->mask;
   const int nlocal = atom->nlocal;
 
-  const double *z = heights();
-  const double zb = z[0];
-  const double zt = z[1];
+  double at[6];
+  walls_at(at);
+  const double zb = at[0];
+  const double zt = at[1];
+  const double *side_now = at + 2;
   double bottom = 0.0, top = 0.0;
   double side[4] = {0.0, 0.0, 0.0, 0.0};
+  // the servo's step: not in a set-up at a step already done
+  const bool servo_step = servo && update->ntimestep == servo->next_step();
+  const double reach = servo ? -servo->reach() : 0.0;    // penetration above which a sphere counts in K
+  double stiffness[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
 
   for (int i = 0; i < nlocal; i++) {
     if (!(mask[i] & groupbit)) continue;
     const double r = radius[i];
     const double kA = wall_stiffness * M_PI * r * r;
     const double pen_bottom = r - (x[i][2] - zb);
+    const double pen_top = r - (zt - x[i][2]);
+    if (servo_step) {    // demcross.laws.shared.servo_contacts: the spheres a move can reach
+      if (pen_bottom > reach) stiffness[0] += kA;
+      if (pen_top > reach) stiffness[1] += kA;
+      for (int axis = 0; axis < 2; axis++) {
+        if (r - (x[i][axis] - side_now[2 * axis]) > reach) stiffness[2 + 2 * axis] += kA;
+        if (r - (side_now[2 * axis + 1] - x[i][axis]) > reach) stiffness[3 + 2 * axis] += kA;
+      }
+    }
     if (pen_bottom > 0.0) {
       const double fz = kA * pen_bottom;
       f[i][2] += fz;
@@ -124,7 +183,6 @@ void FixPlatens::post_force(int)
       if (friction) rub(i, 0, 2, 1.0, pen_bottom, fz);
     } else if (friction)
       rub(i, 0, 2, 1.0, 0.0, 0.0);
-    const double pen_top = r - (zt - x[i][2]);
     if (pen_top > 0.0) {
       const double fz = kA * pen_top;
       f[i][2] -= fz;
@@ -136,7 +194,7 @@ void FixPlatens::post_force(int)
     // distance inside the wall, pushing only.
     if (!sides) continue;
     for (int axis = 0; axis < 2; axis++) {
-      const double pen_low = r - (x[i][axis] - side_at[2 * axis]);
+      const double pen_low = r - (x[i][axis] - side_now[2 * axis]);
       if (pen_low > 0.0) {
         const double push = kA * pen_low;
         f[i][axis] += push;
@@ -144,7 +202,7 @@ void FixPlatens::post_force(int)
         if (friction) rub(i, 2 + 2 * axis, axis, 1.0, pen_low, push);
       } else if (friction)
         rub(i, 2 + 2 * axis, axis, 1.0, 0.0, 0.0);
-      const double pen_high = r - (side_at[2 * axis + 1] - x[i][axis]);
+      const double pen_high = r - (side_now[2 * axis + 1] - x[i][axis]);
       if (pen_high > 0.0) {
         const double push = kA * pen_high;
         f[i][axis] -= push;
@@ -158,6 +216,18 @@ void FixPlatens::post_force(int)
   local_forces[1] = top;
   for (int k = 0; k < 4; k++) local_forces[2 + k] = side[k];
   forces_summed = false;
+  if (!servo_step) return;
+  // the servo walls move on for the next step (servo_walls.h): pushes and stiffnesses of every rank
+  for (int k = 0; k < 6; k++) {
+    local_servo[k] = local_forces[k];
+    local_servo[6 + k] = stiffness[k];
+  }
+  MPI_Allreduce(local_servo, total_servo, 12, MPI_DOUBLE, MPI_SUM, world);
+  for (int k = 0; k < 6; k++) total_forces[k] = total_servo[k];
+  forces_summed = true;
+  const bigint next = update->ntimestep + 1;
+  const double travel = next > (bigint) servo->consolidation_steps() ? path->at(next)[0] : 0.0;
+  servo->advance(total_servo, total_servo + 6, travel);
 }
 
 // The tangential force of wall `wall` (normal along `axis`, pointing `toward` the specimen: +1 or -1) on
@@ -222,12 +292,19 @@ int FixPlatens::unpack_exchange(int nlocal, double *buf)
 
 double FixPlatens::compute_vector(int n)
 {
-  if (n < 2 || n >= 4) {
+  if (n < 2 || (n >= 4 && n < 8)) {
     if (!forces_summed) {
       MPI_Allreduce(local_forces, total_forces, 6, MPI_DOUBLE, MPI_SUM, world);
       forces_summed = true;
     }
     return total_forces[n < 2 ? n : n - 2];
   }
-  return heights()[n - 2];
+  // where this step's forces saw the walls (the servo has moved them on since)
+  double at[6];
+  if (servo) {
+    const double *last = servo->last_positions();
+    for (int k = 0; k < 6; k++) at[k] = last[k];
+  } else
+    walls_at(at);
+  return n < 4 ? at[n - 2] : at[n - 6];
 }

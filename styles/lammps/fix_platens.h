@@ -9,11 +9,23 @@
    (demcross.law.platen_faces): for steps 0, 1, 2, ... two native doubles,
    bottom then top; forces at step n use row n (read when needed).
 
-     fix ID group platens path FILE stiffness KW [sides XLO XHI YLO YHI] [friction MU KWS]
+     fix ID group platens path FILE stiffness KW [sides XLO XHI YLO YHI]
+         [servo STRESS CONSOLIDATION RAMP GAIN MAXMOVE BOTTOM0 TOP0] [friction MU KWS]
 
    With `sides`, four fixed side walls (confined compression,
    demcross/loadcases/confined.py) push as the platens do, with the same law:
    planes x = XLO, x = XHI, y = YLO, y = YHI pushing toward the specimen.
+
+   With `servo` (case triaxial, after `sides`; the LIGGGHTS fix's keyword,
+   the same servo_walls.h), the six walls are servo walls
+   (demcross/loadcases/triaxial.py): the side walls start at XLO ... YHI,
+   the platens at BOTTOM0, TOP0; after every step's forces each wall's push
+   and stiffness (k_w pi r^2 of the spheres with penetration > -MAXMOVE)
+   are summed over all ranks and the walls move for the next step. The path
+   FILE then holds, per step, the platens' travel since step CONSOLIDATION
+   (bottom, top; each toward the centre), which moves them from there on. A
+   run's set-up at a step whose forces are already done (the deck's next
+   segment) computes them again where the walls were, without moving them.
 
    With `friction` (the parallel-bond law; the LIGGGHTS fix of the same name
    has the same keyword), every wall also carries a tangential force on each
@@ -28,7 +40,8 @@
    Global vector: 1 force on the bottom platen, 2 force on the top platen
    (both along z, compression positive), 3 bottom height, 4 top height,
    5-8 the forces on the side walls x low, x high, y low, y high
-   (compression positive; 0 without `sides`).
+   (compression positive; 0 without `sides`), 9-12 the side walls'
+   positions x low, x high, y low, y high (where the last forces saw them).
 
    SPDX-License-Identifier: GPL-2.0-or-later
    This program is free software; you can redistribute it and/or modify it
@@ -67,6 +80,10 @@ class FixPlatens : public Fix {
   bool sides;
   double side_at[4];    // x low, x high, y low, y high
 
+  class ServoWalls *servo;    // nullptr without `servo`
+  double local_servo[12];     // each wall's push, then its stiffness (servo_walls.h's order)
+  double total_servo[12];
+
   bool friction;
   double mu, shear_stiffness;
   double **shear;    // per atom: the tangential force of each wall (bottom, top, x low, x high, y low,
@@ -77,6 +94,7 @@ class FixPlatens : public Fix {
   bool forces_summed;
 
   const double *heights();
+  void walls_at(double *at);
   void rub(int i, int wall, int axis, double toward, double penetration, double push);
 };
 
