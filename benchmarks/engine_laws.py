@@ -9,9 +9,10 @@ engines themselves equal these emulations to round-off (tests/test_yade_pb.py, t
 the emulation is what each engine's law does to the test, without the engine's cost.
 
 Realisation r > 0 displaces every centre by `specimen.perturbation` = 1e-9 m, seeded by r, as
-workflows/runs.smk. Per run: run.json["response"]'s Young's modulus, peak stress and (Brazilian) tensile
-strength, the solve time and the machine's load before and after. Runs go realisation by realisation and
-a finished run is not run again.
+workflows/runs.smk. Per run: the Young's modulus, peak stress and (Brazilian) tensile strength of its
+response, measured again from its dataset with this demcross's rules (as run.json["response"] for a new
+run), the solve time and the machine's load before and after. Runs go realisation by realisation and a
+finished run is not run again.
 
     nice -n 10 .venv/bin/python benchmarks/engine_laws.py --out results/bench/engine_laws \\
         [--presets pbm-ucs,pbm-brazilian,pbm-tension] [--realisations 3] [--laws law,yade,esys]
@@ -74,7 +75,7 @@ def one_run(preset: str, label: str, sets: list[str], realisation: int, out: Pat
         extra = [f"specimen.perturbation={PERTURBATION}", f"specimen.seed={realisation}"] if realisation else []
         res = run_case("reference", run_dir, sets + extra + ["output.snapshots=[]"], base=preset, timeout_s=6 * 3600)
         meta, status, error, wall, reused = res.meta, res.status, res.error, res.wall_s, False
-    response = meta.get("response") or {}
+    response = remeasured(run_dir, meta) if status == "ok" else {}
     row = {"preset": preset, "law": label, "realisation": realisation, "status": status, "error": error[:200],
            "reused": reused, "solve_s": (meta.get("timings_s") or {}).get("solve"), "wall_s": wall,
            "uptime_before": before, "uptime_after": uptime()}
@@ -82,6 +83,20 @@ def one_run(preset: str, label: str, sets: list[str], realisation: int, out: Pat
     row.update(loading_end(run_dir) if status == "ok" else {})
     print(f"{preset} {label} r{realisation}: {status} " + " ".join(f"{k}={row[k]}" for k in PROPERTIES), flush=True)
     return row
+
+
+def remeasured(run_dir: Path, meta: dict) -> dict:
+    """run.json's response measured again from the run's dataset with this demcross's rules (a reused run
+    was measured by the code of its day: the failure-peak rule changed in 6ff2add), the frozen scenario and
+    the specimen geometry recorded in run.json."""
+    from demcross import response
+    from demcross.scenario import validate
+    from demcross.shapes import ShapeGeometry
+
+    scenario = validate(meta["scenario"], f"{run_dir}/run.json scenario")
+    geometry = ShapeGeometry.from_dict(meta["response"]["geometry"], f"{run_dir}/run.json response.geometry")
+    df = pd.read_parquet(run_dir / "dataset.parquet")
+    return response.properties(response.response_table(df, scenario, geometry), df, scenario, geometry)
 
 
 def loading_end(run_dir: Path) -> dict:
