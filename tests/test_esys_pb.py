@@ -236,6 +236,38 @@ def test_an_oblique_impact_in_gross_sliding_spins_by_mu_and_the_normal_impulse(t
     assert df["kinetic_energy_J"].iloc[-1] == pytest.approx(2 * 0.5 * M * ((vn / 2) ** 2 + (vt_after / 2) ** 2), rel=1e-3)
 
 
+def test_a_sphere_sliding_on_another_under_a_growing_load_decelerates_at_the_friction_limit(tmp_path):
+    """ESyS's walls are frictionless (below), so the reference's sphere sliding between frictional platens
+    becomes a sphere sliding on another, the pair squeezed by the platens at U each. Started at U/3 towards
+    each other, the two spheres meet the three equal springs (wall, contact, wall) on their exact linear
+    ramp, F_n = k A (2U/3) t, no acceleration along z; the contact slips throughout, so the slip velocity
+    at the contact (each sphere turned as well as pushed, 1/m + R^2/I each) falls as
+    v0 - 7 mu F_n t / (2m) = v0 - (7/3) mu k A U t^2 / m."""
+    mu, U, v0 = 0.1, 0.1, 0.3  # the slide (v0 t)^2/4R thins the contact by 3e-4 of its overlap by the end
+    omega = math.sqrt(2 * KN * AREA / M)
+    dt = 0.01 / omega
+    steps = 300
+    bottom, top = {**sphere(0.0, vz=U / 3), "z": -R}, {**sphere(0.0, vx=v0, vz=-U / 3), "z": R}
+    sc = write_scenario(tmp_path / "slide", [bottom, top], [], law=law(wall_stiffness=KN, friction=mu),
+                        loading={"motion": "velocity", "velocity": U}, time={"dt": dt, "steps": steps},
+                        output={"every": 10, "snapshots": list(range(50, steps + 1, 50))})
+    df = run_ok(sc, "esys", tmp_path / "slide" / "esys")
+    t = df["time_s"].to_numpy()
+    ramp = KN * AREA * 2 * U / 3 * t
+    np.testing.assert_allclose(df["top_force_N"].abs(), ramp, rtol=0, atol=1e-3 * ramp[-1])
+    # a snapshot's velocities are ESyS's half-step ones, v(n - 1/2): the friction of steps 0..n-1, whose
+    # times sum to n (n - 1) dt / 2 (t^2/2 would put ESyS half a step late: 4e-3 of the change)
+    def falls_to(n: int) -> float:
+        return v0 - 7 / 3 * mu * KN * AREA * U * n * (n - 1) * dt**2 / M
+
+    change = v0 - falls_to(steps)
+    for step, s in snapshots(tmp_path / "slide" / "esys").items():
+        v, w = s["v"], s["w"]
+        slip = (v[1, 0] - v[0, 0]) - R * (w[1, 1] + w[0, 1])  # top minus bottom at the contact, along x
+        assert slip == pytest.approx(falls_to(step), abs=1e-3 * change), step
+    assert change > 0.3 * v0  # the friction did act, and the slip never stopped
+
+
 def test_wall_friction_is_refused(tmp_path):
     """ESyS has no frictional wall for rotating spheres."""
     sc = write_scenario(tmp_path / "wall", [sphere(0.0, vx=1.0, vz=-0.05)], None, law=law(wall_friction=0.1),
