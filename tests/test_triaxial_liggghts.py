@@ -131,3 +131,25 @@ def test_a_user_binary_without_the_servo_refuses_triaxial_only(tmp_path, monkeyp
     assert proc.returncode == 2, proc.stderr
     assert "`fix platens ... servo`" in proc.stderr and "'triaxial'" in proc.stderr and "Traceback" not in proc.stderr
     assert not (tmp_path / "out").exists()
+
+
+def test_an_envelope_runs_on_liggghts(tmp_path, liggghts):
+    """`demcross envelope --engine liggghts` on pbm-envelope-smoke at 5 and 40 MPa: both runs give a point, the
+    servo holds each confinement (within 10 % at its 1 m/s: measured 6.9 % and 0.6 %), sigma_1 rises with it,
+    the fit and the report are written."""
+    from helpers import demcross
+    from test_envelope import write_campaign
+
+    out = tmp_path / "envelope"
+    proc = demcross("envelope", write_campaign(tmp_path / "campaign.toml"), "--engine", "liggghts", "--cores", "1",
+                    "--out", out)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    envelope = json.loads((out / "envelope.json").read_text())
+    assert envelope["engine"] == "liggghts"
+    runs = sorted(envelope["runs"], key=lambda r: r["confining_stress_Pa"])
+    assert [r["status"] for r in runs] == ["ok", "ok"]
+    for run in runs:
+        assert run["confining_stress_held_Pa"] == pytest.approx(run["confining_stress_Pa"], rel=0.1)
+        assert run["confining_stress_deviation"] < 0.1
+    assert runs[1]["peak_stress_Pa"] > runs[0]["peak_stress_Pa"] + 0.5 * (4e7 - 5e6)
+    assert envelope["mohr_coulomb"]["points"] == 2 and (out / "report.html").is_file()
