@@ -24,6 +24,8 @@ from demcross.templates.driver_files import finite_or_null  # noqa: F401  (the w
 from .base import TEMPLATES
 
 PARAMS = "params.json"
+# `triaxial`: the platens' travel k = 0, 1, ... steps after the consolidation, for drivers running shared.ServoWalls
+SERVO_PATH = "servo_path.csv"
 LAW = "law.py"
 SHARED = "shared.py"
 DRIVER_FILES = "driver_files.py"
@@ -41,6 +43,23 @@ def copy_driver(inputs: Path, template: str, script: str, law: str = laws.DEFAUL
     shutil.copyfile(Path(demcross.laws.shared.__file__), inputs / SHARED)
     shutil.copyfile(Path(driver_files.__file__), inputs / DRIVER_FILES)
     return inputs / script
+
+
+def write_servo_path(job, count: int) -> Path:
+    """inputs/servo_path.csv: the platens' travel demcross.laws.shared.platen_travel(k dt) for k = 0..count-1
+    (column travel_m), what shared.ServoWalls moves the platens by k steps after the consolidation (the
+    reference computes the same numbers itself)."""
+    import numpy as np
+    import pandas as pd
+
+    from demcross.laws.shared import platen_travel
+
+    ld = job.scenario.loading
+    path = job.inputs / SERVO_PATH
+    pd.DataFrame({"step": np.arange(count), "travel_m": platen_travel(np.arange(count) * job.dt, ld.motion,
+                                                                     ld.acceleration, ld.velocity)}).to_csv(
+        path, index=False, float_format="%.17g")
+    return path
 
 
 def write_params(inputs: Path, params: dict) -> Path:

@@ -34,7 +34,9 @@ How each part of the law is expressed (what is approximate is measured in docs/e
   (demcross.laws.shared.platen_travel), and forces a neighbour rebuild when the walls have moved far enough that
   a sphere could meet one without being listed near it (ESyS does not rebuild for moving walls).
 * load cases (demcross/loadcases/, inputs/boundary.json): `confined` adds four fixed walls grouped per
-  radius class as the platens; under `tension` each gripped sphere's tag carries its grip's bit, the
+  radius class as the platens; `triaxial` moves those six walls before every call by shared.ServoWalls (the
+  reference's servo, copied beside the driver) from the last call's getWallForce, with each sphere's wall
+  stiffness as ESyS applies it (esys_particles.csv wall_k); under `tension` each gripped sphere's tag carries its grip's bit, the
   grips are non-dynamic (measured: ESyS never integrates them) and moveTaggedParticlesBy moves them to
   each step's height (inputs/grip_path.csv); a tagged force saver gives each grip's reaction.
 * what ESyS cannot do: break a bond in compression (unsupported: compressed bonds keep pushing with
@@ -78,7 +80,7 @@ from .base import (Adapter, EmulatedLaw, EngineInfo, FidelityItem, Job, Level, M
                    read_raw_table, which)
 from . import esys_pb
 from .esys_binning import ESYS_PI, classes as _classes, minimax_ratio_value as _minimax_ratio_value
-from .drivers import copy_driver, finite_or_null, write_params
+from .drivers import copy_driver, finite_or_null, write_params, write_servo_path
 
 SCRIPT = "crush.py"
 # the parallel bond's driver (RotBond, RotFriction), which imports crush.py beside it for the loop and walls
@@ -284,6 +286,11 @@ class EsysAdapter(Adapter):
                   "where they are, whatever their velocity) and moveTaggedParticlesBy puts them at s(t) before "
                   "every step; the reaction is a TaggedParticleVectorFieldSaverPrms SUM of the forces on each "
                   "grip's spheres, which ESyS writes with 6 significant digits (docs/esys.md)"),
+        "servo_walls": ("approximated", "the four side walls and the platens moved by moveWallBy before every call by "
+                        "demcross.laws.shared.ServoWalls (the reference's servo, copied beside the driver) from the last "
+                        "call's getWallForce and the positions its forces saw; the servo's stiffness K sums each "
+                        "sphere's wall stiffness as ESyS applies it (3.141592654*r*K of its class): the wall law binned "
+                        "as the side_walls row. Against the reference emulating ESyS: round-off (docs/esys.md)"),
     }
     reference_emulation = {"engines.reference.emulate": '"esys"',
                            "engines.reference.integrator": '"symplectic-euler"'}
@@ -385,6 +392,10 @@ class EsysAdapter(Adapter):
 
     def check(self, job: Job) -> list[str]:
         sc, sp = job.scenario, job.specimen
+        if not job.options.platens and load_case_boundary(sc, sp).servo is not None:
+            raise InputError(f"engines.esys.platens = false with loading.case = {sc.loading.case!r}: its platens are "
+                             "servo walls (they consolidate the specimen, then load it); leave engines.esys.platens "
+                             "at true")
         if job.options.bins > MAX_CLASSES_WITH_GRIPS and load_case_boundary(sc, sp).grip is not None:
             raise InputError(f"engines.esys.bins = {job.options.bins}: with grips (loading.case = "
                              f"{sc.loading.case!r}) at most {MAX_CLASSES_WITH_GRIPS} (ESyS's 32-bit particle tags "
@@ -502,6 +513,10 @@ class EsysAdapter(Adapter):
         if sp.angular_velocities is not None:
             for k, axis in enumerate("xyz"):
                 particles[f"w{axis}"] = sp.angular_velocities[:, k]
+        if case.servo is not None:  # the servo's stiffness sums these (the emulation's wall_stiffness numbers)
+            particles["wall_k"] = (model.sphere_data["wall_kn"].to_numpy(float) if pb
+                                   else model.particle_wall_k(sp.radii))
+            write_servo_path(job, steps + 2)
         particles.to_csv(job.inputs / "esys_particles.csv", index=False, float_format="%.17g")
         pd.DataFrame({"i": sp.bonds[:, 0], "j": sp.bonds[:, 1], "tag": model.bond_group}).to_csv(
             job.inputs / "esys_bonds.csv", index=False)
@@ -597,6 +612,11 @@ class EsysAdapter(Adapter):
         if boundary.side_walls:
             side = _read_table(job.raw / "side_wall_forces.csv", ["step", "x_low", "x_high", "y_low", "y_high"], steps)
             side_force = side[["x_low", "x_high", "y_low", "y_high"]].to_numpy(float).mean(axis=1)
+        servo = {}
+        if boundary.servo is not None:  # the servo's wall columns of each output step (the driver's ServoWalls)
+            columns = ["side_force_x_N", "side_force_y_N", "side_gap_x_m", "side_gap_y_m"]
+            walls = _read_table(job.raw / "servo_walls.csv", ["step"] + columns, steps)
+            servo = {c: walls[c].to_numpy(float) for c in columns}
         gauge = {}
         if boundary.gauge is not None:  # the driver's radial strain of the mid-height gauge
             gauge["radial_strain"] = _read_table(job.raw / "gauge.csv", ["step", "radial_strain"], steps)[
@@ -613,6 +633,7 @@ class EsysAdapter(Adapter):
             # getWallForce gives the force the wall applies to the spheres: up from the bottom wall
             top_force_N=top_force, bottom_force_N=bottom_force,
             **({} if side_force is None else {"side_force_N": side_force}),
+            **servo,
             **gauge,
             platen_gap_m=gap, bonds_intact=intact,
             # bonds_broken_compression stays null: ESyS bonds cannot break in compression; under the parallel

@@ -80,13 +80,12 @@ from demcross.snapshots import SnapshotFrame
 
 from .base import BINARY, Adapter, EmulatedLaw, EngineInfo, FidelityItem, Job, Level, Profile, Results, read_raw_table
 from . import yade_pb
-from .drivers import copy_driver, finite_or_null, write_params
+from .drivers import SERVO_PATH, copy_driver, finite_or_null, write_params, write_servo_path  # noqa: F401
 
 SCRIPT = "crush.py"
 # the parallel bond's driver (CohFrict), which imports crush.py beside it for the boundaries and outputs
 PB_SCRIPT = "parallel_bond.py"
 GRIP_PATH = "grip_path.csv"
-SERVO_PATH = "servo_path.csv"  # triaxial: the platens' travel k steps after the consolidation
 # what the driver writes to raw/series.csv: the dataset columns a platen crush has
 SERIES_COLUMNS = ["step", "time_s", "top_force_N", "bottom_force_N", "platen_gap_m", "bonds_intact",
                   "bonds_broken_tension", "bonds_broken_compression", "kinetic_energy_J"]
@@ -103,15 +102,14 @@ BANNER = re.compile(
 )
 
 
-def write_grip_path(job: Job, count: int, name: str = GRIP_PATH) -> None:
+def write_grip_path(job: Job, count: int) -> None:
     """inputs/grip_path.csv: each grip's travel s(t) away from the centre and its speed at steps 0..count-1,
-    the platens' travel law (demcross.laws.shared.platen_travel) that the reference's grips follow; as
-    inputs/servo_path.csv (name), the platens' travel k steps after a triaxial consolidation."""
+    the platens' travel law (demcross.laws.shared.platen_travel) that the reference's grips follow."""
     ld = job.scenario.loading
     t = np.arange(count) * job.dt
     motion = (ld.motion, ld.acceleration, ld.velocity)
     pd.DataFrame({"step": np.arange(count), "travel_m": platen_travel(t, *motion),
-                  "speed_m_s": platen_speed(t, *motion)}).to_csv(job.inputs / name, index=False,
+                  "speed_m_s": platen_speed(t, *motion)}).to_csv(job.inputs / GRIP_PATH, index=False,
                                                                   float_format="%.17g")
 
 
@@ -232,6 +230,10 @@ class YadeAdapter(Adapter):
             raise InputError(f"engines.yade.platens = false with loading.case = {job.scenario.loading.case!r}: that "
                              "case has no platens to switch off (its grips load the specimen); leave "
                              "engines.yade.platens at true")
+        if not job.options.platens and load_case_boundary(job.scenario, job.specimen).servo is not None:
+            raise InputError(f"engines.yade.platens = false with loading.case = {job.scenario.loading.case!r}: its "
+                             "platens are servo walls (they consolidate the specimen, then load it); leave "
+                             "engines.yade.platens at true")
         if law.model == "parallel-bond":
             return yade_pb.check(job)
         if job.options.contact_fix == "none" and law.repulsion_stiffness != law.bond_stiffness:
@@ -255,7 +257,7 @@ class YadeAdapter(Adapter):
         if case.grip is not None:
             write_grip_path(job, steps + 2)
         if case.servo is not None:
-            write_grip_path(job, steps + 2, SERVO_PATH)
+            write_servo_path(job, steps + 2)
         lo = (sp.positions - sp.radii[:, None]).min(axis=0)
         hi = (sp.positions + sp.radii[:, None]).max(axis=0)
         size = float(max(np.max(hi - lo), 2 * sp.radii.max()))

@@ -233,12 +233,32 @@ def esys_side_walls_and_grips_from_boundary(crush, inputs):
     assert crush.stale_saver_files(["grip_force_top.dat"]) == ["grip_force_top.dat"]
 
 
+def esys_servo_pushes_and_moves(crush, inputs):
+    walls = [{"name": "x_low", "axis": 0, "position_m": -0.01, "inward": 1},
+             {"name": "x_high", "axis": 0, "position_m": 0.01, "inward": -1},
+             {"name": "y_low", "axis": 1, "position_m": -0.02, "inward": 1},
+             {"name": "y_high", "axis": 1, "position_m": 0.02, "inward": -1}]
+    # getWallForce is the wall's force on the spheres: inward is compression, up from the bottom platen
+    pushes = crush.servo_pushes([(2.0, 0, 0), (-3.0, 0, 0), (0, 4.0, 0), (0, -5.0, 0)], walls, (0, 0, 6.0), (0, 0, -7.0))
+    assert pushes == {"x_low": 2.0, "x_high": 3.0, "y_low": 4.0, "y_high": 5.0, "bottom": 6.0, "top": 7.0}, pushes
+    servo = crush.shared.ServoWalls({"stress_Pa": 1.0, "consolidation_steps": 2, "ramp_steps": 1, "gain": 0.5,
+                                     "max_move_m": 1e-3}, walls, -0.03, 0.03, [0.0, 1e-4, 2e-4].__getitem__)
+    moves = crush.ServoMoves(servo)
+    servo.walls[0]["position_m"] += 1e-4
+    servo.z[1] -= 2e-4
+    got = {name: (axis, move) for name, axis, move in moves.moves(servo)}
+    assert got["x_low"] == (0, servo.walls[0]["position_m"] - (-0.01)) and got["top"] == (2, servo.z[1] - 0.03)
+    assert got["y_high"] == (1, 0.0) and moves.at["x_low"] == -0.01 + got["x_low"][1]
+    assert crush.read_servo(inputs, {"servo": None}) is None
+    assert crush.SERVO_HEADER[0] == "step" and crush.SERVO_PATH == "servo_path.csv"
+
+
 CHECKS = {
     "yade": [yade_imports_without_yade, yade_reads_params_and_specimen, yade_stiffness_tables_are_the_laws,
              yade_parameter_mapping, yade_break_kind_and_output_rules, yade_writers_keep_every_bit],
     "esys": [esys_imports_without_esys, esys_reads_params_classes_and_groups, esys_null_break_ratio_is_infinite,
              esys_interaction_groups_from_params, esys_saver_schedule, esys_walls_follow_the_path_and_rebuild, esys_snapshot_rows_in_id_order,
-             esys_side_walls_and_grips_from_boundary],
+             esys_side_walls_and_grips_from_boundary, esys_servo_pushes_and_moves],
 }
 
 

@@ -316,3 +316,29 @@ def test_pbm_smoke_equals_the_reference_emulating_esys_to_round_off(tmp_path):
         assert (apart <= 10 * round_off + 1e-14).all(), column
         assert largest(got, the_law, column) > 1e-2, column
     assert got["bonds_intact"].tolist() == emulated["bonds_intact"].tolist()
+
+
+# ------------------------------------------------------------------------------------------- servo walls
+
+
+def test_pbm_triaxial_smoke_holds_its_confinement_on_esys_as_its_emulation(tmp_path):
+    """pbm-triaxial-smoke with 200 consolidation steps and 200 of axial loading (the preset's 1000 steps take
+    minutes on ESyS): the servo holds 10 MPa within 1 % (measured 0.061 %; the whole preset 0.196 %), after
+    a hydrostatic consolidation, and ESyS equals the reference emulating it within 1e-3 of each wall force's
+    largest value (measured 2.3e-4: the local damping's sign rule amplifies round-off, as on pbm-smoke; with
+    local_damping = 0 they stay within 1.7e-9), the same bonds."""
+    import json
+
+    short = ["--set", "loading.consolidation_steps=200", "--set", "time.steps=400", "--set", "output.snapshots=[0, 400]"]
+    got = run_ok("pbm-triaxial-smoke", "esys", tmp_path / "esys", *short)
+    emulated = run_ok("pbm-triaxial-smoke", "reference", tmp_path / "emulated", *EMULATE, *short)
+    props = json.loads((tmp_path / "esys" / "run.json").read_text())["response"]
+    assert props["confining_stress_deviation"] < 0.01
+    assert props["consolidated_axial_stress_Pa"] == pytest.approx(1e7, rel=0.01)
+    for column in ("top_force_N", "bottom_force_N", "side_force_x_N", "side_force_y_N"):
+        assert largest(got, emulated, column) < 1e-3, column
+    for column in ("platen_gap_m", "side_gap_x_m", "side_gap_y_m"):
+        assert largest(got, emulated, column) < 1e-6, column
+    assert got["bonds_intact"].tolist() == emulated["bonds_intact"].tolist()
+    axial = got["step"] >= props["consolidation_steps"]
+    assert float(got["top_force_N"][axial].iloc[-1]) > 1.03 * float(got["top_force_N"][axial].iloc[0])

@@ -1,4 +1,4 @@
-"""ESyS-Particle's part of the `confined` (side walls) and `tension` (grips) load cases.
+"""ESyS-Particle's part of the `confined` (side walls), `tension` (grips) and `triaxial` (servo walls) load cases.
 
 ESyS-Particle cannot break a bond in compression and bins its stiffnesses by radius class, so it is held
 to the reference emulating its law (`[engines.reference] emulate = "esys"`, symplectic Euler), which it
@@ -20,7 +20,7 @@ import pytest
 
 from demcross.laws.shared import platen_travel, sphere_mass
 from helpers import demcross, run_ok, write_scenario
-from test_load_cases import K, R, check_lattice_tension, lattice_modulus, sc_scenario
+from test_load_cases import NOWICKI_TRIAXIAL, K, R, check_lattice_tension, lattice_modulus, sc_scenario
 
 pytestmark = pytest.mark.engine("esys")
 
@@ -50,6 +50,29 @@ def snapshot_positions(run_dir, step):
     from demcross.snapshots import read_particles_vtu
 
     return read_particles_vtu(run_dir / "snapshots" / f"step_{step:06d}.vtu")[0]
+
+
+# ----------------------------------------------------------------------------- triaxial: servo walls
+
+
+def test_servo_walls_under_the_paper_law_match_the_emulated_reference_to_round_off(tmp_path):
+    """The driver's moveWallBy walls, moved by shared.ServoWalls from getWallForce, hold and load as the
+    reference's planes under ESyS's binned law: wall forces and gaps at every row to round-off (measured
+    2026-12-21: forces 5.6e-14 of each column's largest value, gaps 3.5e-16, platen gap 0), the kinetic energy
+    to the saver's 6 digits, the same bonds intact, the same held stress."""
+    scenario, *sets = NOWICKI_TRIAXIAL
+    esys = run_ok(scenario, "esys", tmp_path / "esys", *sets)
+    emulated = run_ok(scenario, "reference", tmp_path / "emulated", *EMULATING, *sets)
+    assert esys["step"].tolist() == emulated["step"].tolist()
+    for col in ("top_force_N", "bottom_force_N", "side_force_x_N", "side_force_y_N", "side_force_N"):
+        assert rel(esys[col], emulated[col]) < ROUND_OFF, col
+    for col in ("platen_gap_m", "side_gap_x_m", "side_gap_y_m"):
+        assert rel(esys[col], emulated[col]) < 1e-14, col
+    assert rel(esys["kinetic_energy_J"], emulated["kinetic_energy_J"]) < SAVER_DIGITS
+    assert esys["bonds_intact"].tolist() == emulated["bonds_intact"].tolist()
+    assert float(emulated["side_force_x_N"].iloc[-1]) > 0
+    props, expected = response_of(tmp_path / "esys")[1], response_of(tmp_path / "emulated")[1]
+    assert props["confining_stress_held_Pa"] == pytest.approx(expected["confining_stress_held_Pa"], rel=1e-9)
 
 
 # ----------------------------------------------------------------------------- confined: side walls

@@ -169,7 +169,7 @@ def test_pbm_triaxial_smoke_holds_its_confinement_on_the_reference(tmp_path):
 
 
 # the engines with servo walls today (docs/load-cases.md, "What each engine runs")
-RUN_TRIAXIAL = {"reference", "yade", "liggghts", "lammps"}
+RUN_TRIAXIAL = {"reference", "yade", "esys", "liggghts", "lammps"}
 
 
 @pytest.mark.parametrize("engine", sorted(set(engine_names()) - RUN_TRIAXIAL))
@@ -188,8 +188,11 @@ def test_an_engine_without_servo_walls_refuses_triaxial_and_its_fidelity_says_un
 def test_the_engines_with_servo_walls_declare_them(engine):
     from demcross import loadcases
 
-    rows = loadcases.fidelity_rows(get_adapter(engine), load_scenario("pbm-triaxial-smoke"))
-    assert [(r["part"], r["level"]) for r in rows] == [("servo_walls", "exact")]
+    adapter = get_adapter(engine)
+    rows = loadcases.fidelity_rows(adapter, load_scenario("pbm-triaxial-smoke"))
+    level = adapter.boundary_parts["servo_walls"][0]
+    assert [(r["part"], r["level"]) for r in rows] == [("servo_walls", level)]
+    assert level in ("exact", "approximated")  # approximated: the engine's wall law binned (ESyS)
 
 
 def test_liggghts_and_lammps_move_their_walls_with_the_same_servo_file():
@@ -199,3 +202,14 @@ def test_liggghts_and_lammps_move_their_walls_with_the_same_servo_file():
 
     styles = Path(__file__).resolve().parent.parent / "styles"
     assert (styles / "liggghts" / "servo_walls.h").read_bytes() == (styles / "lammps" / "servo_walls.h").read_bytes()
+
+
+@pytest.mark.parametrize("engine", ["yade", "esys"])
+def test_switching_off_the_platens_of_a_triaxial_run_is_refused_naming_the_field(tmp_path, engine):
+    from helpers import demcross
+
+    proc = demcross("run", "pbm-triaxial-smoke", "--engine", engine, "--out", tmp_path / "run", "--quiet",
+                    "--set", f"engines.{engine}.platens=false")
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
+    assert f"engines.{engine}.platens = false" in proc.stderr and "servo" in proc.stderr
+    assert not (tmp_path / "run").exists()

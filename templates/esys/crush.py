@@ -14,6 +14,11 @@ The law as ESyS can express it (adapters/esys.py says how and how closely):
     smaller sphere, selected by particle tags; an exclusion per bond group keeps it off bonded pairs;
   platens: walls with NRotElasticWallPrms (ESyS applies pi*r*K), one group per wall and radius class;
   side walls (confined, boundary.json): four more fixed walls, grouped alike;
+  servo walls (triaxial, boundary.json["servo"]): the same four and the platens, moved before every call by
+    shared.ServoWalls (the servo's one home, demcross/laws/shared.py) from the last call's getWallForce, the
+    spheres' positions that call's forces saw and each sphere's wall stiffness as ESyS applies it
+    (esys_particles.csv wall_k, the emulation's numbers); after the consolidation the platens follow
+    servo_path.csv's travel;
   grips (tension): the gripped spheres are non-dynamic (the integrator leaves them where they are) and
     moveTaggedParticlesBy puts them, before each step, at the grip's height for that step; their tags
     carry a grip bit, and a tagged force saver sums the specimen's force on each grip.
@@ -52,6 +57,9 @@ from driver_files import infinite_if_null, read_params, read_rows, write_csv, wr
 import shared  # noqa: E402  demcross/laws/shared.py, beside this driver (the gauge's radial strain)
 
 FORCES_HEADER = ["step", "top_wall_fz", "bottom_wall_fz", "top_wall_z", "bottom_wall_z"]
+# raw/servo_walls.csv with servo walls (triaxial): the servo's wall columns of each output step
+SERVO_HEADER = ["step", "side_force_x_N", "side_force_y_N", "side_gap_x_m", "side_gap_y_m"]
+SERVO_PATH = "servo_path.csv"
 SNAPSHOT_HEADER = ["id", "x", "y", "z", "vx", "vy", "vz"]
 # Savers append to existing files: a rerun starts from empty ones.
 APPENDING_SAVERS = ("bonds_intact_", "kinetic_energy", "rotational_kinetic_energy", "grip_force_")
@@ -99,6 +107,48 @@ def read_boundary(folder):
     if boundary.get("grips"):
         path = [(float(p["bottom_z"]), float(p["top_z"])) for p in read_rows(os.path.join(folder, "grip_path.csv"))]
     return boundary, path
+
+
+def read_servo(folder, boundary):
+    """With servo walls: the platens' travel k = 0, 1, ... steps after the consolidation (servo_path.csv) and
+    each sphere's wall stiffness in id order (esys_particles.csv wall_k); None without."""
+    if not boundary.get("servo"):
+        return None
+    travel = [float(row["travel_m"]) for row in read_rows(os.path.join(folder, SERVO_PATH))]
+    rows = sorted(read_rows(os.path.join(folder, "esys_particles.csv")), key=lambda p: int(p["id"]))
+    return travel, [float(p["wall_k"]) for p in rows], [float(p["r"]) for p in rows]
+
+
+def servo_pushes(wall_forces, walls, bottom_force, top_force):
+    """Each servo wall's push by name, compression positive (shared.ServoWalls.after_forces): wall_forces,
+    getWallForce of each side wall; bottom_force, top_force, the platens' (forces on the spheres)."""
+    pushes = {w["name"]: side_wall_push(w, f) for f, w in zip(wall_forces, walls)}
+    pushes.update(bottom=bottom_force[2], top=-top_force[2])
+    return pushes
+
+
+class ServoMoves:
+    """Where ESyS has each servo wall (the sum of the moves it was given) and the moves that put it where
+    shared.ServoWalls wants it next."""
+
+    def __init__(self, servo):
+        self.at = {name: position for name, _, position in servo_targets_with_axes(servo)}
+
+    def moves(self, servo):
+        """(name, axis, displacement) of every wall toward the servo's next positions; the ESyS positions
+        are advanced by them."""
+        out = []
+        for name, axis, target in servo_targets_with_axes(servo):
+            move = target - self.at[name]
+            self.at[name] += move
+            out.append((name, axis, move))
+        return out
+
+
+def servo_targets_with_axes(servo):
+    """(name, axis, position) of every servo wall: the side walls' planes and the platens' heights."""
+    return ([(w["name"], w["axis"], w["position_m"]) for w in servo.walls]
+            + [("bottom", 2, servo.z[0]), ("top", 2, servo.z[1])])
 
 
 def side_wall_geometry(wall):
@@ -365,6 +415,15 @@ def main(read=read_inputs, make=None, take_snapshot=None):
     sim = make(esys, params, particles, bonds, platen_path, boundary)
     side_walls, grips = boundary["side_walls"], params["grips"]
     side_forces = []
+    servo_inputs = read_servo(INPUTS, boundary)
+    servo = servo_at = None
+    servo_rows = []
+    servo_s = 0.0  # wall time of the servo's part of the loop (the positions' gather and the wall moves)
+    if servo_inputs is not None:
+        travel, servo_wall_k, radii = servo_inputs
+        servo = shared.ServoWalls(boundary["servo"], side_walls, platen_path[0][0], platen_path[0][1],
+                                  travel.__getitem__)
+        servo_at = ServoMoves(servo)
     gauge = read_gauge(INPUTS, boundary)
     gauge_start = None if gauge is None else [particles[k]["position"][:2] for k in gauge]
     radial = []
@@ -386,7 +445,7 @@ def main(read=read_inputs, make=None, take_snapshot=None):
         snapshot(sim, 0)
     solve_start = time.perf_counter()
     for call in range(1, n_calls + 1):
-        if platens:
+        if platens and servo is None:
             bottom_move, top_move = walls.moves(call)
             if call >= 2:
                 sim.moveWallBy("bottom", Vec3(0.0, 0.0, bottom_move))
@@ -405,11 +464,37 @@ def main(read=read_inputs, make=None, take_snapshot=None):
             sim.moveTaggedParticlesBy(0, Vec3(0.0, 0.0, 0.0))
         if gauge is not None and call - 1 in output:  # positions of step call-1, which this call's forces see
             radial.append((call - 1, gauge_strain(sim, gauge, gauge_start)))
+        if servo is not None:  # the positions this call's forces see, for the servo's stiffnesses
+            started = time.perf_counter()
+            seen = [x for _, x in sorted((p.getId(), p.getPosn()) for p in sim.getParticleList())]
+            seen = [(x[0], x[1], x[2]) for x in seen]
+            servo_s += time.perf_counter() - started
         sim.runTimeStep()
         step = call - 1
+        if servo is not None:
+            # this call's forces were step call-1's: the servo moves every wall on to step call's position
+            started = time.perf_counter()
+            pushes = servo_pushes([sim.getWallForce(w["name"]) for w in side_walls], side_walls,
+                                  sim.getWallForce("bottom"), sim.getWallForce("top"))
+            columns = servo.after_forces(pushes, seen, radii, servo_wall_k)
+            at_forces = servo.at_forces
+            largest = 0.0
+            for name, axis, move in servo_at.moves(servo):
+                displacement = [0.0, 0.0, 0.0]
+                displacement[axis] = move
+                sim.moveWallBy(name, Vec3(*displacement))
+                largest = max(largest, abs(move))
+            walls.travel_since_rebuild += largest
+            servo_s += time.perf_counter() - started
+            if step in output:
+                top, bottom = sim.getWallForce("top"), sim.getWallForce("bottom")
+                forces.append((step, top[2], bottom[2], at_forces["top"], at_forces["bottom"]))
+                servo_rows.append((step,) + tuple(columns[name] for name in SERVO_HEADER[1:]))
         if step in output:
             wall_z = walls.wall_z
-            if platens:
+            if servo is not None:
+                pass  # the platens' row is the servo's, above
+            elif platens:
                 top, bottom = sim.getWallForce("top"), sim.getWallForce("bottom")
                 forces.append((step, top[2], bottom[2], wall_z[1], wall_z[0]))
             elif grips:
@@ -430,9 +515,11 @@ def main(read=read_inputs, make=None, take_snapshot=None):
         write_csv(os.path.join(RAW, "side_wall_forces.csv"), ["step"] + [w["name"] for w in side_walls], side_forces)
     if gauge is not None:
         write_csv(os.path.join(RAW, "gauge.csv"), ["step", "radial_strain"], radial)
+    if servo is not None:
+        write_csv(os.path.join(RAW, "servo_walls.csv"), SERVO_HEADER, servo_rows)
     write_json(os.path.join(RAW, "esys_info.json"), {
         "esys_setup_s": setup_s, "esys_solve_s": solve_s, "esys_worker_cpu_s": worker_cpu_seconds(),
-        "esys_calls": n_calls, "particles_at_end": sim.getNumParticles(), "particles_at_start": len(particles)})
+        "esys_calls": n_calls, "esys_servo_s": servo_s if servo is not None else None, "particles_at_end": sim.getNumParticles(), "particles_at_start": len(particles)})
     say("%d time steps in %.3f s" % (n_calls, solve_s))
     # A runTimeStep loop ends with exit(); run() followed by exit() would hang.
     sim.exit()
