@@ -138,18 +138,22 @@ def test_a_bad_campaign_is_refused_naming_the_field(tmp_path, fields, expected):
         load_campaign(write_campaign(tmp_path / "c.toml", **fields))
 
 
-def test_an_engine_without_servo_walls_is_exit_2_before_any_run(tmp_path):
-    from demcross.registry import engine_names, get_adapter
-    from helpers import demcross
+def test_an_engine_without_servo_walls_is_refused_before_any_run(tmp_path, monkeypatch):
+    """Every engine has servo walls now: an adapter declaring none (the refusal's input) stands in for the
+    next engine, in process (the command's exit 2 for an InputError is tested throughout)."""
+    import demcross.registry
+    from demcross.adapters.reference import ReferenceAdapter
+    from demcross.envelope import load_campaign
+    from demcross.errors import InputError
 
-    without = [name for name in engine_names() if "servo_walls" not in get_adapter(name).boundary_parts]
-    if not without:
-        pytest.skip("every engine has servo walls")
-    engine = without[0]
-    proc = demcross("envelope", write_campaign(tmp_path / "c.toml"), "--out", tmp_path / "o", "--engine", engine)
-    assert proc.returncode == 2 and "Traceback" not in proc.stderr
-    assert f"--engine '{engine}': it cannot run loading.case = 'triaxial'" in proc.stderr
-    assert "servo_walls" in proc.stderr and not (tmp_path / "o" / "runs").exists()
+    class PlatensOnly(ReferenceAdapter):
+        name = "reference"
+        boundary_parts = {}
+
+    monkeypatch.setattr(demcross.registry, "get_adapter", lambda name: PlatensOnly())
+    with pytest.raises(InputError, match="--engine 'reference': it cannot run loading.case = 'triaxial'.*servo_walls"):
+        load_campaign(write_campaign(tmp_path / "c.toml"), "reference")
+    assert not (tmp_path / "runs").exists()
 
 
 def test_the_envelope_of_the_reference_from_one_command(tmp_path):
