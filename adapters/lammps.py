@@ -135,9 +135,10 @@ class LammpsAdapter(LiggghtsAdapter):
                                  "file): after each step's forces every wall's push and stiffness k_w pi r^2 "
                                  "(penetration > -max_move) summed over the ranks, then servo_target, servo_move of "
                                  "demcross.laws.shared operation for operation, the platens from the consolidation "
-                                 "on by the travel of inputs/servo_travel.bin (tests/test_triaxial_lammps.py: "
-                                 "pbm-triaxial-smoke and a nowicki box match the reference to round-off, 1 and 2 "
-                                 "ranks)"),
+                                 "on by the travel of inputs/servo_travel.bin (tests/test_triaxial_lammps.py, 1 and "
+                                 "2 ranks: pbm-triaxial-smoke without local damping within 2.1e-12 of the "
+                                 "reference's forces, confined-smoke made triaxial 9.4e-15; with damping 0.7, "
+                                 "1.9e-4, its sign(v) of round-off velocities)"),
     }
 
     # ------------------------------------------------------------------ profile side

@@ -375,8 +375,10 @@ class LiggghtsAdapter(Adapter):
                                  "every wall's push and stiffness k_w pi r^2 (penetration > -max_move) summed over "
                                  "the ranks, then servo_target, servo_move of demcross.laws.shared operation for "
                                  "operation, the platens from the consolidation on by the travel of "
-                                 "inputs/servo_travel.bin (tests/test_triaxial_liggghts.py: pbm-triaxial-smoke and "
-                                 "a nowicki block match the reference to round-off, 1 and 2 ranks)"),
+                                 "inputs/servo_travel.bin: demcross.laws.shared.ServoWalls' step in C++ "
+                                 "(tests/test_triaxial_liggghts.py, 1 and 2 ranks: pbm-triaxial-smoke without local "
+                                 "damping within 1.3e-12 of the reference's forces, confined-smoke made triaxial "
+                                 "1.1e-14; with damping 0.7, 1.9e-4, its sign(v) of round-off velocities)"),
     }
 
     # ------------------------------------------------------------------ profile side
