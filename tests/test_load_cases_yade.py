@@ -230,3 +230,30 @@ def test_the_drivers_pure_load_case_parts_under_debians_python(tmp_path):
     proc = subprocess.run([str(python), "-c", PURE_PARTS, str(inputs), str(bare)], capture_output=True, text=True,
                           timeout=60, cwd=tmp_path)
     assert proc.returncode == 0 and proc.stdout.strip() == "ok", proc.stdout + proc.stderr
+
+
+def test_an_envelope_runs_on_yade(tmp_path):
+    """`demcross envelope --engine yade` on pbm-envelope-smoke at 5 and 40 MPa (the parallel bond on YADE's
+    servo walls), 2600 steps: YADE's CohFrict bond (breaks on its normal force alone, no bending term) has not
+    peaked by the preset's 1300 (measured: no run of the example peaked, 2026-12-21). Both runs give a point,
+    the servo holds each confinement within 15 % at its 1 m/s, sigma_1 rises with the confinement by more than
+    half of it, the fit and the report are written."""
+    from helpers import demcross
+    from test_envelope import write_campaign
+
+    out = tmp_path / "envelope"
+    campaign = write_campaign(tmp_path / "campaign.toml", set=["time.steps=2600"])
+    proc = demcross("envelope", campaign, "--engine", "yade", "--cores", "1",
+                    "--out", out)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    envelope = json.loads((out / "envelope.json").read_text())
+    assert envelope["engine"] == "yade"
+    runs = sorted(envelope["runs"], key=lambda r: r["confining_stress_Pa"])
+    assert [r["status"] for r in runs] == ["ok", "ok"]
+    for run in runs:  # the servo's lag at 1 m/s: measured a largest departure of 10.3 % at 5 MPa, 1.3 % at 40
+        assert run["confining_stress_held_Pa"] == pytest.approx(run["confining_stress_Pa"], rel=0.1)
+        assert run["confining_stress_deviation"] < 0.15
+    # measured sigma_1 157.5 and 202.6 MPa, the deviatoric peak rising too (152.2, 162.2 MPa)
+    assert runs[1]["peak_stress_Pa"] > runs[0]["peak_stress_Pa"] + 0.5 * (4e7 - 5e6)
+    assert runs[1]["deviatoric_peak_Pa"] > runs[0]["deviatoric_peak_Pa"]
+    assert envelope["mohr_coulomb"]["points"] == 2 and (out / "report.html").is_file()
