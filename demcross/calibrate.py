@@ -11,12 +11,22 @@
     realisations = 1                     # runs per candidate and experiment; targets are met in the mean
     budget = 12                          # engine runs at most
     tolerance = 0.02                     # relative, on every target
+    [strength_ratio]                     # optional: UCS / T of each candidate, from two of its experiments
+    compressive = "ucs-smoke"            # named by their scenario
+    tensile = "tension-smoke"
+    target = 3.0
+    [[envelope]]                         # optional: one triaxial run per confinement in each candidate's batch,
+    scenario = "pbm-envelope-smoke"      # their Mohr-Coulomb fit's cohesion_Pa, friction_angle_deg as targets
+    confining_stress_Pa = [5e6, 2e7]
+    targets = { cohesion_Pa = 4e7, friction_angle_deg = 20.0 }
 
 A target must be a property the experiment's load case and shape produce (demcross.response.
 produced_properties) or a run property (RUN_PROPERTIES: a milestone's step, `milestone_<name>_step`, met
 within its own window from validation/milestones.py; the deepest platen penetration over the radius;
 dt / stability limit). An experiment's optional `limits = { property = most }` are constraints: a
 candidate beyond one ranks after every candidate within them and does not meet the calibration.
+The ratio and the envelope's targets are DerivedTargets: evaluated per realisation from the runs of the
+experiments they read (an envelope is one experiment per confinement), met in the mean.
 Candidates run as Snakemake batches (workflows/calibrate_candidates.smk): one `demcross run` per candidate
 x experiment x realisation, under DIR/runs, reused when the same command runs again.
 
@@ -30,7 +40,9 @@ at every step is the same, every force is c times the original, and the stress-s
 original's stress x c at the same strains (tests/test_calibrate.py: bit-identical for c = 4). So E, the
 peak stress, the tensile strength are proportional to k and the strains do not depend on k. A candidate's
 k therefore always comes with k_r, k_w, the platen rate and dt scaled from the scenario as written
-(`stiffness_overrides`): the scenario's loading is kept the same in dimensionless time.
+(`stiffness_overrides`): the scenario's loading is kept the same in dimensionless time. The parallel bond
+scales the same way with its strengths (it breaks on stresses): each law module names the fields its scaling
+multiplies (SCALED_FIELDS) and the stiffness that sets c (SCALING_STIFFNESS); tests/test_parallel_bond_scaling.py.
 
 method = "scaling": k from one run, strength from a 1-D iteration on the break distances.
   - A run at (k_i, s_i) gives E_i; k_{i+1} = k_i E_target / E_i makes E exact (no run needed: the
@@ -55,7 +67,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated, Literal, get_args
 
-from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError, field_validator
 
 from . import atomic
 from .errors import EngineFailure, InputError
@@ -67,8 +79,18 @@ from .scenario import (Scenario, _read_toml, apply_overrides, format_validation_
                        preset_names, resolve_paths)
 
 EXIT_NOT_MET = 4  # the search ended (budget spent, or no better point) without meeting the tolerance
-STIFFNESS = "law.bond_stiffness"
+STIFFNESS = "law.bond_stiffness"  # the paper law's (nowicki) k; a plan's own is Plan.stiffness
 BREAKS = ("law.break_tension", "law.break_compression")
+# Targets of several runs of one candidate (a DerivedTarget): the Mohr-Coulomb envelope of an [[envelope]]
+# (one run per confinement, demcross/envelope.py's fit) and the compressive-to-tensile strength ratio of
+# [strength_ratio] (UCS / T from two experiments). Each maps to how it scales with the stiffness factor c.
+ENVELOPE_TARGETS = {"cohesion_Pa": 1, "friction_angle_deg": 0}
+RATIO_TARGET = "compressive_to_tensile_ratio"
+DERIVED_TARGETS = {**ENVELOPE_TARGETS, RATIO_TARGET: 0}
+# Targets a common factor on the strengths (the scaling method's s) does not move, to first order: ratios of
+# two stiffnesses' effects or of two strengths. The strength search leaves them out of its average (they
+# would only shift its root); their misfit stays in the ranking.
+SCALE_FREE = ("poissons_ratio", "lateral_stress_ratio", RATIO_TARGET, "friction_angle_deg")
 # the elastic moduli among the macro properties (demcross.response.Response): the scaling method's k target
 MODULUS_TARGETS = tuple(name for name, info in PROPERTIES.items() if info.modulus)
 # Properties of a run besides its response (run.json["response"]): every milestone's step
@@ -79,7 +101,7 @@ RUN_PROPERTIES = (*MILESTONE_TARGETS, "max_platen_penetration_ratio", "dt_over_l
 # other ratios x 1 (each macro property's unit, demcross.response.PROPERTIES); steps, length ratios and
 # dt / limit x 1 (the scaled run takes the same positions at every step).
 STIFFNESS_POWER = {**{name: 1 if info.unit == "Pa" else 0 for name, info in PROPERTIES.items()},
-                   **{p: 0 for p in RUN_PROPERTIES}}
+                   **{p: 0 for p in RUN_PROPERTIES}, **DERIVED_TARGETS}
 
 Float = Annotated[float, Strict()]
 Int = Annotated[int, Strict()]
@@ -92,7 +114,8 @@ class _Strict(BaseModel):
 
 class ExperimentSpec(_Strict):
     scenario: Str = Field(..., min_length=1, description="a preset name or a scenario TOML file")
-    targets: dict[str, Float] = Field(..., min_length=1, description="macro property -> measured value")
+    targets: dict[str, Float] = Field({}, description="macro property -> measured value (none: an experiment "
+                                                      "only [strength_ratio] reads)")
     limits: dict[str, Float] = Field({}, description="property -> the most a candidate may show (a constraint, "
                                                      "e.g. max_platen_penetration_ratio = 0.8)")
 
@@ -104,8 +127,37 @@ class MethodSpec(_Strict):
     tolerance: Float = Field(0.02, gt=0, lt=1, description="relative, on every target")
 
 
+class EnvelopeSpec(_Strict):
+    """An [[envelope]]: one triaxial run per confinement for every candidate, in the candidate's batch, and
+    the Mohr-Coulomb fit of their peaks (demcross.envelope.mohr_coulomb) as targets."""
+
+    scenario: Str = Field(..., min_length=1, description="a preset or a scenario TOML, loading.case = 'triaxial'")
+    confining_stress_Pa: list[Float] = Field(..., min_length=2, max_length=20,
+                                             description="Pa, at least 2, each > 0, all different")
+    targets: dict[str, Float] = Field(..., min_length=1, description=f"{' and/or '.join(ENVELOPE_TARGETS)}")
+
+    @field_validator("confining_stress_Pa")
+    @classmethod
+    def _confinements(cls, values):
+        from .envelope import checked_confinements
+
+        return checked_confinements(values)
+
+
+class StrengthRatioSpec(_Strict):
+    """[strength_ratio]: UCS / T of one candidate, from two of its experiments, named by their scenario."""
+
+    compressive: Str = Field(..., min_length=1, description="the experiment (its `scenario`, as written) whose "
+                                                            "compressive strength is the UCS")
+    tensile: Str = Field(..., min_length=1, description="the experiment whose tensile strength is T (direct "
+                                                        "tension or Brazilian)")
+    target: Float = Field(..., description="UCS / T")
+
+
 class CalibrationSpec(_Strict):
-    experiment: list[ExperimentSpec] = Field(..., min_length=1)
+    experiment: list[ExperimentSpec] = Field([], max_length=50)
+    envelope: list[EnvelopeSpec] = Field([], max_length=5)
+    strength_ratio: StrengthRatioSpec | None = None
     parameters: dict[str, tuple[Float, Float]] = Field(..., min_length=1)
     method: MethodSpec
 
@@ -118,9 +170,75 @@ class Experiment:
     scenario: Scenario
     targets: dict[str, float]
     limits: dict[str, float] = field(default_factory=dict)
+    reads: tuple[str, ...] = ()  # properties a DerivedTarget takes from its runs
+    sets: tuple[str, ...] = ()  # overrides of every candidate's runs (an envelope's confinement)
 
     def properties(self) -> list[str]:
-        return [*self.targets, *(p for p in self.limits if p not in self.targets)]
+        return list(dict.fromkeys([*self.targets, *self.limits, *self.reads]))
+
+
+@dataclass
+class DerivedTarget:
+    """Targets of several experiments' runs of one candidate, evaluated per realisation (realisation r of
+    each experiment together) and met in the mean over realisations, as an experiment's targets are.
+
+    kind "envelope": the Mohr-Coulomb fit (demcross.envelope.mohr_coulomb, sigma_1 = sigma_c + q sigma_3)
+    of the points (confining_stress_held_Pa, peak_stress_Pa) of its experiments, one per confinement;
+    kind "strength_ratio": peak of the compressive experiment over the tensile experiment's strength."""
+
+    name: str  # its key in calibration.json's targets, beside the experiments'
+    kind: str
+    targets: dict[str, float]
+    inputs: list[tuple[str, str]]  # (experiment name, the property read from each of its runs)
+    limits: dict[str, float] = field(default_factory=dict)
+
+    def properties(self) -> list[str]:
+        return list(self.targets)
+
+    def values(self, runs: dict[str, dict]) -> dict[str, float | None]:
+        """Its properties from one realisation's run of each input experiment ({name: run}); None where a
+        run failed or lacks what it needs, or the fit has no angle."""
+        got = [runs[e]["response"].get(p) if runs[e]["status"] == "ok" else None for e, p in self.inputs]
+        if any(v is None for v in got):
+            return {p: None for p in self.targets}
+        if self.kind == "strength_ratio":
+            compressive, tensile = got
+            return {RATIO_TARGET: compressive / tensile if tensile > 0 else None}
+        from .envelope import mohr_coulomb
+
+        sigma3 = [float(v) for v in got[0::2]]
+        sigma1 = [float(v) for v in got[1::2]]
+        try:
+            fit = mohr_coulomb(sigma3, sigma1)
+        except ValueError:  # the servo held the same stress at every confinement
+            return {p: None for p in self.targets}
+        return {p: fit[p] for p in self.targets}
+
+    def evaluate(self, results: dict[str, dict], realisations: int) -> dict:
+        """Its entry of Candidate.results: the runs it read, the mean and spread over realisations."""
+        names = list(dict.fromkeys(e for e, _ in self.inputs))
+        per_real = [self.values({e: results[e]["runs"][r] for e in names}) for r in range(realisations)]
+        mean, spread = {}, {}
+        for p in self.targets:
+            values = [v[p] for v in per_real]
+            if any(v is None for v in values):
+                mean[p] = spread[p] = None
+                continue
+            mean[p] = sum(values) / len(values)
+            spread[p] = (math.sqrt(sum((v - mean[p]) ** 2 for v in values) / (len(values) - 1))
+                         if len(values) > 1 else None)
+        return {"runs": [run for e in names for run in results[e]["runs"]], "mean": mean, "spread": spread}
+
+
+def law_scaling(model: str) -> tuple[str, tuple[str, ...], tuple[str, ...]]:
+    """A law's scaling, as dotted scenario fields: the stiffness whose ratio to the scenario's is c, the
+    fields x c, and the scaling method's strength parameters (the law module's SCALING_STIFFNESS,
+    SCALED_FIELDS, STRENGTH_FIELDS)."""
+    from .laws import law_module
+
+    law = law_module(model)
+    return (f"law.{law.SCALING_STIFFNESS}", tuple(f"law.{f}" for f in law.SCALED_FIELDS),
+            tuple(f"law.{f}" for f in law.STRENGTH_FIELDS))
 
 
 @dataclass
@@ -129,6 +247,29 @@ class Plan:
     parameters: dict[str, tuple[float, float]]
     method: MethodSpec
     engine: str
+    derived: list[DerivedTarget] = field(default_factory=list)
+    law: str = "nowicki"  # every experiment's law.model
+
+    @property
+    def groups(self) -> list:
+        """Everything with targets: the experiments, then the derived targets."""
+        return [*self.experiments, *self.derived]
+
+    @property
+    def stiffness(self) -> str:
+        """The parameter whose ratio to the scenario's is the law's stiffness factor c."""
+        return law_scaling(self.law)[0]
+
+    @property
+    def strengths(self) -> tuple[str, ...]:
+        """The scaling method's strength parameters."""
+        return law_scaling(self.law)[2]
+
+    @property
+    def strengths_scale(self) -> bool:
+        """Whether the strengths are x c under the law's scaling (stresses: the parallel bond) or stay
+        (lengths: the paper's break distances)."""
+        return all(n in law_scaling(self.law)[1] for n in self.strengths)
 
 
 # ----------------------------------------------------------------------------- input
@@ -173,7 +314,34 @@ def experiment_name(index: int, source: str) -> str:
     return f"e{index}-" + re.sub(r"[^A-Za-z0-9_.-]", "_", stem)[:40]
 
 
+def _scenario_source(path: Path, scenario: str) -> str:
+    """A file relative to the calibration's folder, else a preset."""
+    as_file = Path(path).resolve().parent / scenario
+    return str(as_file) if as_file.is_file() or scenario not in preset_names() else scenario
+
+
+def _read_experiment(path: Path, where: str, scenario: str, sets: list[str]):
+    """(source, raw data with absolute paths, validated Scenario) of one experiment's scenario, with `sets`."""
+    source = _scenario_source(path, scenario)
+    try:
+        data, base, _ = _read_toml(source)
+        sc = load_scenario(source, sets)
+    except InputError as exc:
+        raise InputError(f"{where}.scenario = {scenario!r}: {exc}") from None
+    return source, resolve_paths(data, base), sc
+
+
+def _check_values(where: str, part: str, values: dict[str, float], produced, about: str) -> None:
+    for target, value in values.items():
+        if target not in produced:
+            raise InputError(f"{where}.{part}.{target} = {value!r}: {about} does not produce it; it gives "
+                             f"{', '.join(produced)}")
+        if not value > 0:
+            raise InputError(f"{where}.{part}.{target} = {value!r}: a {part[:-1]} must be > 0")
+
+
 def load_plan(path: Path, engine: str = "reference") -> Plan:
+    """Read and check a calibration file: every field, every scenario at every bound (exit 2 before any run)."""
     label = str(path)
     if describe_path(Path(path)) == "does not exist":
         raise InputError(f"{label}: no such file")
@@ -186,6 +354,8 @@ def load_plan(path: Path, engine: str = "reference") -> Plan:
 
     if engine not in engine_names():
         raise InputError(f"--engine {engine!r}: unknown engine; known: {', '.join(engine_names())}")
+    if not spec.experiment and not spec.envelope:
+        raise InputError(f"{label}: no [[experiment]] and no [[envelope]]: nothing to calibrate against")
     for name, (lo, hi) in spec.parameters.items():
         where = f"{label}: parameters.{name}"
         if scenario_field(name) is None:
@@ -195,48 +365,117 @@ def load_plan(path: Path, engine: str = "reference") -> Plan:
         if lo > hi:
             raise InputError(f"{where} = [{lo!r}, {hi!r}]: bounds are inverted (lo > hi)")
     method = spec.method
-    if method.name == "scaling":
-        other = [n for n in spec.parameters if n != STIFFNESS and n not in BREAKS]
-        if other:
-            raise InputError(f"{label}: parameters.{other[0]}: the scaling method varies only {STIFFNESS} and "
-                             f"{', '.join(BREAKS)}; use method.name = 'grid' for other fields")
-        if STIFFNESS not in spec.parameters:
-            raise InputError(f"{label}: parameters: the scaling method needs {STIFFNESS} (its E is one run "
-                             "and a rescale of k)")
-    experiments = []
+    experiments: list[Experiment] = []
+    derived: list[DerivedTarget] = []
+    laws: list[tuple[str, str]] = []  # (where, law.model) of every experiment
     for i, exp in enumerate(spec.experiment):
         where = f"{label}: experiment[{i}]"
-        # a file relative to the calibration's folder, else a preset
-        as_file = Path(path).resolve().parent / exp.scenario
-        source = str(as_file) if as_file.is_file() or exp.scenario not in preset_names() else exp.scenario
-        try:
-            data, base, _ = _read_toml(source)
-            sc = load_scenario(source)
-        except InputError as exc:
-            raise InputError(f"{where}.scenario = {exp.scenario!r}: {exc}") from None
+        source, data, sc = _read_experiment(path, where, exp.scenario, [])
         produced = (*produced_properties(sc.loading.case, sc.specimen.shape), *RUN_PROPERTIES)
-        for part, values in (("targets", exp.targets), ("limits", exp.limits)):
-            for target, value in values.items():
-                if target not in produced:
-                    raise InputError(f"{where}.{part}.{target} = {value!r}: the scenario {exp.scenario!r} "
-                                     f"(loading.case = {sc.loading.case!r} on a {sc.specimen.shape}) does not "
-                                     f"produce it; it gives {', '.join(produced)}")
-                if not value > 0:
-                    raise InputError(f"{where}.{part}.{target} = {value!r}: a {part[:-1]} must be > 0")
+        about = f"the scenario {exp.scenario!r} (loading.case = {sc.loading.case!r} on a {sc.specimen.shape})"
+        _check_values(where, "targets", exp.targets, produced, about)
+        _check_values(where, "limits", exp.limits, produced, about)
+        experiments.append(Experiment(experiment_name(i, exp.scenario), source, data, sc, dict(exp.targets),
+                                      dict(exp.limits)))
+        laws.append((where, sc.law.model))
+    for j, env in enumerate(spec.envelope):
+        where = f"{label}: envelope[{j}]"
+        for target, value in env.targets.items():
+            if target not in ENVELOPE_TARGETS:
+                raise InputError(f"{where}.targets.{target} = {value!r}: an envelope gives "
+                                 f"{', '.join(ENVELOPE_TARGETS)} (its Mohr-Coulomb fit)")
+            if not value > 0 or (target == "friction_angle_deg" and not value < 90):
+                raise InputError(f"{where}.targets.{target} = {value!r}: must be > 0" +
+                                 (" and < 90 degrees" if target == "friction_angle_deg" else ""))
+        inputs = []
+        for s in env.confining_stress_Pa:
+            sets = (f"loading.confining_stress={float(s)!r}",)
+            source, data, sc = _read_experiment(path, where, env.scenario, list(sets))
+            lacking = [p for p in ("peak_stress_Pa", "deviatoric_peak_Pa")
+                       if p not in produced_properties(sc.loading.case, sc.specimen.shape)]
+            if lacking:
+                raise InputError(f"{where}.scenario = {env.scenario!r}: loading.case = {sc.loading.case!r} on a "
+                                 f"{sc.specimen.shape} does not give {', '.join(lacking)}: an envelope is made of "
+                                 "runs at a held confining stress (loading.case = 'triaxial')")
+            stem = experiment_name(j, env.scenario).replace("e", "v", 1)
+            exp = Experiment(f"{stem}-sigma3-{float(s)!r}Pa", source, data, sc, {},
+                             reads=("confining_stress_held_Pa", "peak_stress_Pa"), sets=sets)
+            experiments.append(exp)
+            inputs += [(exp.name, "confining_stress_held_Pa"), (exp.name, "peak_stress_Pa")]
+        laws.append((where, sc.law.model))
+        derived.append(DerivedTarget(f"envelope{j}", "envelope", dict(env.targets), inputs))
+    if spec.strength_ratio is not None:
+        ratio, where = spec.strength_ratio, f"{label}: strength_ratio"
+        if not ratio.target > 0:
+            raise InputError(f"{where}.target = {ratio.target!r}: UCS / T must be > 0")
+        inputs = []
+        for role in ("compressive", "tensile"):
+            named = getattr(ratio, role)
+            found = [(i, e) for i, e in enumerate(spec.experiment) if e.scenario == named]
+            if len(found) != 1:
+                raise InputError(f"{where}.{role} = {named!r}: " + (
+                    "no [[experiment]] has this scenario; they are " +
+                    ", ".join(repr(e.scenario) for e in spec.experiment) if not found else
+                    f"{len(found)} experiments have this scenario: which one is ambiguous"))
+            exp = experiments[found[0][0]]
+            case = exp.scenario.loading.case
+            from .loadcases import case_module
+
+            measures = getattr(case_module(case), "strength", None)
+            kind, prop = measures(exp.scenario.specimen.shape) if measures else (None, None)
+            if kind != role:
+                raise InputError(f"{where}.{role} = {named!r}: loading.case = {case!r} on a "
+                                 f"{exp.scenario.specimen.shape} measures " +
+                                 (f"a {kind} strength" if kind else "no uniaxial strength") +
+                                 f", not a {role} one (compressive: platens on a box or cylinder; tensile: "
+                                 "tension, or platens on a disc)")
+            experiments[found[0][0]] = exp = Experiment(exp.name, exp.source, exp.raw, exp.scenario, exp.targets,
+                                                        exp.limits, reads=(*exp.reads, prop), sets=exp.sets)
+            inputs.append((exp.name, prop))
+        if inputs[0][0] == inputs[1][0]:
+            raise InputError(f"{where}: compressive and tensile name the same experiment")
+        derived.append(DerivedTarget("strength_ratio", "strength_ratio", {RATIO_TARGET: ratio.target}, inputs))
+    idle = [i for i, e in enumerate(spec.experiment) if not experiments[i].targets and not experiments[i].reads]
+    if idle:
+        raise InputError(f"{label}: experiment[{idle[0]}].targets: none, and no [strength_ratio] reads it: "
+                         "the experiment would run for nothing")
+    models = {m for _, m in laws}
+    if len(models) > 1:
+        where, model = next((w, m) for w, m in laws if m != laws[0][1])
+        raise InputError(f"{where}: law.model = {model!r}, where {laws[0][0].split(': ', 1)[1]}'s is "
+                         f"{laws[0][1]!r}: one calibration fits one law's parameters")
+    law = laws[0][1]
+    stiffness, scaled, strengths = law_scaling(law)
+    plan = Plan(experiments, {k: (float(lo), float(hi)) for k, (lo, hi) in spec.parameters.items()}, method,
+                engine, derived, law)
+    if method.name == "scaling":
+        other = [n for n in spec.parameters if n != stiffness and n not in strengths]
+        if other:
+            raise InputError(f"{label}: parameters.{other[0]}: the scaling method varies only {stiffness} and "
+                             f"{', '.join(strengths)} (law.model = {law!r}); use method.name = 'grid' for other "
+                             "fields")
+        if stiffness not in spec.parameters:
+            raise InputError(f"{label}: parameters: the scaling method needs {stiffness} (law.model = {law!r}: "
+                             "its E is one run and a rescale of the stiffnesses)")
+    for e in experiments:
         for name, bounds in spec.parameters.items():
             for value in bounds:  # the scenario's own checks on each bound (with its scaled companions)
                 try:
-                    load_scenario(source, stiffness_overrides(sc, {name: value}))
+                    load_scenario(e.source, [*stiffness_overrides(e.scenario, {name: value}), *e.sets])
                 except InputError as exc:
                     raise InputError(f"{label}: parameters.{name} = {list(bounds)}: the bound {value!r} is refused "
-                                     f"by experiment[{i}]'s scenario: {exc}") from None
-        if method.name == "scaling" and sc.time.dt == "auto":
-            raise InputError(f"{where}: scenario {exp.scenario!r} has time.dt = 'auto': the scaling method needs "
-                             "a numeric dt (it scales it by sqrt(k0/k), which keeps the run the same in "
-                             "dimensionless time)")
-        experiments.append(Experiment(experiment_name(i, exp.scenario), source, resolve_paths(data, base), sc,
-                                      dict(exp.targets), dict(exp.limits)))
-    if method.name == "scaling" and not any(STIFFNESS_POWER[p] == 1 for e in experiments for p in e.targets):
+                                     f"by {e.name}'s scenario: {exc}") from None
+        if method.name == "scaling":
+            if not rescales_exactly(e.scenario):
+                raise InputError(f"{label}: {e.name}: loading.case = {e.scenario.loading.case!r} holds "
+                                 f"loading.confining_stress = {e.scenario.loading.confining_stress!r} Pa, a stress "
+                                 "the law's scaling does not multiply: the scaling method's rescaled runs would not "
+                                 "be exact; use method.name = 'grid' or 'grainlearning'")
+            if e.scenario.time.dt == "auto":
+                raise InputError(f"{label}: {e.name}: scenario {e.source!r} has time.dt = 'auto': the scaling "
+                                 "method needs a numeric dt (it scales it by sqrt(k0/k), which keeps the run the "
+                                 "same in dimensionless time)")
+    if method.name == "scaling" and not any(STIFFNESS_POWER[p] == 1 for g in plan.groups for p in g.targets):
         raise InputError(f"{label}: the scaling method needs a stiffness-like target (a modulus or a stress: "
                          f"{', '.join(p for p, n in STIFFNESS_POWER.items() if n == 1)}) to set k; "
                          "use method.name = 'grid'")
@@ -244,24 +483,36 @@ def load_plan(path: Path, engine: str = "reference") -> Plan:
     least = minimum_budget(method.name, len(spec.parameters), runs_per_candidate)
     if method.budget < least:
         raise InputError(f"{label}: method.budget = {method.budget}: below the {method.name} method's minimum of "
-                         f"{least} runs here ({runs_per_candidate} per candidate: {len(experiments)} experiment(s) "
+                         f"{least} runs here ({runs_per_candidate} per candidate: {len(experiments)} run(s) "
                          f"x {method.realisations} realisation(s))" + (
                              f": {bayes_minimum_reason(len(spec.parameters))}" if method.name == "grainlearning" else ""))
-    return Plan(experiments, {k: (float(lo), float(hi)) for k, (lo, hi) in spec.parameters.items()}, method, engine)
+    return plan
+
+
+def rescales_exactly(sc: Scenario) -> bool:
+    """Whether a run of this scenario at another stiffness factor is the exact image the law's scaling
+    gives: not under a held confining stress (data in Pa the scaling leaves as written)."""
+    return getattr(sc.loading, "confining_stress", None) is None
 
 
 # ----------------------------------------------------------------------------- candidates
 
 
 def stiffness_overrides(sc: Scenario, values: dict[str, float]) -> list[str]:
-    """The --set overrides of a candidate on one scenario. A bond stiffness k comes with the law's scaling
-    (module docstring): k_r and k_w times c = k / k0, the platen velocity times sqrt(c) (acceleration
-    times c) and dt over sqrt(c), from the scenario as written."""
+    """The --set overrides of a candidate on one scenario. The law's stiffness (law_scaling: k of the paper's
+    law, the bond's normal stiffness of the parallel bond) comes with the law's scaling (module docstring):
+    c = k / k0, and every other field the law scales (its SCALED_FIELDS: the other stiffnesses; the parallel
+    bond's strengths too) times c unless the candidate gives it itself, the platen velocity times sqrt(c)
+    (acceleration times c) and dt over sqrt(c), from the scenario as written. What the candidate does not
+    vary thus keeps its ratio to the stiffness (a break distance, a strength over a stiffness)."""
+    stiffness, scaled, _ = law_scaling(sc.law.model)
     sets = {name: value for name, value in values.items()}
-    if STIFFNESS in values:
-        c = values[STIFFNESS] / sc.law.bond_stiffness
-        sets["law.repulsion_stiffness"] = sc.law.repulsion_stiffness * c
-        sets["law.wall_stiffness"] = sc.law.wall_stiffness * c
+    if stiffness in values:
+        c = values[stiffness] / getattr(sc.law, stiffness.split(".", 1)[1])
+        for name in scaled:
+            written = getattr(sc.law, name.split(".", 1)[1])
+            if name != stiffness and name not in values and isinstance(written, (int, float)):  # not None, "none"
+                sets[name] = written * c
         if sc.loading.motion == "velocity":
             sets["loading.velocity"] = sc.loading.velocity * math.sqrt(c)
         else:
@@ -281,12 +532,13 @@ class Candidate:
     results: dict[str, dict] = field(default_factory=dict)  # experiment -> {"runs": [...], "mean": {...}}
 
     def overrides(self, exp: Experiment) -> list[str]:
-        return stiffness_overrides(exp.scenario, self.values)
+        return [*stiffness_overrides(exp.scenario, self.values), *exp.sets]
 
 
 def candidate_tag(values: dict[str, float], plan: Plan) -> str:
     key = json.dumps({"engine": plan.engine, "values": values,
-                      "sets": {e.name: stiffness_overrides(e.scenario, values) for e in plan.experiments}},
+                      "sets": {e.name: [*stiffness_overrides(e.scenario, values), *e.sets]
+                               for e in plan.experiments}},
                      sort_keys=True)
     return "c" + hashlib.sha256(key.encode()).hexdigest()[:12]
 
@@ -346,11 +598,16 @@ class Runner:
                              "response": run_properties(run.path, meta, e.properties())})
             c.results[e.name] = {"runs": runs, "mean": mean_response(runs, e.properties()),
                                  "spread": spread_response(runs, e.properties())}
+        for d in self.plan.derived:
+            c.results[d.name] = d.evaluate(c.results, self.plan.method.realisations)
 
     def rescaled(self, source: Candidate, k: float) -> Candidate:
-        """The exact image of a finished candidate at another k (the law's scaling): no run."""
-        factor = k / source.values[STIFFNESS]
-        c = Candidate({**source.values, STIFFNESS: k}, stage="rescale", scaled_from=source.tag, factor=factor)
+        """The exact image of a finished candidate at another k (the law's scaling): no run. Every varied
+        parameter the law scales (the parallel bond's strengths, another stiffness) is x the same factor."""
+        stiffness, scaled, _ = law_scaling(self.plan.law)
+        factor = k / source.values[stiffness]
+        values = {n: (v * factor if n in scaled else v) for n, v in source.values.items()}
+        c = Candidate({**values, stiffness: k}, stage="rescale", scaled_from=source.tag, factor=factor)
         c.tag = candidate_tag(c.values, self.plan)
         for name, res in source.results.items():
             scaled = {part: {p: (None if v is None else v * factor ** STIFFNESS_POWER[p]) for p, v in res[part].items()}
@@ -403,7 +660,7 @@ def ensemble(runs: list[dict], targets: dict[str, float]) -> dict[str, tuple[flo
 
 def misfits(c: Candidate, plan: Plan) -> dict[str, dict[str, float]]:
     out = {}
-    for e in plan.experiments:
+    for e in plan.groups:
         mean = c.results.get(e.name, {}).get("mean", {})
         out[e.name] = {p: (math.inf if mean.get(p) is None else abs(mean[p] - t) / abs(t)) for p, t in e.targets.items()}
     return out
@@ -420,13 +677,13 @@ def worst_misfit(c: Candidate, plan: Plan) -> float:
     own tolerance: the same thing but for milestones), so worst_misfit <= tolerance means every target is met."""
     tol = plan.method.tolerance
     return max(m * tol / target_tolerance(p, e.targets[p], tol)
-               for e in plan.experiments for p, m in misfits(c, plan)[e.name].items())
+               for e in plan.groups for p, m in misfits(c, plan)[e.name].items())
 
 
 def violated_limits(c: Candidate, plan: Plan) -> list[str]:
     """'experiment.property = value > limit' for every limit a candidate exceeds (or does not report)."""
     out = []
-    for e in plan.experiments:
+    for e in plan.groups:
         mean = c.results.get(e.name, {}).get("mean", {})
         for p, most in e.limits.items():
             v = mean.get(p)
@@ -447,7 +704,7 @@ def ranking(c: Candidate, plan: Plan) -> tuple[bool, bool, float]:
 
 
 def failed_experiments(c: Candidate, plan: Plan) -> list[str]:
-    return [e.name for e in plan.experiments
+    return [e.name for e in plan.groups
             if any(r["status"] != "ok" for r in c.results[e.name]["runs"])
             or any(c.results[e.name]["mean"].get(p) is None for p in e.targets)]  # a limit's None: violated_limits
 
@@ -466,7 +723,7 @@ def clip(x: float, lo: float, hi: float) -> float:
 def log_ratio_targets(c: Candidate, plan: Plan, names) -> list[float]:
     """log(value / target) of the named target properties over every experiment (None if one is missing)."""
     out = []
-    for e in plan.experiments:
+    for e in plan.groups:
         for p, t in e.targets.items():
             if p in names:
                 v = c.results[e.name]["mean"][p]
@@ -478,19 +735,30 @@ def log_ratio_targets(c: Candidate, plan: Plan, names) -> list[float]:
 
 def search_scaling(plan: Plan, runner: Runner, tolerance: float) -> list[Candidate]:
     bounds = plan.parameters
-    k_lo, k_hi = bounds[STIFFNESS]
-    start_breaks = {n: (geometric_mean(*bounds[n]) if n in bounds else None) for n in BREAKS}
-    varied = [n for n in BREAKS if n in bounds]
-    # the common factor s on the break distances stays inside every break's bounds
-    s_lo = max([bounds[n][0] / start_breaks[n] for n in varied], default=1.0)
-    s_hi = min([bounds[n][1] / start_breaks[n] for n in varied], default=1.0)
-    targets = {p for e in plan.experiments for p in e.targets}
+    stiffness = plan.stiffness
+    k_lo, k_hi = bounds[stiffness]
+    k_start = geometric_mean(k_lo, k_hi)
+    start_breaks = {n: (geometric_mean(*bounds[n]) if n in bounds else None) for n in plan.strengths}
+    varied = [n for n in plan.strengths if n in bounds]
+    # The common factor s is on the strength-to-stiffness ratio: the break distances themselves (paper law),
+    # the strengths over k / k_start (parallel bond, whose strengths the law's scaling multiplies), so that s
+    # alone sets the peak strain. It stays inside every strength's bounds at the candidate's k.
+    follow = plan.strengths_scale
+
+    def strength(n: str, k: float, s: float) -> float:
+        return start_breaks[n] * s * (k / k_start if follow else 1.0)
+
+    def s_bounds(k: float) -> tuple[float, float]:
+        return (max([bounds[n][0] / strength(n, k, 1.0) for n in varied], default=1.0),
+                min([bounds[n][1] / strength(n, k, 1.0) for n in varied], default=1.0))
+
+    targets = {p for e in plan.groups for p in e.targets}
     modulus = [p for p in targets if p in MODULUS_TARGETS]
     stiffness_on = modulus or [p for p in targets if STIFFNESS_POWER[p] == 1]
-    shape_on = [p for p in targets if p not in stiffness_on] if varied else []
+    shape_on = [p for p in targets if p not in stiffness_on and p not in SCALE_FREE] if varied else []
 
     def values(k: float, s: float) -> dict[str, float]:
-        return {STIFFNESS: k, **{n: start_breaks[n] * s for n in varied}}
+        return {stiffness: k, **{n: strength(n, k, s) for n in varied}}
 
     history: list[Candidate] = []
     tried: list[tuple[float, float]] = []  # (log s, f(s)) of the finished runs
@@ -521,7 +789,7 @@ def search_scaling(plan: Plan, runner: Runner, tolerance: float) -> list[Candida
         tried.append((math.log(s), f))
         k = k_new
         log_s, side = next_factor(tried, side)
-        s_new = clip(math.exp(log_s), s_lo, s_hi)
+        s_new = clip(math.exp(log_s), *s_bounds(k))
         if any(abs(math.log(s_new) - x) < 1e-9 for x, _ in tried):  # pinned at a bound, or nowhere new to go
             break
         s, stage = s_new, "strength"
@@ -593,9 +861,9 @@ def write_outputs(plan: Plan, runner: Runner, history: list[Candidate], out: Pat
                                  "relative_misfit": per_misfit[e.name][p] if math.isfinite(per_misfit[e.name][p])
                                  else None,
                                  "tolerance": target_tolerance(p, t, plan.method.tolerance)}
-                             for p, t in e.targets.items()} for e in plan.experiments},
+                             for p, t in e.targets.items()} for e in plan.groups},
         "limits": {e.name: {p: {"limit": most, "achieved": best.results[e.name]["mean"][p]}
-                            for p, most in e.limits.items()} for e in plan.experiments if e.limits},
+                            for p, most in e.limits.items()} for e in plan.groups if e.limits},
         "limits_violated": violated_limits(best, plan),
         "met": met,
         "tolerance": plan.method.tolerance,
@@ -616,14 +884,14 @@ def write_outputs(plan: Plan, runner: Runner, history: list[Candidate], out: Pat
                                ", ".join(f"{k} = {v:.6g}" for k, v in best.values.items())).lstrip(" |")
         atomic.write_text(calibrated / f"{e.name}.toml", toml_text(data))
     names = list(plan.parameters)
-    props = sorted({p for e in plan.experiments for p in e.properties()})
+    props = sorted({p for e in plan.groups for p in e.properties()})
     buf = io.StringIO()
     w = csv.writer(buf)
     w.writerow(["order", "candidate", "stage", "scaled_from", *names, "experiment", "runs", "statuses",
                 *props, *(f"spread_{p}" for p in props), "worst_misfit"])
     for i, c in enumerate(history):
         worst = worst_misfit(c, plan)
-        for e in plan.experiments:
+        for e in plan.groups:
             res = c.results[e.name]
             w.writerow([i, c.tag, c.stage, c.scaled_from or "", *(repr(c.values.get(n)) for n in names), e.name,
                         " ".join(r["dir"] for r in res["runs"]), " ".join(str(r["status"]) for r in res["runs"]),
@@ -634,7 +902,7 @@ def write_outputs(plan: Plan, runner: Runner, history: list[Candidate], out: Pat
     from .calibrate_report import report_html
 
     worst = [worst_misfit(c, plan) for c in history]
-    atomic.write_text(out / "report.html", report_html(plan, history, worst, best, result, out, STIFFNESS))
+    atomic.write_text(out / "report.html", report_html(plan, history, worst, best, result, out, plan.stiffness))
     return result
 
 

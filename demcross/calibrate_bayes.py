@@ -3,19 +3,24 @@ Bayesian filter (issue 15), the candidates run as the other methods run theirs (
 Snakemake batch per GrainLearning iteration).
 
 Stages.
-  1. The scaling stage, where it applies (`law.bond_stiffness` varied, a modulus target, a numeric dt in every
-     experiment): one run at the geometric middle of every bound, then k rescaled exactly onto the modulus
-     targets (the law's scaling, calibrate.py). k is then not a parameter of the filter: every sample of the
-     filter runs at that k and is replaced by its exact image at the k that meets the modulus targets (no run;
-     a k beyond its bounds is clipped to them, its modulus misfit stays and the filter sees it). The posterior
-     of k is that of the samples' rescaled k.
+  1. The scaling stage, where it applies (the law's stiffness varied: `law.bond_stiffness`, or
+     `law.bond_normal_stiffness` of the parallel bond; a modulus target; a numeric dt and no held confining
+     stress in every experiment): one run at the geometric middle of every bound, then k rescaled exactly onto
+     the modulus targets (the law's scaling, calibrate.py). k is then not a parameter of the filter: every
+     sample of the filter runs at that k and is replaced by its exact image at the k that meets the modulus
+     targets (no run; a k beyond its bounds is clipped to them, its modulus misfit stays and the filter sees
+     it; the parallel bond's strengths, which the scaling multiplies, go with it). The posterior of k (and of
+     those strengths) is that of the samples' rescaled images.
   2. GrainLearning's iterative Bayesian filter (grainlearning.IterativeBayesianFilter: sequential Monte Carlo
      weights whose uncertainty is tuned to an effective sample size, new samples from a Gaussian mixture
      trained on the weighted ensemble) on the other parameters, in log10 of each parameter within its bounds
      (the bounds span decades; a Halton sequence uniform in the value would leave the lower decade empty).
-     Observations: every target of every experiment; the likelihood is GrainLearning's, relative to each
-     target (SMC with `scale_cov_with_max = False`: covariance sigma x target^2). A failed sample is given
-     values FAILED_FACTOR x the targets: likelihood 0.
+     Observations: every target of every experiment (and every target of several runs), each given to
+     GrainLearning as value / target against an observation of 1, so the likelihood is relative to each
+     target (SMC with `scale_cov_with_max = False`: covariance sigma x 1). Given as values, a 69 GPa modulus
+     beside a Poisson's ratio of 0.26 made a covariance sigma x target^2 of condition 1e23, which scipy
+     refuses as not positive definite (measured: the granite example stopped with LinAlgError). A failed
+     sample is given FAILED_FACTOR x the target: likelihood 0.
   Parameters whose bounds are equal are held at that value.
 
 Budget. The candidates left after the stage, C = (budget - runs used) // runs per candidate, are split into
@@ -46,8 +51,8 @@ from importlib import metadata
 
 import numpy as np
 
-from .calibrate import (MODULUS_TARGETS, STIFFNESS, Candidate, Plan, Runner, clip, failed_experiments, geometric_mean,
-                        log_ratio_targets, meets, worst_misfit)
+from .calibrate import (MODULUS_TARGETS, Candidate, Plan, Runner, clip, failed_experiments, geometric_mean,
+                        log_ratio_targets, meets, rescales_exactly, worst_misfit)
 from .errors import InputError
 
 GRAINLEARNING = "grainlearning==2.0.5"  # the version checked on numpy 2 (install it with --no-deps)
@@ -91,10 +96,12 @@ def grainlearning_module():
 
 
 def scaling_stage_applies(plan: Plan) -> bool:
-    lo, hi = plan.parameters.get(STIFFNESS, (0.0, 0.0))
-    modulus = any(p in MODULUS_TARGETS for e in plan.experiments for p in e.targets)
-    return (STIFFNESS in plan.parameters and lo < hi and modulus
-            and all(e.scenario.time.dt != "auto" for e in plan.experiments))
+    """The stage needs the law's stiffness varied, a modulus target, and runs the law's scaling maps exactly
+    (a numeric dt, no held confining stress) in every experiment."""
+    lo, hi = plan.parameters.get(plan.stiffness, (0.0, 0.0))
+    modulus = any(p in MODULUS_TARGETS for g in plan.groups for p in g.targets)
+    return (plan.stiffness in plan.parameters and lo < hi and modulus
+            and all(e.scenario.time.dt != "auto" and rescales_exactly(e.scenario) for e in plan.experiments))
 
 
 def iteration_plan(candidates: int, n_parameters: int) -> tuple[int, int]:
@@ -118,17 +125,18 @@ def search_grainlearning(plan: Plan, runner: Runner) -> tuple[list[Candidate], d
     bounds = plan.parameters
     fixed = {n: lo for n, (lo, hi) in bounds.items() if lo == hi}
     stage = scaling_stage_applies(plan)
-    free = [n for n in bounds if n not in fixed and not (stage and n == STIFFNESS)]
-    modulus = [p for e in plan.experiments for p in e.targets if p in MODULUS_TARGETS]
-    observed = [(e.name, p, t) for e in plan.experiments for p, t in e.targets.items()]
+    stiffness = plan.stiffness
+    free = [n for n in bounds if n not in fixed and not (stage and n == stiffness)]
+    modulus = [p for e in plan.groups for p in e.targets if p in MODULUS_TARGETS]
+    observed = [(e.name, p, t) for e in plan.groups for p, t in e.targets.items()]
     history: list[Candidate] = []
     log = io.StringIO()  # GrainLearning prints its progress: kept in DIR/grainlearning.log
 
     def on_modulus(ran: Candidate) -> Candidate:
         """The exact image of a finished run at the k that meets the modulus targets (clipped to k's bounds)."""
         ratios = log_ratio_targets(ran, plan, modulus)
-        k = clip(ran.values[STIFFNESS] * math.exp(-sum(ratios) / len(ratios)), *bounds[STIFFNESS])
-        if abs(k / ran.values[STIFFNESS] - 1) < 1e-9:  # already on them (a sample run at the stage's k): round-off
+        k = clip(ran.values[stiffness] * math.exp(-sum(ratios) / len(ratios)), *bounds[stiffness])
+        if abs(k / ran.values[stiffness] - 1) < 1e-9:  # already on them (a sample run at the stage's k): round-off
             return ran
         scaled = runner.rescaled(ran, k)
         if scaled.tag != ran.tag:
@@ -144,7 +152,7 @@ def search_grainlearning(plan: Plan, runner: Runner) -> tuple[list[Candidate], d
         if failed:
             raise InputError(f"experiment {failed[0]!r} fails on the {plan.engine} engine at the starting point "
                              f"{ran.values} (runs under {runner.layout.runs_of(failed[0], ran.tag)})")
-        base[STIFFNESS] = on_modulus(ran).values[STIFFNESS]
+        base[stiffness] = on_modulus(ran).values[stiffness]
     info = {"version": metadata.version("grainlearning"), "scaling_stage": stage, "space": "log10",
             "filtered": free, "fixed": fixed, "bounds": {n: list(b) for n, b in bounds.items()},
             "ess_target": ESS_TARGET, "iterations": [], "stop": None}
@@ -155,7 +163,7 @@ def search_grainlearning(plan: Plan, runner: Runner) -> tuple[list[Candidate], d
     left = (plan.method.budget - runner.runs_used) // runner.runs_per_candidate()
     iterations, samples = iteration_plan(left, len(free))
     system = gl.DynamicSystem(
-        obs_data=np.array([[t] for _, _, t in observed]), num_samples=samples,
+        obs_data=np.ones((len(observed), 1)), num_samples=samples,
         param_min=[math.log10(bounds[n][0]) for n in free], param_max=[math.log10(bounds[n][1]) for n in free],
         param_names=free, obs_names=[f"{e}.{p}" for e, p, _ in observed])
     ess_target = max(ESS_TARGET, MIN_EFFECTIVE_SAMPLES / samples)
@@ -185,7 +193,7 @@ def search_grainlearning(plan: Plan, runner: Runner) -> tuple[list[Candidate], d
                                  f"{runner.layout.runs_of()})")
             info["stop"] = f"every sample of iteration {it} failed"
             break
-        system.set_sim_data([[[c.results[e]["mean"][p]] if good else [FAILED_FACTOR * t] for e, p, t in observed]
+        system.set_sim_data([[[c.results[e]["mean"][p] / t] if good else [FAILED_FACTOR] for e, p, t in observed]
                              for c, good in zip(weighed, ok)])
         with quiet(log):
             ibf.run_inference(system)

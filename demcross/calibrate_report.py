@@ -83,15 +83,25 @@ def curves_figure(plan: Plan, history: list[Candidate], worst: list[float], best
     return _png(fig)
 
 
+def _verdict(v: dict) -> str:
+    """'met', or how far off: the achieved value over the target (what a law cannot reach shows here)."""
+    if v.get("achieved") is None or v.get("relative_misfit") is None:
+        return "not given"
+    if v["relative_misfit"] <= v.get("tolerance", 0.0):
+        return "met"
+    return f"not met: x {v['achieved'] / v['target']:.3g} of the target"
+
+
 def targets_table(result: dict):
-    """Each experiment's targets and limits: the value asked for, the one achieved, the relative misfit."""
+    """Each experiment's (and each target of several runs') targets and limits: the value asked for, the one
+    achieved, the relative misfit, and met or by how much not."""
     from .validation.report import table
 
-    rows = [[e, p, format(v["target"], ".5g"), _number(v["achieved"], ".5g"), _number(v["relative_misfit"], ".3g")]
-            for e, per in result["targets"].items() for p, v in per.items()]
-    rows += [[e, f"{p} (limit)", f"at most {v['limit']:.5g}", _number(v["achieved"], ".5g"), ""]
+    rows = [[e, p, format(v["target"], ".5g"), _number(v["achieved"], ".5g"), _number(v["relative_misfit"], ".3g"),
+             _verdict(v)] for e, per in result["targets"].items() for p, v in per.items()]
+    rows += [[e, f"{p} (limit)", f"at most {v['limit']:.5g}", _number(v["achieved"], ".5g"), "", ""]
              for e, per in result["limits"].items() for p, v in per.items()]
-    return table(["experiment", "target", "value", "achieved", "relative misfit"], rows)
+    return table(["experiment", "target", "value", "achieved", "relative misfit", "verdict"], rows)
 
 
 def candidates_table(plan: Plan, history: list[Candidate], worst: list[float]):
@@ -153,7 +163,7 @@ def posterior_section(result: dict) -> dict | None:
 def report_html(plan: Plan, history: list[Candidate], worst: list[float], best: Candidate, result: dict,
                 out: Path, stiffness: str) -> str:
     """The page: `worst` is each candidate's worst misfit (in `history`'s order); `stiffness` the parameter a
-    rescale sets (calibrate.STIFFNESS)."""
+    rescale sets (Plan.stiffness)."""
     from .validation.templating import environment
 
     rescaled = None

@@ -67,12 +67,18 @@ class CampaignSpec(BaseModel):
     @field_validator("confining_stress_Pa")
     @classmethod
     def _positive_and_distinct(cls, values):
-        for v in values:
-            if not v > 0:
-                raise ValueError(f"{v!r}: every confining stress must be > 0 (a triaxial run's servo walls hold it)")
-        if len(set(values)) != len(values):
-            raise ValueError(f"{values!r}: a confining stress is given twice")
-        return sorted(values)
+        return checked_confinements(values)
+
+
+def checked_confinements(values: list[float]) -> list[float]:
+    """An envelope's confinements, sorted; ValueError (a pydantic validator's message) unless each is > 0 and
+    none is given twice (a campaign's and a calibration's envelope alike)."""
+    for v in values:
+        if not v > 0:
+            raise ValueError(f"{v!r}: every confining stress must be > 0 (a triaxial run's servo walls hold it)")
+    if len(set(values)) != len(values):
+        raise ValueError(f"{values!r}: a confining stress is given twice")
+    return sorted(values)
 
 
 @dataclass(frozen=True)

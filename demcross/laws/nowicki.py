@@ -34,6 +34,13 @@ ROTATES = False
 EXAMPLE = "paper-literal"
 #: the presets `demcross reproduce --law` runs for this law: the paper's cube crush, literal and as the paper ran it
 REPRODUCTION = ("paper-literal", "paper")
+#: the law's scaling (demcross/calibrate.py's docstring): the fields that are x c when every force is x c
+#: (every stiffness; the break distances are lengths and stay), and the one whose ratio to the scenario's
+#: is c in a calibration
+SCALED_FIELDS = ("bond_stiffness", "repulsion_stiffness", "wall_stiffness")
+SCALING_STIFFNESS = "bond_stiffness"
+#: the strength parameters of the scaling method's 1-D search (one common factor on them)
+STRENGTH_FIELDS = ("break_tension", "break_compression")
 
 # The parts of the law every fidelity table covers, in this order.
 PARTS = {

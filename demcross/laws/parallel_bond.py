@@ -38,6 +38,16 @@ ROTATES = True
 EXAMPLE = "pbm-smoke"
 #: the presets `demcross reproduce --law` runs for this law: the lab tests practitioners calibrate the parallel bond on
 REPRODUCTION = ("pbm-ucs", "pbm-brazilian", "pbm-tension")
+#: the law's scaling (demcross/calibrate.py's docstring; tests/test_parallel_bond_scaling.py): every stiffness
+#: and both bond strengths x c give every force and moment x c (the bond breaks on stresses, so its strengths
+#: are stiffness-like; friction, local damping and the radius ratio are ratios and stay); the stiffness whose
+#: ratio to the scenario's is c in a calibration
+SCALED_FIELDS = ("bond_normal_stiffness", "bond_shear_stiffness", "contact_normal_stiffness",
+                 "contact_shear_stiffness", "wall_stiffness", "wall_shear_stiffness", "bond_tensile_strength",
+                 "bond_cohesion")
+SCALING_STIFFNESS = "bond_normal_stiffness"
+#: the strength parameters of the scaling method's 1-D search (one common factor on them, at a given c)
+STRENGTH_FIELDS = ("bond_tensile_strength", "bond_cohesion")
 
 # The parts of the law every fidelity table covers, in this order.
 PARTS = {

@@ -79,6 +79,13 @@ def produced_properties(shape: str) -> tuple[str, ...]:
     return ("youngs_modulus_Pa", "poissons_ratio", "peak_stress_Pa", "strain_at_peak")
 
 
+def strength(shape: str) -> tuple[str, str]:
+    """Which strength this case measures on this shape, and the property holding it: the uniaxial
+    compressive strength (the peak) on a box or cylinder, the Brazilian (indirect) tensile strength on a
+    disc (`demcross calibrate`'s compressive-to-tensile ratio asks it)."""
+    return ("tensile", "tensile_strength_Pa") if shape == "disc" else ("compressive", "peak_stress_Pa")
+
+
 def properties(curve: Curve, geometry, scenario=None) -> dict:
     """This case's own properties (the peak is every case's, demcross/response.py)."""
     if geometry.shape != "disc":

@@ -127,6 +127,12 @@ def produced_properties(shape: str) -> tuple[str, ...]:
     return ("youngs_modulus_Pa", "poissons_ratio", "peak_stress_Pa", "strain_at_peak")
 
 
+def strength(shape: str) -> tuple[str, str]:
+    """Which strength this case measures and the property holding it: the direct tensile strength, the peak
+    (tension positive), on every shape."""
+    return ("tensile", "peak_stress_Pa")
+
+
 def properties(curve: Curve, geometry, scenario=None) -> dict:
     """This case's own properties (the peak is every case's, demcross/response.py)."""
     return uniaxial_fit(curve)
