@@ -76,7 +76,7 @@ from .response import PROPERTIES, produced_properties
 from .validation.milestones import MILESTONE_TARGETS, milestone_properties
 from .inputfile import MAX_TOML_BYTES, describe_path, read_text_file
 from .scenario import (Scenario, _read_toml, apply_overrides, format_validation_error, load_scenario, parse_toml,
-                       preset_names, resolve_paths)
+                       preset_names, resolve_paths, toml_text)  # noqa: F401 (toml_text: calibrate's name for it too)
 
 EXIT_NOT_MET = 4  # the search ended (budget spent, or no better point) without meeting the tolerance
 STIFFNESS = "law.bond_stiffness"  # the paper law's (nowicki) k; a plan's own is Plan.stiffness
@@ -839,14 +839,6 @@ def search_grid(plan: Plan, runner: Runner) -> list[Candidate]:
 
 
 # ----------------------------------------------------------------------------- outputs
-
-
-def toml_text(data: dict) -> str:
-    """A scenario's data as TOML, through a TOML writer (tomli-w): any name, emoji and quotes included,
-    reads back as it was."""
-    import tomli_w
-
-    return tomli_w.dumps(data)
 
 
 def write_outputs(plan: Plan, runner: Runner, history: list[Candidate], out: Path, best: Candidate,

@@ -323,7 +323,7 @@ def load_campaign(path: Path, engine: str = "reference") -> Campaign:
                          f"{', '.join(supported_cases(adapter))}; the reference engine runs every case)")
     import hashlib
 
-    from .calibrate import toml_text
+    from .scenario import toml_text
 
     def file_name(raw: dict, stem: str) -> str:
         digest = hashlib.sha256(toml_text(raw).encode()).hexdigest()[:10]
@@ -424,7 +424,7 @@ def envelope(path: Path, out: Path, engine: str = "reference", cores: int = 2, p
 def _envelope(campaign: Campaign, path: Path, layout, engine: str, cores: int, profile: str | None, slurm) -> dict:
     from . import atomic
     from .errors import EngineFailure
-    from .calibrate import toml_text
+    from .scenario import toml_text
     from .reproduce import run_workflow
 
     out = layout.path

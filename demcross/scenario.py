@@ -483,6 +483,14 @@ def _read_toml(source: str | Path) -> tuple[dict, Path, str]:
     return parse_toml(text, label), base, label
 
 
+def toml_text(data: dict) -> str:
+    """A scenario's data as TOML, through a TOML writer (tomli-w): any name, emoji and quotes included,
+    reads back as it was (the calibrated scenarios, a campaign's copies)."""
+    import tomli_w
+
+    return tomli_w.dumps(data)
+
+
 def parse_toml(text: str, label: str) -> dict:
     """TOML text as a dict, or an InputError: invalid TOML, or an integer Python will not convert (more
     than sys.get_int_max_str_digits() digits, 4300 by default)."""
