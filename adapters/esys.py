@@ -290,7 +290,8 @@ class EsysAdapter(Adapter):
                         "demcross.laws.shared.ServoWalls (the reference's servo, copied beside the driver) from the last "
                         "call's getWallForce and the positions its forces saw; the servo's stiffness K sums each "
                         "sphere's wall stiffness as ESyS applies it (3.141592654*r*K of its class): the wall law binned "
-                        "as the side_walls row. Against the reference emulating ESyS: round-off (docs/esys.md)"),
+                        "as the side_walls row. Against the reference emulating ESyS (docs/esys.md): the paper's law "
+                        "to 5.6e-14, the parallel bond within 1.7e-9 undamped; pbm-triaxial-smoke held within 0.2 %"),
     }
     reference_emulation = {"engines.reference.emulate": '"esys"',
                            "engines.reference.integrator": '"symplectic-euler"'}

@@ -89,8 +89,8 @@ class ReferenceAdapter(Adapter):
     Options = ReferenceOptions
     laws = ("nowicki", "parallel-bond")  # demcross/laws/: it is each law's definition
     boundary_parts = {  # demcross/loadcases/: it runs every case made of these parts
-        "servo_walls": ("exact", "loadcases/triaxial.py's ReferenceServo: the servo's steps 1-4 as written there, "
-                                 "for both laws"),
+        "servo_walls": ("exact", "loadcases/triaxial.py's ReferenceServo, i.e. demcross.laws.shared.ServoWalls: the "
+                                 "servo's steps 1-4 as written there, for both laws"),
         "side_walls": ("exact", "the platens' wall law on planes normal to x and y (loadcases/confined.py)"),
         "grips": ("exact", "positions x0 +- s(t) and velocities +-s'(t) set at every force evaluation; the gripped "
                            "spheres' forces are the grips' reaction (loadcases/tension.py)"),

@@ -140,7 +140,9 @@ class YadeAdapter(Adapter):
                                  "servo's one home, copied beside the driver) from each step's box forces after the "
                                  "contact fix, each box aimed by state.vel at its next position (its face rounded to "
                                  "the ulp of its centre); after the consolidation the platens follow "
-                                 "inputs/servo_path.csv's travel from where it left them"),
+                                 "inputs/servo_path.csv's travel from where it left them. Measured (docs/yade.md): the "
+                                 "paper's law equals the reference to 6e-14 through its breaks; the parallel bond its "
+                                 "emulation to 3e-12 undamped, pbm-triaxial-smoke held within 0.18 %"),
     }
 
     # under the parallel bond YADE's CohFrict law is not the law's (yade_pb.VARIANTS): the reference runs it
