@@ -73,6 +73,7 @@ from . import atomic
 from .errors import EngineFailure, InputError
 from .outdir import OutputFolder
 from .response import PROPERTIES, produced_properties
+from .runs import read_run_meta
 from .validation.milestones import MILESTONE_TARGETS, milestone_properties
 from .inputfile import MAX_TOML_BYTES, describe_path, read_text_file
 from .scenario import (Scenario, _read_toml, apply_overrides, format_validation_error, load_scenario, parse_toml,
@@ -591,8 +592,8 @@ class Runner:
             for real in range(self.plan.method.realisations):
                 run = self.layout.run(e.name, c.tag, real)
                 try:
-                    meta = json.loads(run.run_json.read_text())
-                except (OSError, ValueError):
+                    meta = read_run_meta(run.path)
+                except InputError:  # no run.json (the run was never published) or one it cannot read
                     meta = {"status": "missing"}
                 runs.append({"dir": self.layout.relative(run), "status": meta.get("status"),
                              "response": run_properties(run.path, meta, e.properties())})

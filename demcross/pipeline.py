@@ -32,6 +32,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 from .errors import InputError
+from .records import STATUS_LOST
 from .rundir import RunDir
 
 RUN_DIR = "runs/{scenario}/{label}/r{real}"
@@ -44,8 +45,8 @@ NAME = re.compile(NAME_PATTERN)
 WILDCARDS = {"scenario": NAME_PATTERN, "label": NAME_PATTERN, "real": "[0-9]+"}
 CONFIG_FILE = "pipeline.json"
 LOCK_FILE = ".demcross-pipeline.lock"
-# The status of a run.json written for a run whose job ended without writing its own.
-LOST = "job-lost"
+# The status of a run.json written for a run whose job ended without writing its own (declared in records.py).
+LOST = STATUS_LOST
 
 
 def check_name(value, what: str) -> str:

@@ -7,7 +7,6 @@ SLURM. Its own progress lines ("N of M steps done") are what the user sees.
 
 from __future__ import annotations
 
-import json
 import os
 import shlex
 import shutil
@@ -23,6 +22,7 @@ from .errors import EngineFailure, InputError, Interrupted
 from .outdir import OutputFolder
 from .pipeline import LOST, PipelineDir, check_presets
 from .processes import interruption_reason, run_pipeline, signals_interrupt_the_run
+from .records import RunRecord
 from .rundir import RunDir
 
 WORKFLOWS = "demcross.workflows"
@@ -229,9 +229,11 @@ def slurm_job_of(layout: PipelineDir, run: RunDir) -> tuple[str, str, Path] | No
 def clear_lost_runs(runs: list[tuple[RunDir, dict]]) -> None:
     """A run that was lost last time is run again: its stand-in run.json goes."""
     for run, _ in runs:
+        if not run.run_json.is_file():
+            continue
         try:
-            lost = json.loads(run.run_json.read_text()).get("status") == LOST
-        except (OSError, ValueError):
+            lost = RunRecord.read(run.path).status == LOST
+        except InputError:  # not a run.json demcross wrote: not a stand-in of its own either
             continue
         if lost:
             shutil.rmtree(run.path)
@@ -251,7 +253,7 @@ def mark_lost_runs(runs: list[tuple[RunDir, dict]], layout: PipelineDir) -> list
         meta = {"status": LOST, "engine": {"name": info["engine"], "emulates": info["emulates"]},
                 "scenario": {"name": info["scenario"]}, "specimen": {"hash": "none: the job was lost"},
                 "error": why}
-        atomic.write_json(run.run_json, meta)
+        RunRecord.of(meta).write(run.path)
         lost.append(run)
     return lost
 

@@ -21,14 +21,15 @@ from dataclasses import dataclass, field, replace
 from datetime import datetime, timezone
 from pathlib import Path
 
-from . import __version__, atomic, budget, dataset, laws, loadcases, response, snapshots
+from . import __version__, budget, dataset, laws, loadcases, response, snapshots
 from .errors import EngineFailure, InputError, Interrupted
 from .blowup import detect_blowup
 from .engine import Job
 from .laws.shared import initial_platen_z
 from .processes import interruption_reason, run_child, signals_deferred, signals_interrupt_the_run
 from .rundir import RunDir, RunTarget
-from .runs import read_run_meta
+from .records import STATUS_ENGINE_FAILURE, STATUS_INTERRUPTED, STATUS_OK, RunRecord
+from .runs import read_run_meta, refuse_stand_in
 from .scenario import Scenario
 from .shapes import ShapeGeometry
 from .specimen import Specimen, build_specimen, inputs_digest
@@ -36,9 +37,6 @@ from .stability import (EIGEN_SKIP_MIN_SPHERES, LIMIT_TOLERANCE, TimeStep, dampi
                         largest_dt_over_limit_for_accuracy, platen_error_constant, predicted_error, prescribed_spheres,
                         scenario_limit)
 
-STATUS_OK = "ok"
-STATUS_ENGINE_FAILURE = "engine-failure"
-STATUS_INTERRUPTED = "interrupted"
 
 
 @dataclass
@@ -358,7 +356,7 @@ def _publish(out: RunTarget, run_dir: RunDir, meta: dict, status: str, failure, 
     meta.setdefault("timings_s", {"total": time.perf_counter() - t0})
     try:
         run_dir.log.write_text("\n".join(log_lines) + "\n")
-        atomic.write_json(run_dir.run_json, meta, default=str)
+        RunRecord.of(meta).write(run_dir.path)
         out.publish(run_dir.path, force)
     except BaseException:
         shutil.rmtree(run_dir.path, ignore_errors=True)
@@ -384,6 +382,7 @@ def rerun_request(run_dir: Path, out: Path, force: bool = False) -> RunRequest:
     source = RunDir.open(run_dir)
     meta = read_run_meta(source.path)
     meta_path = source.run_json
+    refuse_stand_in(meta, meta_path)
     data = meta["scenario"]
     inputs = source.inputs.resolve()
     data["specimen"] = {

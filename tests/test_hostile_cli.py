@@ -77,7 +77,7 @@ DAMAGE = {
     "corrupt-run-json": ("run.json", b'{"status": "ok", "scen', "not valid JSON"),
     "list-run-json": ("run.json", b"[1, 2]", "not a demcross run.json"),
     "keyless-run-json": ("run.json", b'{"status": "ok"}', "lacks 'scenario'"),
-    "wrong-type-run-json": ("run.json", b'{"status": "ok", "scenario": [], "engine": {"name": "x"}}', "scenario is a list"),
+    "wrong-type-run-json": ("run.json", b'{"status": "ok", "scenario": [], "engine": {"name": "x"}}', "scenario = []: a list, not a table"),
     "binary-run-json": ("run.json", b"\x00\x01\xff", "binary"),
     "truncated-dataset": ("dataset.parquet", None, "dataset.parquet"),
     "foreign-dataset": ("dataset.parquet", b"PAR1 not really", "dataset.parquet"),

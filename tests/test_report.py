@@ -178,7 +178,7 @@ def test_names_users_chose_are_text_in_the_page_and_never_paths(runs, tmp_path):
 
 @pytest.mark.parametrize("damage, field", [
     (lambda text: text[: len(text) // 2], "is corrupt: not valid JSON"),
-    (lambda text: json.dumps({**json.loads(text), "engine": "reference"}), "engine is a str, not a dict"),
+    (lambda text: json.dumps({**json.loads(text), "engine": "reference"}), "engine = 'reference': a str, not a table"),
     (lambda text: json.dumps({**json.loads(text), "engine": {"name": "reference", "emulates": 3}}),
      "engine.emulates = 3"),
 ])

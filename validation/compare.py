@@ -39,7 +39,7 @@ from demcross.snapshots import snapshot_name
 
 from .milestones import MILESTONES, evaluate_run
 from demcross.rundir import RunDir
-from demcross.runs import read_run, read_run_meta
+from demcross.runs import read_run, read_run_meta, refuse_stand_in
 
 QUANTITIES = {
     "top_force_N": "top platen force F1 [N]",
@@ -111,6 +111,7 @@ def load_runs(paths) -> tuple[list[Run], list[dict]]:
     runs, failed = [], []
     for p in map(Path, paths):
         meta = read_run_meta(p)
+        refuse_stand_in(meta, RunDir(p).run_json)
         _check_identity(meta, RunDir(p).run_json)
         if meta.get("status") != "ok":
             engine, emulates = engine_identity(meta)

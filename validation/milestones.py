@@ -150,7 +150,7 @@ def evaluate_run(run_dir: Path) -> dict:
     run_dir = Path(run_dir)
     meta = read_run_meta(run_dir)
     df = dataset.read(run_dir)
-    result = evaluate(df, meta.get("specimen", {}).get("bonds"))
+    result = evaluate(df, (meta.get("specimen") or {}).get("bonds"))
     result["max_penetration_ratio"] = max_penetration_ratio(run_dir, df)
     return result
 
