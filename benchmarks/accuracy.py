@@ -41,6 +41,7 @@ from demcross.specimen import build_specimen  # noqa: E402
 from demcross.stability import (COHERENT_IMPACT_PLATEN_ERROR_CONSTANT, DAMPING_ERROR_CONSTANT,  # noqa: E402
                                 DAMPING_ERROR_EXPONENT, ERROR_CONSTANT, ERROR_EXPONENT, IMPACT_PLATEN_ERROR_CONSTANT,
                                 PLATEN_ERROR_CONSTANT, prebreak_force_error)
+from demcross.runs import read_run_meta  # noqa: E402
 
 X_SWEEP = [0.05, 0.1, 0.2, 0.4]
 X_CONVERGED = 0.01
@@ -173,7 +174,7 @@ def converged_run(out: Path, name: str, base: str, overrides: list[str], duratio
     folder = out / "runs" / f"{slug(name)}__converged"
     ov = dense(base, overrides, dt, math.ceil(duration / dt))
     try:  # the converged run of an earlier stage, if it is the same run
-        meta = json.loads((folder / "run.json").read_text())
+        meta = read_run_meta(folder)
         if meta["overrides"] == ov and meta["status"] == "ok":
             from common import RunResult
             from demcross import dataset

@@ -22,10 +22,11 @@ from common import host_record  # noqa: E402
 from demcross import blowup, dataset  # noqa: E402
 from demcross.scenario import validate  # noqa: E402
 from demcross.specimen import read_specimen_folder  # noqa: E402
+from demcross.runs import read_run_meta  # noqa: E402
 
 
 def ratios(run: Path) -> tuple[str, float | None, float | None, str | None]:
-    meta = json.loads((run / "run.json").read_text())
+    meta = read_run_meta(run)
     sc = validate(meta["scenario"])
     sp = read_specimen_folder(run / "inputs")
     df = dataset.read(run)

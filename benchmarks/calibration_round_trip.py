@@ -26,6 +26,7 @@ import sys
 import time
 import tomllib
 from pathlib import Path
+from demcross.runs import read_run_meta
 
 ROOT = Path(__file__).resolve().parent.parent
 EXAMPLES = ROOT / "examples" / "calibration"
@@ -43,14 +44,14 @@ def uptime() -> str:
 def run(scenario: Path, engine: str, out: Path, sets=(), reuse=False) -> tuple[dict, float]:
     started = time.monotonic()
     if reuse and (out / "run.json").is_file():
-        meta = json.loads((out / "run.json").read_text())
+        meta = read_run_meta(out)
         if meta.get("status") == "ok" and meta.get("overrides", []) == list(sets):
             return meta["response"], float("nan")
     proc = subprocess.run([DEMCROSS, "run", str(scenario), "--engine", engine, "--out", str(out), "--force",
                            "--quiet", *(a for s in sets for a in ("--set", s))], capture_output=True, text=True)
     if proc.returncode != 0:
         raise SystemExit(f"{engine} run of {scenario} failed ({proc.returncode}): {proc.stderr[-2000:]}")
-    return json.loads((out / "run.json").read_text())["response"], time.monotonic() - started
+    return read_run_meta(out)["response"], time.monotonic() - started
 
 
 def calibration_toml(targets: dict, method: dict) -> str:

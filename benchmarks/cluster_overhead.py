@@ -25,6 +25,7 @@ from datetime import datetime
 from pathlib import Path
 
 from demcross.workflows.localcluster import ACCOUNT, PARTITION, TAG, LocalCluster
+from demcross.runs import read_run_meta
 
 ARGS = ["reproduce", "--engine", "reference", "--engine", "liggghts", "--preset", "smoke", "--realisations", "2"]
 
@@ -91,7 +92,7 @@ def main() -> int:
         label = t["comment"].removeprefix("rule_run_wildcards_")
         scenario, rest = label.split("_", 1)
         name, real = rest.rsplit("_", 1)
-        meta = json.loads((out / "slurm" / "runs" / scenario / name / f"r{real}" / "run.json").read_text())
+        meta = read_run_meta(out / "slurm" / "runs" / scenario / name / f"r{real}")
         elapsed = (t["end"] - t["start"]).total_seconds()
         runs.append({"run": label, "job": job, "queue_wait_s": (t["start"] - t["submit"]).total_seconds(),
                      "job_elapsed_s": elapsed, "run_total_s": meta["timings_s"]["total"],

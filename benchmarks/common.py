@@ -7,7 +7,6 @@ process; the peak memory of that process tree (all ranks summed) is sampled with
 
 from __future__ import annotations
 
-import json
 import os
 import platform
 import re
@@ -29,6 +28,7 @@ from demcross import dataset  # noqa: E402
 from demcross.errors import EngineFailure, InputError  # noqa: E402
 from demcross.runner import RunRequest, execute  # noqa: E402
 from demcross.scenario import load_scenario  # noqa: E402
+from demcross.runs import read_run_meta  # noqa: E402
 
 ENGINES = ("reference", "liggghts", "yade", "esys", "lammps")
 # the engines whose log holds LAMMPS' "Loop time of" lines, and its name under raw/
@@ -140,7 +140,7 @@ def run_case(engine: str, out: Path, overrides: list[str], base: str = "quasista
     res = RunResult(engine, out, status, error, wall_s=wall, peak_rss_mb=(mem.peak / 2**20 if mem else None))
     meta_path = out / "run.json"
     if meta_path.is_file() and status != "refused":
-        res.meta = json.loads(meta_path.read_text())
+        res.meta = read_run_meta(out)
         res.timings = res.meta.get("timings_s", {})
         if res.ok:
             res.df = dataset.read(out)

@@ -37,6 +37,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from common import host_record, run_case, uptime  # noqa: E402
+from demcross.runs import read_run_meta  # noqa: E402
 
 PRESETS = ("pbm-ucs", "pbm-brazilian", "pbm-tension")
 PERTURBATION = 1e-9  # m, as workflows/runs.smk
@@ -69,8 +70,8 @@ def one_run(preset: str, label: str, sets: list[str], realisation: int, out: Pat
     run_dir = run_path(out, preset, label, realisation)
     before = uptime()
     done = run_dir / "run.json"
-    if done.is_file() and json.loads(done.read_text()).get("status") == "ok":
-        meta, status, error, wall, reused = json.loads(done.read_text()), "ok", "", None, True
+    if done.is_file() and read_run_meta(run_dir).get("status") == "ok":
+        meta, status, error, wall, reused = read_run_meta(run_dir), "ok", "", None, True
     else:
         extra = [f"specimen.perturbation={PERTURBATION}", f"specimen.seed={realisation}"] if realisation else []
         res = run_case("reference", run_dir, sets + extra + ["output.snapshots=[]"], base=preset, timeout_s=6 * 3600)

@@ -42,6 +42,7 @@ from common import (  # noqa: E402
     write_table,
 )
 from scaling import specimen_scenario  # noqa: E402
+from demcross.runs import read_run_meta  # noqa: E402
 
 STOCK_DECK = Path(__file__).resolve().parent / "lammps_bpm_spring.in"
 STEPS = {"3e3": 5000, "1e5": 500, "1e6": 50}
@@ -63,7 +64,7 @@ def run_stock(lammps_run: Path, folder: Path, steps: int, ranks: int) -> dict:
     from demcross.adapters import lammps_build
 
     engine = lammps_build.installed()
-    meta = json.loads((lammps_run / "run.json").read_text())
+    meta = read_run_meta(lammps_run)
     law = meta["scenario"]["law"]
     params = {p.stem: p.read_text().strip() for p in (lammps_run / "inputs" / "parameters").iterdir()}
     radii = pd.read_csv(lammps_run / "inputs" / "particles.csv")["r"].to_numpy()
@@ -115,7 +116,7 @@ def main(argv=None) -> int:
                 folder = out / "runs" / f"{variant.replace(' ', '_').replace('/', '-')}__{size}__{repeat}"
                 if variant == "lammps bpm/spring":
                     res = run_stock(lammps_run, stock_inputs(lammps_run, folder), steps, args.ranks)
-                    n = json.loads((lammps_run / "run.json").read_text())["specimen"]["particles"]
+                    n = read_run_meta(lammps_run)["specimen"]["particles"]
                 else:
                     run = run_case(variant, folder, overrides, base=str(scenario), measure_memory=True, timeout_s=None,
                                    **kw)

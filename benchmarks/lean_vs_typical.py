@@ -36,6 +36,7 @@ from demcross.adapters import get_adapter  # noqa: E402
 from demcross.adapters.base import Job  # noqa: E402
 from demcross.scenario import validate  # noqa: E402
 from demcross.specimen import read_specimen_folder  # noqa: E402
+from demcross.runs import read_run_meta  # noqa: E402
 
 WORKLOAD = ["specimen.box=[0.03, 0.03, 0.03]", "time.dt=0.002", "time.steps=3000", "output.every=100"]
 
@@ -96,7 +97,7 @@ def rerun_variant(lean_dir: Path, target: Path, engine: str, filename: str, edit
     with open(target / "raw" / "engine.log", "wb") as log:
         proc = subprocess.run(["sh", "inputs/rerun.sh"], cwd=target, stdout=log, stderr=subprocess.STDOUT)
     wall = time.perf_counter() - t0
-    meta = json.loads((lean_dir / "run.json").read_text())
+    meta = read_run_meta(lean_dir)
     scenario = validate(meta["scenario"])
     adapter = get_adapter(engine)
     job = Job(scenario=scenario, specimen=read_specimen_folder(target / "inputs"), run_dir=target,

@@ -32,6 +32,7 @@ from common import TreeMemory, host_record, run_case  # noqa: E402
 from scaling import specimen_scenario  # noqa: E402
 
 from demcross.adapters import get_adapter  # noqa: E402
+from demcross.runs import read_run_meta  # noqa: E402
 
 # name -> (file under inputs/, line pattern, replacement); None: the inputs as demcross writes them. A callable
 # replacement gets the number the pattern's group 1 matched (the skin in parameters.txt).
@@ -101,7 +102,7 @@ def main(argv=None) -> int:
         base_dir, base_record = base.out, {"peak_rss_mb": base.peak_rss_mb, "timings_s": base.timings}
     else:
         base_dir, base_record = args.base_run.resolve(), {"rerun_of": str(args.base_run.resolve())}
-    meta = json.loads((base_dir / "run.json").read_text())
+    meta = read_run_meta(base_dir)
     adapter = get_adapter("liggghts")
     rows, thermo = [], {}
     order = args.only.split(",") if args.only else ORDER

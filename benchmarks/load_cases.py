@@ -32,6 +32,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from common import engine_solve_seconds, host_record, run_case, uptime  # noqa: E402
+from demcross.runs import read_run_meta  # noqa: E402
 
 PRESETS = ("ucs", "brazilian", "confined", "tension")
 REALISATIONS = {"reference": 3, "liggghts": 3, "yade": 2, "esys": 2}
@@ -87,8 +88,8 @@ def one_run(preset: str, label: str, realisation: int, out: Path) -> dict:
     run_dir = run_path(out, preset, label, realisation)
     before = uptime()
     done = run_dir / "run.json"
-    if done.is_file() and json.loads(done.read_text()).get("status") == "ok":
-        meta, wall, status, error, stepping = json.loads(done.read_text()), None, "ok", "", None
+    if done.is_file() and read_run_meta(run_dir).get("status") == "ok":
+        meta, wall, status, error, stepping = read_run_meta(run_dir), None, "ok", "", None
         reused = True
     else:
         res = run_case(engine, run_dir, law + overrides(preset, realisation), base=preset, ranks=1, threads=1,
@@ -114,7 +115,7 @@ def split_profile(run_dir: Path) -> list[dict]:
     would give), and how far along the diameter (z) they reach."""
     from demcross.snapshots import read_particles_vtu
 
-    meta = json.loads((run_dir / "run.json").read_text())
+    meta = read_run_meta(run_dir)
     geometry = meta["response"]["geometry"]
     centre = 0.5 * (np.asarray(geometry["region_lo"]) + np.asarray(geometry["region_hi"]))
     diameter = geometry["diameter_m"]

@@ -44,6 +44,7 @@ import pandas as pd  # noqa: E402
 from common import RunResult, engine_solve_seconds, host_record, markdown_table, run_case, write_table  # noqa: E402
 from demcross.scenario import load_scenario  # noqa: E402
 from demcross.specimen import build_specimen  # noqa: E402
+from demcross.runs import read_run_meta  # noqa: E402
 
 SIZES = {"1e3": ("pack", 0.0335), "3e3": ("pack", 0.05), "1e4": ("tile", (3, 1, 1)), "3e4": ("tile", (3, 3, 1)),
          "1e5": ("tile", (4, 4, 2)), "1e6": ("tile", (10, 10, 3))}
@@ -222,7 +223,7 @@ def end_to_end(scenario: Path, engine: str, ranks: int, steps: int, out: Path) -
     memory.stop()
     wall = time.perf_counter() - t0
     after = host_record()
-    meta = json.loads((run_dir / "run.json").read_text()) if (run_dir / "run.json").is_file() else {}
+    meta = read_run_meta(run_dir) if (run_dir / "run.json").is_file() else {}
     t = meta.get("timings_s", {})
     res = RunResult(engine, run_dir, meta.get("status", "missing"), timings=t, meta=meta)
     solve = engine_solve_seconds(res) or t.get("solve")

@@ -371,19 +371,24 @@ def highest_after_peak(run_dir: Path, response: dict) -> float | None:
 def run_points(out: Path, campaign: Campaign) -> tuple[list[dict], list[Point]]:
     """Every run of the campaign as a row (its status and peak), and the points of those that peaked. The
     unconfined run's sigma_3 is 0 (no walls) and its deviatoric peak its peak stress."""
-    import json
-
+    from .errors import InputError
     from .pipeline import PipelineDir
+    from .records import RunRecord
 
     layout = PipelineDir(out)
     rows, points = [], []
     for s, real, rel in campaign.run_folders():
         run = RunDir(layout.path / rel)
-        try:
-            meta = json.loads(run.run_json.read_text())
-        except (OSError, ValueError):
+        if not run.run_json.is_file():
             meta = {"status": "missing"}
-        resp = dict(meta.get("response") or {})
+        else:
+            try:
+                record = RunRecord.read(run.path)
+            except InputError as exc:  # a damaged or foreign run.json: no point, said why
+                meta = {"status": "unreadable", "error": str(exc)}
+            else:
+                meta = record.model_dump(mode="json")
+        resp = {k: v for k, v in (meta.get("response") or {}).items() if v is not None}
         if s == 0.0 and resp.get("peak_stress_Pa") is not None:  # the unconfined run (confinements are > 0)
             resp.update(confining_stress_held_Pa=0.0, deviatoric_peak_Pa=resp["peak_stress_Pa"])
         row = {"confining_stress_Pa": s, "realisation": real, "run": rel, "status": meta.get("status"),

@@ -101,6 +101,13 @@ def run_arguments(scenario_source: str, engine: str, out: str, overrides: list[s
     return shell_words(scenario_source, "--engine", engine, "--out", out, "--force", "--quiet", *sets)
 
 
+def stand_in_command(run_dir: str, stderr: str) -> str:
+    """The quoted command a job runs when `demcross run` refused its run (exit 2): the stand-in run.json,
+    written through demcross.records (`python -m demcross.records stand-in`) by the Python that runs the
+    workflow, which imports demcross already."""
+    return shell_words(sys.executable, "-m", "demcross.records", "stand-in", run_dir, stderr)
+
+
 def compare_arguments(run_jsons, title: str, missing=(), specimen: str | None = None, check: bool = False) -> str:
     """The quoted arguments of a pipeline's `demcross compare` step, which writes into the pipeline folder."""
     words = [*run_dirs_of(run_jsons), "--out", ".", "--title", title]

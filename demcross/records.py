@@ -24,7 +24,8 @@ from pydantic import (BaseModel, ConfigDict, Field, StrictBool, StrictFloat, Str
                       field_validator, model_validator)
 
 from . import atomic
-from .errors import InputError, os_error_text
+from .errors import InputError
+from .inputfile import describe_path, read_text_file
 from .response import Response
 from .rundir import RunDir
 
@@ -189,8 +190,6 @@ class RunRecord(BaseModel):
     @classmethod
     def read(cls, run_dir) -> "RunRecord":
         """The run.json of a run directory; InputError (exit 2) naming the file and what is wrong."""
-        from .scenario import decode_text, describe_path
-
         run_dir = Path(run_dir)
         problem = describe_path(run_dir)
         if problem is not None and problem != "is a directory, not a file":
@@ -198,17 +197,9 @@ class RunRecord(BaseModel):
         if problem is None:
             raise InputError(f"{run_dir}: not a run directory: it is a file")
         path = RunDir(run_dir).run_json
-        problem = describe_path(path)
-        if problem == "does not exist":
+        if describe_path(path) == "does not exist":
             raise InputError(f"{run_dir}: not a run directory (no run.json)")
-        if problem is not None:
-            raise InputError(f"{path}: {problem}")
-        if path.stat().st_size > MAX_RUN_JSON_BYTES:
-            raise InputError(f"{path}: {path.stat().st_size} bytes: too large to be a demcross run.json")
-        try:
-            text = decode_text(path.read_bytes(), str(path))
-        except OSError as exc:
-            raise InputError(f"{path}: cannot be read: {os_error_text(exc)}") from None
+        text = read_text_file(path, "run.json", MAX_RUN_JSON_BYTES)  # a device, a FIFO, 3 GiB: refused unread
         if not text.strip():
             raise InputError(f"{path}: is empty (the run was not completed, or the file was truncated)")
         try:

@@ -38,7 +38,6 @@ from .stability import (EIGEN_SKIP_MIN_SPHERES, LIMIT_TOLERANCE, TimeStep, dampi
                         scenario_limit)
 
 
-
 @dataclass
 class RunRequest:
     scenario: Scenario

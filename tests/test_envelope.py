@@ -20,6 +20,15 @@ def mohr_coulomb_sigma1(sigma3, cohesion, phi_deg):
     return s3 + 2 * t
 
 
+def write_finished_run(run: Path, response: dict) -> None:
+    """A finished run's run.json written by hand through RunRecord (parsing tests: no engine ran)."""
+    from demcross.records import RunRecord
+
+    RunRecord.of({"status": "ok", "scenario": {"name": "by-hand"}, "specimen": {"hash": "none"},
+                  "engine": {"name": "reference"},
+                  "response": {"case": "triaxial", "shape": "cylinder", "geometry": {}, **response}}).write(run)
+
+
 @pytest.mark.parametrize("cohesion, phi", [(30e6, 45.0), (5e6, 20.0), (1e8, 60.0), (2e6, 0.0)])
 def test_mohr_coulomb_recovers_a_known_cohesion_and_friction_angle(cohesion, phi):
     s3 = np.array([2e6, 10e6, 25e6, 40e6])
@@ -196,8 +205,6 @@ def test_the_envelope_of_the_reference_from_one_command(tmp_path):
 def test_a_run_that_hardens_past_its_first_peak_gives_no_point(tmp_path):
     """run.json and response.csv written by hand (parsing only): the response's first-fall peak is not the
     strength of a run whose deviatoric stress later rises above it."""
-    import json
-
     from demcross.envelope import Campaign, CampaignSpec, run_points
 
     spec = CampaignSpec(scenario="pbm-envelope-smoke", confining_stress_Pa=[1e6, 2e6])
@@ -207,9 +214,8 @@ def test_a_run_that_hardens_past_its_first_peak_gives_no_point(tmp_path):
         run = tmp_path / f"runs/pbm-envelope-smoke/{campaign.label(s3)}/r0"
         run.mkdir(parents=True)
         peak = 2 if s3 == 1e6 else 1
-        (run / "run.json").write_text(json.dumps({"status": "ok", "response": {
-            "peak_reached": True, "peak_step": peak * 10, "peak_stress_Pa": dev[peak] + s3,
-            "deviatoric_peak_Pa": dev[peak], "confining_stress_held_Pa": s3}}))
+        write_finished_run(run, {"peak_reached": True, "peak_step": peak * 10, "peak_stress_Pa": dev[peak] + s3,
+                                 "deviatoric_peak_Pa": dev[peak], "confining_stress_held_Pa": s3})
         (run / "response.csv").write_text("step,deviatoric_stress_Pa\n" + "".join(
             f"{10 * i},{d!r}\n" for i, d in enumerate(dev)))
     rows, points = run_points(tmp_path, campaign)
@@ -271,8 +277,6 @@ def test_the_peaks_of_a_known_envelope_are_what_the_fit_recovers():
 
 
 def test_the_unconfined_point_is_the_scenario_as_a_ucs_test(tmp_path):
-    import json
-
     from demcross.envelope import UNCONFINED_LABEL, load_campaign, run_points
     from demcross.scenario import validate
 
@@ -287,8 +291,7 @@ def test_the_unconfined_point_is_the_scenario_as_a_ucs_test(tmp_path):
     assert first[:2] == (0.0, 0) and first[2].startswith(f"runs/{campaign.unconfined}/{UNCONFINED_LABEL}/")
     run = tmp_path / first[2]
     run.mkdir(parents=True)
-    (run / "run.json").write_text(json.dumps({"status": "ok", "response": {
-        "peak_reached": True, "peak_step": 500, "peak_stress_Pa": 9e7, "case": "platens"}}))
+    write_finished_run(run, {"peak_reached": True, "peak_step": 500, "peak_stress_Pa": 9e7, "case": "platens"})
     rows, points = run_points(tmp_path, campaign)
     assert points == [Point(0.0, 0.0, 9e7, 0)] and rows[0]["deviatoric_peak_Pa"] == 9e7
     assert all(r["status"] == "missing" for r in rows[1:])

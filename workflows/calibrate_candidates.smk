@@ -57,7 +57,8 @@ rule candidate:
         arguments=lambda w: layout.run_arguments(EXPERIMENTS[w.scenario], RUNS[w.label]["engine"],
                                                  layout.run_dir(w.scenario, w.label, w.real), candidate_overrides(w)),
         stderr=lambda w: layout.shell_words(layout.run_dir(w.scenario, w.label, w.real) + ".stderr"),
-        run_json=lambda w: layout.shell_words(layout.run_json(w.scenario, w.label, w.real)),
+        stand_in=lambda w: layout.stand_in_command(layout.run_dir(w.scenario, w.label, w.real),
+                                                   layout.run_dir(w.scenario, w.label, w.real) + ".stderr"),
     threads: lambda w: resources_of(w)["cores"]
     resources:
         engine_runs=1,
@@ -67,4 +68,4 @@ rule candidate:
     shell:
         # exit 3: the run folder holds the failure; exit 2: nothing was run, a stand-in says why
         "{DEMCROSS} run {params.arguments} 2> {params.stderr} || {{ rc=$?; test $rc -eq 3 || {{ test $rc -eq 2 && "
-        "printf '{{\"status\": \"invalid-input\", \"exit_code\": 2}}\\n' > {params.run_json}; }}; }}"
+        "{params.stand_in}; }}; }}"
