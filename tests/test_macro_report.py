@@ -196,7 +196,7 @@ def test_show_prints_every_column_with_its_value(runs):
     assert f"{energy:.6g}" in shown.stdout
 
 
-def test_a_damaged_response_is_refused_naming_the_file_and_a_damaged_run_json_response_is_null(runs, tmp_path):
+def test_a_damaged_response_is_refused_naming_the_file_and_so_is_a_damaged_run_json_response(runs, tmp_path):
     damaged = tmp_path / "damaged"
     shutil.copytree(runs["ucs0"], damaged)
     (damaged / "response.parquet").write_bytes(b"PAR1 not really")
@@ -207,6 +207,12 @@ def test_a_damaged_response_is_refused_naming_the_file_and_a_damaged_run_json_re
     odd = _relabel(runs["ucs1"], tmp_path / "odd", name="odd")
     meta = json.loads((odd / "run.json").read_text())
     meta["response"].update(peak_stress_Pa="high", strain_at_peak=[1])
+    (odd / "run.json").write_text(json.dumps(meta))
+    proc = demcross("compare", runs["ucs0"], odd, "--out", tmp_path / "cmp-odd")  # RunRecord's Response reads it
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr[-2000:]
+    assert "response.peak_stress_Pa = 'high'" in proc.stderr, proc.stderr[-2000:]
+
+    meta["response"].update(peak_stress_Pa=float("nan"), strain_at_peak=None)  # a number, but none to average
     (odd / "run.json").write_text(json.dumps(meta))
     loaded, _ = load_runs([runs["ucs0"], odd])
     (s,) = compare(loaded).scenarios
