@@ -1,6 +1,7 @@
 """`loading.case = "confined"`: confined (oedometric) compression.
 
-Boundary: the platens exactly as in `platens`, plus four fixed, frictionless side walls, planes at the
+Boundary: the platens exactly as in `platens`, plus four fixed side walls (frictionless under the paper's
+law, with `law.wall_friction` under the parallel bond, as the platens), planes at the
 specimen's x and y faces at t = 0 (min(x - r), max(x + r), min(y - r), max(y + r) of its spheres, so
 they touch the outermost spheres without pushing). A side wall pushes only, with the wall law
 (k_w*pi*r^2*penetration, penetration = r minus the centre's distance inside the wall, as the platens).
@@ -29,7 +30,7 @@ from .base import Boundary, SideWall
 from .measures import Curve, elastic_fit, elastic_window, last_intact_row, slope_over
 
 NAME = "confined"
-SUMMARY = "platens plus four fixed frictionless side walls"
+SUMMARY = "platens plus four fixed side walls"
 # the parts an engine must implement for this case, and what each must do (fidelity tables)
 PARTS = {"side_walls": "four fixed, frictionless planes at the specimen's x and y faces at t = 0 that push "
                        "with the wall law k_w*pi*r^2*penetration only"}

@@ -1,7 +1,8 @@
 """`loading.case = "triaxial"`: a box held at a confining stress by servo-controlled walls, loaded axially.
 
-Boundary: the platens of `platens` (no gap) and four frictionless side walls at the specimen's x and y
-faces at t = 0, as `confined`'s, with the wall law; every one of the six walls is a servo wall while the
+Boundary: the platens of `platens` (no gap) and four side walls at the specimen's x and y faces at t = 0, as
+`confined`'s, with the wall law (frictionless under the paper's law, `law.wall_friction` under the parallel
+bond, as the platens); every one of the six walls is a servo wall while the
 specimen consolidates (steps 0 .. consolidation_steps - 1), then the platens move toward each other by the
 loading's travel s(t - t_c) from where the consolidation left them, t_c = consolidation_steps * dt, and the
 side walls keep holding the confining stress. Refused: a shape other than a box (the walls are planes), a
@@ -52,7 +53,7 @@ from .measures import Curve, uniaxial_fit
 
 NAME = "triaxial"
 SUMMARY = "servo walls hold confining_stress on a box while the platens load it axially"
-PARTS = {"servo_walls": "four frictionless side walls at the specimen's x and y faces at t = 0 and the two "
+PARTS = {"servo_walls": "four side walls (with the law's wall friction, as the platens) at the specimen's x and y faces at t = 0 and the two "
                         "platens, servo-controlled to the confining stress (servo_target, servo_move of "
                         "demcross.laws.shared, in the order of demcross/loadcases/triaxial.py), the platens "
                         "until consolidation_steps, then moving by the loading's travel from there"}
