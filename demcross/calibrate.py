@@ -300,14 +300,27 @@ def scenario_field(dotted: str):
     return info if "float" in repr(info.annotation) else None
 
 
-def minimum_budget(method: str, n_parameters: int, runs_per_candidate: int) -> int:
-    """Scaling: the starting run and one corrected run; grid: two points on every axis; grainlearning:
-    calibrate_bayes.minimum_budget."""
-    if method == "grainlearning":
-        from .calibrate_bayes import minimum_budget as bayes_minimum
+def samples_floor(n_parameters: int) -> int:
+    """The fewest samples of one GrainLearning iteration (calibrate_bayes): one more than the parameters, 3 at
+    least (a Gaussian mixture needs a few distinct weighted points to propose from)."""
+    return max(3, n_parameters + 1)
 
-        return bayes_minimum(n_parameters, runs_per_candidate)
+
+def minimum_budget(method: str, n_parameters: int, runs_per_candidate: int) -> int:
+    """Scaling: the starting run and one corrected run; grid: two points on every axis; grainlearning: the
+    scaling stage's candidate and two iterations of the fewest samples (one to weigh, one drawn from the
+    trained proposal: less is not iterative)."""
+    if method == "grainlearning":
+        return runs_per_candidate * (1 + 2 * samples_floor(n_parameters))
     return runs_per_candidate * (2 if method == "scaling" else 2 ** n_parameters)
+
+
+def minimum_reason(method: str, n_parameters: int) -> str:
+    """Why minimum_budget is what it is, for the methods whose floor needs saying ("" for the others)."""
+    if method != "grainlearning":
+        return ""
+    return (f": the scaling stage's candidate and two GrainLearning iterations of {samples_floor(n_parameters)} "
+            f"samples for {n_parameters} parameter(s)")
 
 
 def experiment_name(index: int, source: str) -> str:
@@ -485,8 +498,7 @@ def load_plan(path: Path, engine: str = "reference") -> Plan:
     if method.budget < least:
         raise InputError(f"{label}: method.budget = {method.budget}: below the {method.name} method's minimum of "
                          f"{least} runs here ({runs_per_candidate} per candidate: {len(experiments)} run(s) "
-                         f"x {method.realisations} realisation(s))" + (
-                             f": {bayes_minimum_reason(len(spec.parameters))}" if method.name == "grainlearning" else ""))
+                         f"x {method.realisations} realisation(s))" + minimum_reason(method.name, len(spec.parameters)))
     return plan
 
 
@@ -897,44 +909,3 @@ def write_outputs(plan: Plan, runner: Runner, history: list[Candidate], out: Pat
     worst = [worst_misfit(c, plan) for c in history]
     atomic.write_text(out / "report.html", report_html(plan, history, worst, best, result, out, plan.stiffness))
     return result
-
-
-def bayes_minimum_reason(n_parameters: int) -> str:
-    from .calibrate_bayes import minimum_reason
-
-    return minimum_reason(n_parameters)
-
-
-# ----------------------------------------------------------------------------- entry point
-
-
-def calibrate(path: Path, out: Path, engine: str = "reference", cores: int = 2, profile: str | None = None,
-              slurm=None) -> tuple[dict, int]:
-    """Run the calibration; returns calibration.json's content and the exit status (0 met, EXIT_NOT_MET)."""
-    plan = load_plan(Path(path), engine)
-    from .reproduce import checked_profile, open_pipeline
-
-    OutputFolder.of(out, "calibration").check()
-    checked_profile(profile)
-    with open_pipeline(out, "calibration") as layout:
-        return _calibrate(plan, path, layout, cores, profile, slurm)
-
-
-def _calibrate(plan: Plan, path: Path, layout, cores: int, profile: str | None, slurm) -> tuple[dict, int]:
-    out = layout.path
-    runner = Runner(plan, layout, cores, profile, slurm)
-    tol = plan.method.tolerance
-    extra = {}
-    if plan.method.name == "grainlearning":
-        from .calibrate_bayes import search_grainlearning
-
-        history, extra = search_grainlearning(plan, runner)
-    else:
-        history = search_scaling(plan, runner, tol) if plan.method.name == "scaling" else search_grid(plan, runner)
-    best = min(history, key=lambda c: ranking(c, plan))
-    if not math.isfinite(worst_misfit(best, plan)):
-        raise InputError(f"{path}: no candidate gave every target (every run failed or ended before its peak); "
-                         f"see {layout.runs_of()}")
-    met = meets(best, plan)
-    result = write_outputs(plan, runner, history, out, best, met, extra)
-    return result, (0 if met else EXIT_NOT_MET)

@@ -52,7 +52,7 @@ from importlib import metadata
 import numpy as np
 
 from .calibrate import (MODULUS_TARGETS, Candidate, Plan, Runner, clip, failed_experiments, geometric_mean,
-                        log_ratio_targets, meets, rescales_exactly, worst_misfit)
+                        log_ratio_targets, meets, rescales_exactly, samples_floor, worst_misfit)
 from .errors import InputError
 
 GRAINLEARNING = "grainlearning==2.0.5"  # the version checked on numpy 2 (install it with --no-deps)
@@ -66,23 +66,6 @@ SAMPLES_PREFERRED = 6  # GrainLearning's uncertainty coefficient only shrinks fr
 # a small ensemble collapses onto one sample: with 3 samples per iteration it did within 3 iterations (measured)
 QUANTILES = (0.05, 0.5, 0.95)
 FAILED_FACTOR = 1e3  # a failed sample's observations, in targets: a relative misfit the likelihood gives 0
-
-
-def samples_floor(n_parameters: int) -> int:
-    """The fewest samples of one iteration: one more than the parameters, 3 at least (a Gaussian mixture
-    needs a few distinct weighted points to propose from)."""
-    return max(3, n_parameters + 1)
-
-
-def minimum_budget(n_parameters: int, runs_per_candidate: int) -> int:
-    """The scaling stage's candidate and two iterations of the fewest samples (one to weigh, one drawn from
-    the trained proposal: less is not iterative)."""
-    return runs_per_candidate * (1 + 2 * samples_floor(n_parameters))
-
-
-def minimum_reason(n_parameters: int) -> str:
-    return (f"the scaling stage's candidate and two GrainLearning iterations of {samples_floor(n_parameters)} "
-            f"samples for {n_parameters} parameter(s)")
 
 
 def grainlearning_module():

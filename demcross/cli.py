@@ -410,7 +410,7 @@ def smoke(out, engines, realisations, profile, **slurm):
 @_slurm_options
 def calibrate(calibration, out, engine, cores, profile, **slurm):
     """Micro-parameters from macro targets (docs/calibration.md); exit 0 met, 4 not met within the budget."""
-    from .calibrate import calibrate as run_calibration
+    from .calibrate_methods import calibrate as run_calibration
 
     result, status = run_calibration(calibration, out, engine=engine, cores=cores, profile=profile,
                                      slurm=_slurm_settings(slurm))

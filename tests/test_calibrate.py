@@ -12,7 +12,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from demcross.calibrate import EXIT_NOT_MET, STIFFNESS_POWER, calibrate, load_plan, stiffness_overrides
+from demcross.calibrate import EXIT_NOT_MET, STIFFNESS_POWER, load_plan, stiffness_overrides
+from demcross.calibrate_methods import calibrate
 from demcross.errors import InputError
 from demcross.response import produced_properties
 from demcross.scenario import load_scenario

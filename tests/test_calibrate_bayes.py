@@ -10,8 +10,9 @@ import time
 import pandas as pd
 import pytest
 
-from demcross.calibrate import calibrate, load_plan
-from demcross.calibrate_bayes import grainlearning_module, iteration_plan, minimum_budget, samples_floor
+from demcross.calibrate import load_plan, minimum_budget, samples_floor
+from demcross.calibrate_bayes import grainlearning_module, iteration_plan
+from demcross.calibrate_methods import calibrate
 from demcross.errors import InputError
 from helpers import demcross
 from test_calibrate import run_ok, write_calibration
@@ -79,7 +80,7 @@ def test_budget_below_the_minimum_is_exit_2(tmp_path):
     assert "method.budget = 13: below the grainlearning method's minimum of 14 runs" in proc.stderr
     assert "GrainLearning iterations of 3 samples" in proc.stderr and "Traceback" not in proc.stderr
     assert not (tmp_path / "out" / "runs").exists()
-    assert minimum_budget(2, 2) == 14
+    assert minimum_budget("grainlearning", 2, 2) == 14
     toml = write_calibration(tmp_path / "ok.toml", [("ucs-smoke", {"youngs_modulus_Pa": 2.0})], BOUNDS,
                              {"name": "grainlearning", "budget": 7, "realisations": 1})
     assert load_plan(toml).method.name == "grainlearning"  # 1 x (1 + 2 x 3): the minimum itself is accepted
@@ -88,7 +89,7 @@ def test_budget_below_the_minimum_is_exit_2(tmp_path):
 @pytest.mark.parametrize("n_parameters", [1, 2, 3, 5])
 def test_every_budget_from_the_minimum_gives_two_iterations_within_it(n_parameters):
     for runs_per_candidate in (1, 2, 6):
-        least = minimum_budget(n_parameters, runs_per_candidate)
+        least = minimum_budget("grainlearning", n_parameters, runs_per_candidate)
         for budget in range(least, least + 200):
             left = budget // runs_per_candidate - 1  # after the scaling stage's candidate
             iterations, samples = iteration_plan(left, n_parameters)

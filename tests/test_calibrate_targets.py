@@ -11,8 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from demcross.calibrate import (EXIT_NOT_MET, RATIO_TARGET, Candidate, Runner, calibrate, load_plan,
-                                stiffness_overrides)
+from demcross.calibrate import EXIT_NOT_MET, RATIO_TARGET, Candidate, Runner, load_plan, stiffness_overrides
+from demcross.calibrate_methods import calibrate
 from demcross.envelope import mohr_coulomb, mohr_coulomb_sigma1
 from demcross.errors import InputError
 from demcross.pipeline import PipelineDir

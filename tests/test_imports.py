@@ -94,10 +94,6 @@ def test_the_core_never_imports_an_adapter():
     assert not offending, "the core must find adapters through demcross.registry:\n" + "\n".join(offending)
 
 
-# The one circle left, split once the pipeline change (issue 22) that rewrites both files has landed.
-KNOWN_CIRCLES = [{"demcross.calibrate", "demcross.calibrate_bayes"}]
-
-
 def circles(graph: dict[str, set[str]]) -> list[set[str]]:
     """The strongly connected components of more than one module (Tarjan's algorithm, iteratively)."""
     index, low, stack, on_stack, found = {}, {}, [], set(), []
@@ -138,11 +134,9 @@ def circles(graph: dict[str, set[str]]) -> list[set[str]]:
 
 def test_no_import_circles():
     graph = import_graph()
-    unknown = [c for c in circles(graph) if c not in KNOWN_CIRCLES]
-    assert not unknown, "import circles: " + "; ".join(" <-> ".join(sorted(c)) for c in unknown)
-    rest = {name: targets - set().union(*KNOWN_CIRCLES) for name, targets in graph.items()
-            if name not in set().union(*KNOWN_CIRCLES)}
-    tuple(TopologicalSorter(rest).static_order())  # graphlib agrees: what is left is a hierarchy
+    found = circles(graph)
+    assert not found, "import circles: " + "; ".join(" <-> ".join(sorted(c)) for c in found)
+    tuple(TopologicalSorter(graph).static_order())  # graphlib agrees: the package is a hierarchy
 
 
 def test_a_circle_or_an_adapter_import_would_be_seen(tmp_path):
