@@ -13,6 +13,7 @@
 #include <string.h>
 #include "bond_parallel.h"
 #include "contact_kinematics.h"
+#include "contact_lanes.h"
 #include "fix_bond_rest_lengths.h"
 #include "atom.h"
 #include "comm.h"
@@ -83,6 +84,106 @@ void BondParallel::map_list()
   if (n != nbondlist) error->one(FLERR,"Bond style parallel: the bond list is not the atoms' bond tables in order");
 }
 
+// WIDTH bonds side by side (contact_lanes.h): the law's step of docs/laws.md for all of them at once, in the
+// same operations in the same order as one bond at a time, so that every lane has the bits a scalar loop
+// gives.
+namespace {
+
+using namespace lanes;
+
+// Where WIDTH bonds find their inputs, lane by lane: pointers into LIGGGHTS' arrays (atoms i, j; the
+// bond's history and section). Read in step_bonds, so that each vector is put together in registers.
+struct BondSources {
+  const double *xi[WIDTH], *xj[WIDTH], *vi[WIDTH], *vj[WIDTH], *wi[WIDTH], *wj[WIDTH], *ri[WIDTH], *rj[WIDTH];
+  const double *history[WIDTH];
+  const BondParallel::Section *section[WIDTH];
+};
+
+struct BlockOut {
+  Lanes n[3], fn, twist, shear[3], bend[3];                 // the new history
+  Lanes force[3], mi[3], mj[3];                             // on j (force), the moments on i and j
+  Mask tension, shear_break, degenerate;                    // breaks (tension first), r = 0
+};
+
+#define GATHER_SECTION(src, member) \
+  Lanes{src.section[0]->member, src.section[1]->member, src.section[2]->member, src.section[3]->member}
+
+// docs/laws.md 3a for WIDTH bonds; `increment` false: a run's set-up step (no increment, docs/laws.md).
+__attribute__((target_clones("avx2","default")))
+void step_bonds(const BondSources &src, bool increment, double dt, double tensile, double cohesion, double tan_phi,
+                BlockOut &out)
+{
+  using BP = BondParallel;
+  const Lanes zero = splat(0.0);
+  Lanes d[3], vi[3], vj[3], wi[3], wj[3], shear[3], bend[3], n_old[3];
+  for (int q = 0; q < 3; q++) {
+    d[q] = gather(src.xj,q) - gather(src.xi,q);
+    vi[q] = gather(src.vi,q);
+    vj[q] = gather(src.vj,q);
+    wi[q] = gather(src.wi,q);
+    wj[q] = gather(src.wj,q);
+    shear[q] = gather(src.history,BP::SHEAR+q);
+    bend[q] = gather(src.history,BP::BEND+q);
+    n_old[q] = gather(src.history,BP::NORMAL+q);
+  }
+  const Lanes ri = gather(src.ri,0), rj = gather(src.rj,0);
+  Lanes fn = gather(src.history,BP::NORMAL_FORCE), twist = gather(src.history,BP::TWIST);
+
+  const Lanes r2 = dot(d,d);
+  out.degenerate = r2 == zero;
+  PairGeometries c;
+  c.set(d,r2,ri,rj);
+  const Lanes *n = c.n;
+  for (int q = 0; q < 3; q++) out.n[q] = n[q];
+
+  if (increment) {
+    const Lanes vdt = splat(dt);
+    PlaneFollowers plane;
+    plane.set(n_old,n,c.twirl_angle(wi,wj,dt));
+    plane.apply(shear);
+    plane.apply(bend);
+    Lanes u[3];
+    c.slip_velocity(vi,vj,wi,wj,u);
+    const Lanes du_n = dot(u,n) * vdt;
+    Lanes dtheta[3];
+    for (int q = 0; q < 3; q++) dtheta[q] = (wj[q] - wi[q]) * vdt;
+    const Lanes dtheta_t = dot(dtheta,n);
+    fn += GATHER_SECTION(src,kn_area) * du_n;
+    const Lanes ks_area = GATHER_SECTION(src,ks_area), kn_second = GATHER_SECTION(src,kn_second);
+    for (int q = 0; q < 3; q++) {
+      const Lanes du_s = u[q] * vdt - du_n * n[q];
+      shear[q] -= ks_area * du_s;
+      bend[q] -= kn_second * (dtheta[q] - dtheta_t * n[q]);
+    }
+    twist -= GATHER_SECTION(src,ks_polar) * dtheta_t;
+  }
+  out.fn = fn;
+  out.twist = twist;
+  for (int q = 0; q < 3; q++) {
+    out.shear[q] = shear[q];
+    out.bend[q] = bend[q];
+  }
+
+  // Both stresses every step, also for a strength "none" (never exceeded): the cost a break test has.
+  const Lanes inv_area = GATHER_SECTION(src,inv_area);
+  const Lanes sigma_n = fn * inv_area;  // tension positive
+  const Lanes sigma = sigma_n + root(dot(bend,bend)) * GATHER_SECTION(src,r_over_second);
+  out.tension = sigma > splat(tensile);
+  const Lanes twist_size = twist < zero ? -twist : twist;
+  const Lanes tau = root(dot(shear,shear)) * inv_area + twist_size * GATHER_SECTION(src,r_over_polar);
+  out.shear_break = ~out.tension & (tau > splat(cohesion) - sigma_n * splat(tan_phi));
+
+  // on j: the normal force (toward i when stretched) and the shear force at x_c, the moments
+  Lanes M[3];
+  for (int q = 0; q < 3; q++) {
+    M[q] = twist * n[q] + bend[q];
+    out.force[q] = shear[q] - fn * n[q];
+  }
+  c.moments(shear,M,out.mi,out.mj);
+}
+
+}
+
 void BondParallel::compute(int eflag, int vflag)
 {
   if (eflag || vflag) ev_setup(eflag,vflag);
@@ -91,8 +192,28 @@ void BondParallel::compute(int eflag, int vflag)
   if (neighbor->ago == 0) map_list();
   // LIGGGHTS recomputes the forces of a run's first step in its set-up: no increment then (docs/laws.md).
   const bool increment = !update->setupflag;
-  const double dt = update->dt;
+  int **bondlist = neighbor->bondlist;
+  const int nbondlist = neighbor->nbondlist;
 
+  int block[WIDTH];
+  int filled = 0;
+  for (int n = 0; n < nbondlist; n++) {
+    if (bondlist[n][2] <= 0) continue;  // broken earlier in this neighbour-list period
+    block[filled++] = n;
+    if (filled == WIDTH) {
+      step_block(block,filled,increment);
+      filled = 0;
+    }
+  }
+  if (filled > 0) step_block(block,filled,increment);
+}
+
+// Bonds block[0..count) of the list, in list order: their inputs gathered, stepped side by side, and their
+// history, breaks and loads written back one by one in that order, so that every atom's force and torque
+// add up in the order of a scalar loop. A break moves its atom's later bonds down one slot (destroy_bond):
+// a later bond of the block writes to its slot of then, having read its history before.
+void BondParallel::step_block(const int *block, int count, bool increment)
+{
   double **x = atom->x;
   double **v = atom->v;
   double **omega = atom->omega;
@@ -101,80 +222,57 @@ void BondParallel::compute(int eflag, int vflag)
   double *radius = atom->radius;
   double ***bond_hist = atom->bond_hist;
   int **bondlist = neighbor->bondlist;
-  const int nbondlist = neighbor->nbondlist;
 
-  for (int n = 0; n < nbondlist; n++) {
-    if (bondlist[n][2] <= 0) continue;  // broken earlier in this neighbour-list period
-    const int i = bondlist[n][0];       // the bond's first atom (its owner), i of the law's pair i, j
+  BondSources src;
+  for (int l = 0; l < WIDTH; l++) {
+    const int n = block[l < count ? l : 0];  // lanes past count repeat the first bond; nothing is written
+    const int i = bondlist[n][0];             // the bond's first atom (its owner), i of the law's pair i, j
     const int j = bondlist[n][1];
-    const Section &s = section_of[n];
+    src.xi[l] = x[i];
+    src.xj[l] = x[j];
+    src.vi[l] = v[i];
+    src.vj[l] = v[j];
+    src.wi[l] = omega[i];
+    src.wj[l] = omega[j];
+    src.ri[l] = radius + i;
+    src.rj[l] = radius + j;
+    src.history[l] = bond_hist[i][slot_of[n]];
+    src.section[l] = &section_of[n];
+  }
+  BlockOut out;
+  step_bonds(src,increment,update->dt,tensile,cohesion,tan_phi,out);
+
+  for (int l = 0; l < count; l++) {
+    if (out.degenerate[l]) error->one(FLERR,"Bond style parallel: two bonded spheres share their centre");
+    const int n = block[l];
+    const int i = bondlist[n][0];
+    const int j = bondlist[n][1];
     double *h = bond_hist[i][slot_of[n]];
-
-    const double d[3] = {x[j][0]-x[i][0], x[j][1]-x[i][1], x[j][2]-x[i][2]};
-    const double r2 = dot3(d,d);
-    if (r2 == 0.0) error->one(FLERR,"Bond style parallel: two bonded spheres share their centre");
-    PairGeometry c;
-    c.set(d,r2,radius[i],radius[j]);
-
-    // the history, in locals: nothing stored below can then alias what is read
-    double fn = h[NORMAL_FORCE], twist = h[TWIST];
-    double shear[3] = {h[SHEAR], h[SHEAR+1], h[SHEAR+2]};
-    double bend[3] = {h[BEND], h[BEND+1], h[BEND+2]};
-    if (increment) {
-      const double *wi = omega[i], *wj = omega[j];
-      PlaneFollower plane;
-      plane.set(h + NORMAL,c.n,c.twirl_angle(wi,wj,dt));
-      plane.apply(shear);
-      plane.apply(bend);
-      // the step's increments at the contact point (docs/laws.md 3a.3): du = u dt, dtheta = (w_j - w_i) dt
-      double u[3];
-      c.slip_velocity(v[i],v[j],wi,wj,u);
-      const double du_n = dot3(u,c.n) * dt;
-      const double dtheta[3] = {(wj[0]-wi[0]) * dt, (wj[1]-wi[1]) * dt, (wj[2]-wi[2]) * dt};
-      const double dtheta_t = dot3(dtheta,c.n);
-      fn += s.kn_area * du_n;
-      for (int k = 0; k < 3; k++) {
-        const double du_s = u[k] * dt - du_n * c.n[k];
-        shear[k] -= s.ks_area * du_s;
-        bend[k] -= s.kn_second * (dtheta[k] - dtheta_t * c.n[k]);
-      }
-      twist -= s.ks_polar * dtheta_t;
-    }
     // stored before the break test: a broken bond's history goes with it
-    h[NORMAL_FORCE] = fn;
-    h[TWIST] = twist;
-    for (int k = 0; k < 3; k++) {
-      h[SHEAR+k] = shear[k];
-      h[BEND+k] = bend[k];
-      h[NORMAL+k] = c.n[k];
+    double shear[3], bend[3];
+    h[NORMAL_FORCE] = out.fn[l];
+    h[TWIST] = out.twist[l];
+    for (int q = 0; q < 3; q++) {
+      h[SHEAR+q] = shear[q] = out.shear[q][l];
+      h[BEND+q] = bend[q] = out.bend[q][l];
+      h[NORMAL+q] = out.n[q][l];
     }
-
-    // Both stresses every step, also for a strength "none" (never exceeded): the cost a break test has.
-    const double sigma_n = fn * s.inv_area;  // tension positive
-    const double sigma = sigma_n + sqrt(dot3(bend,bend)) * s.r_over_second;
-    if (sigma > tensile) {
-      break_bond(n,i,j,"tension",fn,shear,twist,bend,s);
+    if (out.tension[l]) {
+      break_bond(n,i,j,"tension",out.fn[l],shear,out.twist[l],bend,section_of[n]);
       n_broken_tension += 1.0;
       continue;
     }
-    const double tau = sqrt(dot3(shear,shear)) * s.inv_area + fabs(twist) * s.r_over_polar;
-    if (tau > cohesion - sigma_n * tan_phi) {
-      break_bond(n,i,j,"shear",fn,shear,twist,bend,s);
+    if (out.shear_break[l]) {
+      break_bond(n,i,j,"shear",out.fn[l],shear,out.twist[l],bend,section_of[n]);
       n_broken_shear += 1.0;
       continue;
     }
-
-    // on j: the normal force (toward i when stretched) and the shear force at x_c, the moments
-    double M[3], mi[3], mj[3];
-    for (int k = 0; k < 3; k++) M[k] = twist * c.n[k] + bend[k];
-    c.moments(shear,M,mi,mj);
     double *fi = f[i], *fj = f[j], *ti = torque[i], *tj = torque[j];
-    for (int k = 0; k < 3; k++) {
-      const double F = shear[k] - fn * c.n[k];
-      fj[k] += F;
-      fi[k] -= F;
-      tj[k] += mj[k];
-      ti[k] += mi[k];
+    for (int q = 0; q < 3; q++) {
+      fj[q] += out.force[q][l];
+      fi[q] -= out.force[q][l];
+      tj[q] += out.mj[q][l];
+      ti[q] += out.mi[q][l];
     }
   }
 }

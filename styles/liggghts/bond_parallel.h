@@ -73,23 +73,25 @@ class BondParallel : public Bond, public BreakableBond {
   // bending moment (3), and the normal of the step they belong to (3), whose plane they follow
   enum { L0 = 0, NORMAL_FORCE = 1, SHEAR = 2, TWIST = 5, BEND = 6, NORMAL = 9, HISTORY = 12 };
 
+  // the constants of a bond's section (A, I, J of its radius, docs/laws.md)
+  struct Section {
+    double kn_area, ks_area, ks_polar, kn_second;  // k_n A, k_s A, k_s J, k_n I
+    double inv_area, r_over_second, r_over_polar;  // 1/A, R/I, R/J
+  };
+
  protected:
   double k_n, k_s, radius_ratio, tensile, cohesion, tan_phi;
   double n_broken_tension, n_broken_shear;
   class FixBondRestLengths *rest_lengths;
   std::vector<int> slot_of;  // per entry of the bond list: its slot in its atom's bond table
-  // per entry of the bond list: the constants of its section (A, I, J of its radius, docs/laws.md)
-  struct Section {
-    double kn_area, ks_area, ks_polar, kn_second;  // k_n A, k_s A, k_s J, k_n I
-    double inv_area, r_over_second, r_over_polar;  // 1/A, R/I, R/J
-  };
-  std::vector<Section> section_of;
+  std::vector<Section> section_of;  // per entry of the bond list
 
   void allocate();
   void map_list();
   void break_bond(int n, int i, int j, const char *mode, double fn, const double *shear, double twist,
                   const double *bend, const Section &s);
   void destroy_bond(int n, int i1, int i2);
+  void step_block(const int *block, int count, bool increment);
 
   char *log_prefix;
   FILE *break_log;

@@ -14,6 +14,7 @@
 #include "pair_linear_friction.h"
 #include "fix_pair_history.h"
 #include "contact_kinematics.h"
+#include "contact_lanes.h"
 #include "atom.h"
 #include "comm.h"
 #include "force.h"
@@ -46,6 +47,82 @@ PairLinearFriction::~PairLinearFriction()
 
 /* ---------------------------------------------------------------------- */
 
+// WIDTH touching pairs side by side (contact_lanes.h): the contact's step of docs/laws.md for all of them at
+// once, in the same operations in the same order as one pair at a time, so that every lane has the bits a
+// scalar loop gives.
+namespace {
+
+using namespace lanes;
+
+// Where WIDTH pairs find their inputs, lane by lane: pointers into LIGGGHTS' arrays and the pairs' history
+struct PairSources {
+  const double *xi[WIDTH], *xj[WIDTH], *vi[WIDTH], *vj[WIDTH], *wi[WIDTH], *wj[WIDTH], *ri[WIDTH], *rj[WIDTH];
+  const double *history[WIDTH];
+};
+
+struct PairOut {
+  Lanes n[3], shear[3];                  // the new history
+  Lanes force[3], mi[3], mj[3];          // on j (force), the moments on i and j
+  Lanes fn, gap, r;
+  Mask touching;                         // gap < 0; the other lanes' numbers are not the law's
+};
+
+// `increment` false: a run's set-up step (no increment, docs/laws.md)
+__attribute__((target_clones("avx2","default")))
+void step_contacts(const PairSources &src, bool increment, double dt, double k_n, double k_s, double mu, PairOut &out)
+{
+  Lanes d[3], vi[3], vj[3], wi[3], wj[3], shear[3], n_old[3];
+  for (int q = 0; q < 3; q++) {
+    d[q] = gather(src.xj,q) - gather(src.xi,q);
+    vi[q] = gather(src.vi,q);
+    vj[q] = gather(src.vj,q);
+    wi[q] = gather(src.wi,q);
+    wj[q] = gather(src.wj,q);
+    shear[q] = gather(src.history,q);      // the shear force on j (3), the normal it belongs to (3)
+    n_old[q] = gather(src.history,3+q);
+  }
+  const Lanes ri = gather(src.ri,0), rj = gather(src.rj,0);
+  PairGeometries c;
+  c.set(d,dot(d,d),ri,rj);
+  out.touching = c.gap < splat(0.0);
+  const Lanes *n = c.n;
+  const Lanes rmin = ri < rj ? ri : rj;
+  const Lanes area = splat(M_PI) * (rmin * rmin);
+  const Lanes fn = splat(k_n) * area * -c.gap;  // pushing j away from i
+
+  // A contact that begins has no history (zero force, zero normal): it starts from this step's shear.
+  if (increment) {
+    PlaneFollowers plane;
+    plane.set(n_old,n,c.twirl_angle(wi,wj,dt));
+    plane.apply(shear);
+    Lanes u[3];
+    c.slip_velocity(vi,vj,wi,wj,u);
+    const Lanes vdt = splat(dt);
+    const Lanes du_n = dot(u,n) * vdt;
+    const Lanes kA = splat(k_s) * area;
+    for (int q = 0; q < 3; q++) shear[q] -= kA * (u[q] * vdt - du_n * n[q]);
+    // contact_kinematics.h's slip
+    const Lanes limit = splat(mu) * fn;
+    const Lanes size2 = dot(shear,shear);
+    const Lanes size = root(size2);
+    const Mask slips = (size2 > limit * limit) & (size > limit);
+    const Lanes scale = limit / size;
+    for (int q = 0; q < 3; q++) shear[q] = slips ? shear[q] * scale : shear[q];
+  }
+  const Lanes M[3] = {splat(0.0), splat(0.0), splat(0.0)};
+  c.moments(shear,M,out.mi,out.mj);
+  for (int q = 0; q < 3; q++) {
+    out.n[q] = n[q];
+    out.shear[q] = shear[q];
+    out.force[q] = fn * n[q] + shear[q];
+  }
+  out.fn = fn;
+  out.gap = c.gap;
+  out.r = c.r;
+}
+
+}
+
 void PairLinearFriction::compute(int eflag, int vflag)
 {
   if (eflag || vflag) ev_setup(eflag,vflag);
@@ -55,21 +132,17 @@ void PairLinearFriction::compute(int eflag, int vflag)
   if (neighbor->ago == 0) history->map_to_list(list,HISTORY);
   // LIGGGHTS recomputes the forces of a run's first step in its set-up: no increment then (docs/laws.md).
   const bool increment = !update->setupflag;
-  const double dt = update->dt;
 
   double **x = atom->x;
-  double **v = atom->v;
-  double **omega = atom->omega;
-  double **f = atom->f;
-  double **torque = atom->torque;
   double *radius = atom->radius;
-  const int nlocal = atom->nlocal;
 
   const int inum = list->inum;
   int *ilist = list->ilist;
   int *numneigh = list->numneigh;
   int **firstneigh = list->firstneigh;
 
+  PairBlock block;
+  block.count = 0;
   for (int ii = 0; ii < inum; ii++) {
     const int i = ilist[ii];
     const double ri = radius[i];
@@ -84,64 +157,95 @@ void PairLinearFriction::compute(int eflag, int vflag)
       const double d[3] = {x[j][0]-x[i][0], x[j][1]-x[i][1], x[j][2]-x[i][2]};
       const double r2 = dot3(d,d);
       const double reach = ri + rj;
-      PairGeometry c;
-      if (r2 >= reach * reach || r2 == 0.0 || (c.set(d,r2,ri,rj), !(c.gap < 0.0))) {
-        int &touching = history->touching(i,jj);
-        if (touching) {
-          double *h = history->values(i,jj);
-          for (int k = 0; k < HISTORY; k++) h[k] = 0.0;
-          touching = 0;
-        }
+      if (r2 >= reach * reach || r2 == 0.0) {
+        part(i,jj);
         continue;
       }
-      double *h = history->values(i,jj);  // the shear force on j (3), the normal it belongs to (3)
-      const double rmin = ri < rj ? ri : rj;
-      const double area = M_PI * (rmin * rmin);
-      const double fn = k_n * area * -c.gap;  // pushing j away from i
-      double shear[3] = {h[0], h[1], h[2]};
-
-      // A contact that begins has no history (zero force, zero normal): it starts from this step's shear.
-      if (increment) {
-        const double *wi = omega[i], *wj = omega[j];
-        PlaneFollower plane;
-        plane.set(h + 3,c.n,c.twirl_angle(wi,wj,dt));
-        plane.apply(shear);
-        double u[3];
-        c.slip_velocity(v[i],v[j],wi,wj,u);
-        const double du_n = dot3(u,c.n) * dt;
-        const double kA = k_s * area;
-        for (int k = 0; k < 3; k++) shear[k] -= kA * (u[k] * dt - du_n * c.n[k]);
-        slip(shear,mu * fn);
+      block.i[block.count] = i;
+      block.jj[block.count] = jj;
+      block.j[block.count] = j;
+      if (++block.count == BLOCK) {
+        step_block(block,increment);
+        block.count = 0;
       }
-      for (int k = 0; k < 3; k++) {
-        h[k] = shear[k];
-        h[3 + k] = c.n[k];
-      }
-      history->touching(i,jj) = 1;
-
-      const double M[3] = {0.0, 0.0, 0.0};
-      double mi[3], mj[3];
-      c.moments(shear,M,mi,mj);
-      double *fi = f[i], *ti = torque[i];
-      double F[3];
-      for (int k = 0; k < 3; k++) {
-        F[k] = fn * c.n[k] + shear[k];
-        fi[k] -= F[k];
-        ti[k] += mi[k];
-      }
-      if (j < nlocal) {
-        double *fj = f[j], *tj = torque[j];
-        for (int k = 0; k < 3; k++) {
-          fj[k] += F[k];
-          tj[k] += mj[k];
-        }
-      }
-      if (evflag) ev_tally(i,j,nlocal,0,-0.5 * fn * c.gap,0.0,fn / c.r,
-                           x[i][0]-x[j][0],x[i][1]-x[j][1],x[i][2]-x[j][2]);
     }
   }
+  if (block.count > 0) step_block(block,increment);
 
   if (vflag_fdotr) virial_fdotr_compute();
+}
+
+// A pair apart: its history, if it had any, goes.
+void PairLinearFriction::part(int i, int jj)
+{
+  int &touching = history->touching(i,jj);
+  if (touching) {
+    double *h = history->values(i,jj);
+    for (int k = 0; k < HISTORY; k++) h[k] = 0.0;
+    touching = 0;
+  }
+}
+
+// The pairs of a block, in list order: stepped side by side, then their history and loads written back one
+// by one in that order, so that every atom's force and torque add up in the order of a scalar loop.
+void PairLinearFriction::step_block(const PairBlock &block, bool increment)
+{
+  static_assert(BLOCK == lanes::WIDTH, "a block of pairs is one set of lanes");
+  double **x = atom->x;
+  double **v = atom->v;
+  double **omega = atom->omega;
+  double **f = atom->f;
+  double **torque = atom->torque;
+  double *radius = atom->radius;
+  const int nlocal = atom->nlocal;
+
+  PairSources src;
+  for (int l = 0; l < BLOCK; l++) {
+    const int m = l < block.count ? l : 0;  // lanes past count repeat the first pair; nothing is written
+    const int i = block.i[m], j = block.j[m];
+    src.xi[l] = x[i];
+    src.xj[l] = x[j];
+    src.vi[l] = v[i];
+    src.vj[l] = v[j];
+    src.wi[l] = omega[i];
+    src.wj[l] = omega[j];
+    src.ri[l] = radius + i;
+    src.rj[l] = radius + j;
+    src.history[l] = history->values(i,block.jj[m]);
+  }
+  PairOut out;
+  step_contacts(src,increment,update->dt,k_n,k_s,mu,out);
+
+  for (int l = 0; l < block.count; l++) {
+    const int i = block.i[l], jj = block.jj[l], j = block.j[l];
+    if (!out.touching[l]) {
+      part(i,jj);
+      continue;
+    }
+    double *h = history->values(i,jj);
+    for (int k = 0; k < 3; k++) {
+      h[k] = out.shear[k][l];
+      h[3 + k] = out.n[k][l];
+    }
+    history->touching(i,jj) = 1;
+
+    double *fi = f[i], *ti = torque[i];
+    for (int k = 0; k < 3; k++) {
+      fi[k] -= out.force[k][l];
+      ti[k] += out.mi[k][l];
+    }
+    if (j < nlocal) {
+      double *fj = f[j], *tj = torque[j];
+      for (int k = 0; k < 3; k++) {
+        fj[k] += out.force[k][l];
+        tj[k] += out.mj[k][l];
+      }
+    }
+    if (evflag) {
+      const double fn = out.fn[l], gap = out.gap[l];
+      ev_tally(i,j,nlocal,0,-0.5 * fn * gap,0.0,fn / out.r[l],x[i][0]-x[j][0],x[i][1]-x[j][1],x[i][2]-x[j][2]);
+    }
+  }
 }
 
 /* ---------------------------------------------------------------------- */

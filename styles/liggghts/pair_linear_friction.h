@@ -64,6 +64,14 @@ class PairLinearFriction : public Pair {
   class FixPairHistory *history;
 
   void allocate();
+
+  // up to BLOCK (contact_lanes.h's WIDTH) listed pairs that may touch: atom i, its neighbour index jj, atom j
+  enum { BLOCK = 4 };
+  struct PairBlock {
+    int count, i[BLOCK], jj[BLOCK], j[BLOCK];
+  };
+  void part(int i, int jj);
+  void step_block(const PairBlock &block, bool increment);
 };
 
 }
