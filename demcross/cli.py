@@ -361,7 +361,9 @@ def _slurm_settings(kw: dict):
 
 
 @main.command()
-@click.option("--out", type=click.Path(path_type=Path), default=Path("results/reproduce"), show_default=True)
+@click.option("--out", type=click.Path(path_type=Path), default=None,
+              help="[default: results/reproduce; --law parallel-bond: results/reproduce-parallel-bond, so that one "
+                   "law's report never replaces the other's]")
 @click.option("--engine", "engines", multiple=True,
               help="only these engines, repeated or comma-separated (default: every installed one)")
 @click.option("--realisations", type=click.IntRange(1, 1000), default=5, show_default=True,
@@ -380,6 +382,8 @@ def reproduce(out, engines, realisations, presets, law, cores, profile, force, *
     bond's lab tests on every engine that runs it), and the comparison report."""
     from .reproduce import parse_engines, reproduce as run_reproduction
 
+    if out is None:
+        out = Path("results/reproduce" if law == "nowicki" else f"results/reproduce-{law}")
     report = run_reproduction(out, force=force, engines=parse_engines(engines), realisations=realisations,
                               presets=tuple(presets) or None, cores=cores, profile=profile,
                               slurm=_slurm_settings(slurm), law=law)

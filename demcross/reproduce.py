@@ -301,7 +301,7 @@ def choose_engines(engines: list[str] | None, law: str = "nowicki") -> tuple[lis
         if e not in found:
             print(f"demcross: engine {e} is not available ({missing.get(e, 'unknown')}): left out", file=sys.stderr)
     if missing:
-        print("demcross: engines not installed: " + ", ".join(f"{k} ({v})" for k, v in missing.items()),
+        print("demcross: engines left out: " + ", ".join(f"{k} ({v})" for k, v in missing.items()),
               file=sys.stderr)
     if not chosen:
         raise EngineFailure("no engine to run: " + (", ".join(engines) if engines else "none is installed"))

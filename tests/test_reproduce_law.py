@@ -41,10 +41,12 @@ def test_a_preset_of_another_law_is_exit_2_naming_it(tmp_path):
 
 def test_reproduce_law_parallel_bond_runs_its_presets_and_reports_them(tmp_path):
     assert parallel_bond.REPRODUCTION == ("pbm-ucs", "pbm-brazilian", "pbm-tension")
-    out = tmp_path / "pb"
+    # no --out: the law's own default, beside (never over) the paper reproduction's results/reproduce
     proc = demcross("reproduce", "--law", "parallel-bond", "--preset", "pbm-smoke", "--engine", "reference",
-                    "--realisations", "1", "--out", out)
+                    "--realisations", "1", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr[-3000:]
+    out = tmp_path / "results" / "reproduce-parallel-bond"
+    assert not (tmp_path / "results" / "reproduce").exists()
     run = json.loads((out / "runs" / "pbm-smoke" / "reference" / "r0" / "run.json").read_text())
     assert run["status"] == "ok" and run["scenario"]["law"]["model"] == "parallel-bond"
     assert "the parallel bond on every engine that runs it" in (out / "report.html").read_text()
