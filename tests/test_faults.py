@@ -58,6 +58,10 @@ def wait_for_engine(proc: subprocess.Popen, out: Path) -> int:
         if kids and list(out.parent.glob(f".{out.name}.partial-*/raw/engine.log")):
             time.sleep(3)  # well into its set-up or its loop
             assert proc.poll() is None, "the long run ended by itself"
+            # the children again: one seen before the sleep may have been a short probe that has ended since
+            # (a ProcessLookupError at load 25), the engine is the one there now
+            kids = children(proc.pid)
+            assert kids, "demcross has no child 3 s into its engine's log"
             return kids[0]
         time.sleep(0.1)
     raise AssertionError("the engine never started")
