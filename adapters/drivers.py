@@ -5,6 +5,9 @@ import as they stand; nothing is ever substituted into them. An adapter copies t
 inputs/ together with what it imports there -- the run's law as law.py (its module in demcross/laws/, with
 shared.py, what every law shares; so that a driver uses the law's own rules rather than restating them)
 and templates/driver_files.py (how drivers read and write their files) -- and writes the run's numbers and flags into inputs/params.json with json.dump.
+What params.json holds is declared once per engine and law in templates/contracts.py, which is copied beside
+the driver too: write_params checks the adapter's dict against the declaration before writing, and the
+driver reads the file through the same declaration.
 No scenario string (name, description, paths, options) goes into params.json: a driver needs numbers.
 """
 
@@ -18,8 +21,9 @@ from pathlib import Path
 import demcross.laws.shared
 from demcross import laws
 from demcross.errors import InputError
-from demcross.templates import driver_files
-from demcross.templates.driver_files import finite_or_null  # noqa: F401  (the writer's side of read_params)
+from demcross.templates import contracts, driver_files
+from demcross.templates.driver_files import ParamsError, checked
+from demcross.templates.driver_files import finite_or_null  # noqa: F401  (the writer's side of null_is_infinite)
 
 from .base import TEMPLATES
 
@@ -29,19 +33,21 @@ SERVO_PATH = "servo_path.csv"
 LAW = "law.py"
 SHARED = "shared.py"
 DRIVER_FILES = "driver_files.py"
+CONTRACTS = "contracts.py"
 
 
 def copy_driver(inputs: Path, template: str, script: str, law: str = laws.DEFAULT, beside: tuple[str, ...] = ()
                 ) -> Path:
     """templates/TEMPLATE as inputs/SCRIPT, byte for byte, with the law's module as law.py (law.model
-    `law`), shared.py and driver_files.py beside it, and the templates `beside` (which the driver imports)
-    under their own names."""
+    `law`), shared.py, driver_files.py and contracts.py beside it, and the templates `beside` (which the
+    driver imports) under their own names."""
     shutil.copyfile(TEMPLATES / template, inputs / script)
     for name in beside:
         shutil.copyfile(TEMPLATES / name, inputs / Path(name).name)
     shutil.copyfile(Path(laws.law_module(law).__file__), inputs / LAW)
     shutil.copyfile(Path(demcross.laws.shared.__file__), inputs / SHARED)
     shutil.copyfile(Path(driver_files.__file__), inputs / DRIVER_FILES)
+    shutil.copyfile(Path(contracts.__file__), inputs / CONTRACTS)
     return inputs / script
 
 
@@ -62,14 +68,20 @@ def write_servo_path(job, count: int) -> Path:
     return path
 
 
-def write_params(inputs: Path, params: dict) -> Path:
-    """inputs/params.json; infinite values must come as None (finite_or_null): NaN or inf is refused
-    here rather than written as non-JSON."""
+def write_params(inputs: Path, declaration: type, params: dict) -> Path:
+    """inputs/params.json, holding exactly what `declaration` (a dataclass of templates/contracts.py) declares;
+    infinite values must come as None (finite_or_null): NaN or inf is refused here rather than written as
+    non-JSON. A key the declaration lacks, a declared key missing or a value of another type is a bug of
+    the adapter: ValueError naming it, and nothing is written."""
     try:
         text = json.dumps(params, indent=2, allow_nan=False)
     except ValueError:
         bad = sorted(k for k, v in params.items() if isinstance(v, float) and not math.isfinite(v))
         raise InputError(f"engine parameters {bad} are not finite numbers") from None
+    try:
+        checked(declaration, json.loads(text), PARAMS)
+    except ParamsError as e:
+        raise ValueError(f"the adapter's {PARAMS} does not match its declaration: {e}") from None
     path = inputs / PARAMS
     path.write_text(text + "\n")
     return path

@@ -50,7 +50,8 @@ How each part of the law is expressed (what is approximate is measured in docs/e
   measured against `createParticle` per sphere and a geometry-file read in docs/esys.md.
 
 The script is the static driver templates/esys/crush.py, copied unchanged into inputs/ (adapters/drivers.py);
-write_inputs gives it its numbers, classes and bond groups in inputs/params.json. Run as
+write_inputs gives it its numbers, classes and bond groups in inputs/params.json, declared in
+templates/contracts.py (EsysNowickiParams, EsysParallelBondParams; copied beside the driver). Run as
 `mpirun -np W+1 esysparticle inputs/crush.py` (one master, W workers = `--ranks`) under Debian's Python,
 never imported here.
 """
@@ -75,6 +76,7 @@ from demcross.loadcases.base import BOTTOM_GRIP, TOP_GRIP
 from demcross.scenario import Scenario
 from demcross.snapshots import SnapshotFrame
 from demcross.specimen import Specimen, rest_lengths
+from demcross.templates import contracts
 
 from .base import (Adapter, EmulatedLaw, EngineInfo, FidelityItem, Job, Level, Mpirun, Profile, Results,
                    read_raw_table, which)
@@ -552,7 +554,8 @@ class EsysAdapter(Adapter):
             "wall_travel_before_rebuild": float(wall_travel),
         }
         if pb:
-            write_params(job.inputs, {**common, **esys_pb.params(job, model), "rebuild_every_step": True})
+            write_params(job.inputs, contracts.EsysParallelBondParams,
+                         {**common, **esys_pb.params(job, model), "rebuild_every_step": True})
             copy_driver(job.inputs, "esys/parallel_bond.py", PB_SCRIPT, sc.law.model, beside=("esys/crush.py",))
             return
         # The binning rule's result as data (esys_model): one entry per radius class and per bond group.
@@ -565,11 +568,12 @@ class EsysAdapter(Adapter):
                        for g in range(len(model.group_k))]
         params = {
             **common,
+            "rebuild_every_step": False,
             "sink_break_pairs": bool(o.break_fix),
             "classes": classes,
             "bond_groups": bond_groups,
         }
-        write_params(job.inputs, params)
+        write_params(job.inputs, contracts.EsysNowickiParams, params)
         copy_driver(job.inputs, "esys/crush.py", SCRIPT)
 
     def command(self, job: Job):

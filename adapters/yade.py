@@ -52,8 +52,9 @@ two-particle test in tests/test_yade.py that fails loudly if a YADE upgrade chan
   positions and all. Kinetic energy is reported at step boundaries from v(n) = v(n-1/2) + dt/2*F(n)/m,
   the full-step velocity velocity Verlet has, so it compares with the reference directly.
 
-The script is the static driver templates/yade/crush.py, copied unchanged into inputs/ (with law.py and
-driver_files.py, adapters/drivers.py); write_inputs gives it its numbers in inputs/params.json.
+The script is the static driver templates/yade/crush.py, copied unchanged into inputs/ (with law.py,
+driver_files.py and contracts.py, adapters/drivers.py); write_inputs gives it its numbers in inputs/params.json,
+declared in templates/contracts.py (YadeNowickiParams, YadeParallelBondParams) with series.csv's columns.
 Run headless as `yade -jN -n -x inputs/crush.py` under Debian's Python (never imported here);
 OMP_WAIT_POLICY=passive because spinning OpenMP threads made -j2 several times slower than -j1 on a
 loaded 2-core machine. YADE exits 1 on an uncaught exception (mapped to an engine failure by the runner)
@@ -77,6 +78,7 @@ from demcross.laws.shared import platen_speed, platen_travel
 from demcross.loadcases import boundary as load_case_boundary
 from demcross.scenario import Scenario
 from demcross.snapshots import SnapshotFrame
+from demcross.templates import contracts
 
 from .base import BINARY, Adapter, EmulatedLaw, EngineInfo, FidelityItem, Job, Level, Profile, Results, read_raw_table
 from . import yade_pb
@@ -86,15 +88,14 @@ SCRIPT = "crush.py"
 # the parallel bond's driver (CohFrict), which imports crush.py beside it for the boundaries and outputs
 PB_SCRIPT = "parallel_bond.py"
 GRIP_PATH = "grip_path.csv"
-# what the driver writes to raw/series.csv: the dataset columns a platen crush has
-SERIES_COLUMNS = ["step", "time_s", "top_force_N", "bottom_force_N", "platen_gap_m", "bonds_intact",
-                  "bonds_broken_tension", "bonds_broken_compression", "kinetic_energy_J"]
-PB_SERIES_COLUMNS = ["step", "time_s", "top_force_N", "bottom_force_N", "platen_gap_m", "bonds_intact",
-                     "bonds_broken_tension", "bonds_broken_shear", "kinetic_energy_J", "rotational_kinetic_energy_J"]
-SIDE_FORCE_COLUMN = "side_force_N"  # series.csv's last column when the load case has side walls
-RADIAL_STRAIN_COLUMN = "radial_strain"  # and after it, with a mid-height gauge (loadcases/base.py)
-# with servo walls (triaxial), between the side force and the gauge (templates/yade/crush.py SERVO_HEADER)
-SERVO_COLUMNS = ["side_force_x_N", "side_force_y_N", "side_gap_x_m", "side_gap_y_m"]
+# what the driver writes to raw/series.csv, declared once beside params.json's keys (the driver's copy of
+# templates/contracts.py gives it the same lists)
+SERIES_COLUMNS = contracts.YADE_SERIES_COLUMNS
+PB_SERIES_COLUMNS = contracts.YADE_PB_SERIES_COLUMNS
+SIDE_FORCE_COLUMN = contracts.SIDE_FORCE_COLUMN  # series.csv's last column when the load case has side walls
+RADIAL_STRAIN_COLUMN = contracts.RADIAL_STRAIN_COLUMN  # and after it, with a mid-height gauge (loadcases/base.py)
+# with servo walls (triaxial), between the side force and the gauge
+SERVO_COLUMNS = contracts.YADE_SERVO_COLUMNS
 # YADE's own start-up lines, on stdout and stderr, which cannot be switched off.
 BANNER = re.compile(
     r"^(Welcome to Yade .*|Using python version: .*|XMLRPC info provider on .*|TCP python prompt on .*"
@@ -277,9 +278,10 @@ class YadeAdapter(Adapter):
             "specimen_centre_z": float(centre[2]),  # side walls are centred on the specimen
             # the reference solver's blow-up criterion: a sphere ten specimen sizes from its start
             "escape_distance": 10.0 * (float(np.ptp(sp.positions, axis=0).max()) + 2 * float(sp.radii.max())),
+            "contact_fix": job.options.contact_fix == "exact",
         }
         if sc.law.model == "parallel-bond":
-            write_params(job.inputs, {**params, **yade_pb.law_params(sc.law)})
+            write_params(job.inputs, contracts.YadeParallelBondParams, {**params, **yade_pb.law_params(sc.law)})
             copy_driver(job.inputs, "yade/parallel_bond.py", PB_SCRIPT, sc.law.model, beside=("yade/crush.py",))
             return
         params.update({
@@ -288,9 +290,8 @@ class YadeAdapter(Adapter):
             "wall_stiffness": float(sc.law.wall_stiffness),
             "break_tension": finite_or_null(sc.law.break_distance("tension")),
             "break_compression": finite_or_null(sc.law.break_distance("compression")),
-            "contact_fix": job.options.contact_fix == "exact",
         })
-        write_params(job.inputs, params)
+        write_params(job.inputs, contracts.YadeNowickiParams, params)
         copy_driver(job.inputs, "yade/crush.py", SCRIPT)
 
     def command(self, job: Job):

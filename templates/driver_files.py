@@ -6,35 +6,113 @@ parts import on any Python. Files are written whole or not at all by boltons' At
 name unique to the write, as demcross/atomic.py writes demcross's own files.
 
 Run parameters come in inputs/params.json, written by the adapter with json.dump: numbers, flags and
-lists of numbers, never code. JSON has no infinity, so a distance that is never reached (a break
-distance of "none") is written as null and read back as inf.
+lists of numbers, never code. Their keys and types are declared once, in contracts.py (copied beside the
+driver too): the driver reads params.json through its declaration (read_declared), which refuses a missing,
+mistyped or undeclared key by name. JSON has no infinity, so a distance that is never reached (a break
+distance of "none") is written as null and read back as inf (a field made with null_is_infinite()).
 """
 
 import csv
+import dataclasses
 import json
 import math
 import os
 import secrets
+import typing
 
 from boltons.fileutils import AtomicSaver
 
 
-def read_params(path, null_is_infinite=()):
-    """params.json as a dict; each key in `null_is_infinite` that holds null becomes inf."""
+class ParamsError(ValueError):
+    """A parameter file that does not hold what its declaration says; the message names the key, the value
+    and why."""
+
+
+# the field metadata that marks a float written as null when infinite
+NULL_IS_INFINITE = "null_is_infinite"
+
+
+def null_is_infinite():
+    """A declaration's field (annotated Optional[float]) that JSON holds as null when infinite: read as inf."""
+    return dataclasses.field(metadata={NULL_IS_INFINITE: True})
+
+
+def read_params(path):
+    """A JSON file as it stands (boundary.json: demcross.loadcases.base.Boundary's own data)."""
     with open(path) as f:
-        params = json.load(f)
-    for key in null_is_infinite:
-        params[key] = infinite_if_null(params[key])
-    return params
+        return json.load(f)
 
 
-def infinite_if_null(value):
-    """A number from params.json that may be null (never reached): inf for null."""
-    return math.inf if value is None else value
+def read_declared(path, declaration):
+    """params.json as a dict of exactly the keys `declaration` (a dataclass of contracts.py) declares, each
+    of its declared type, nested objects as dicts and null_is_infinite() fields' nulls as inf. Raises
+    ParamsError naming the file, the key, the value and why."""
+    with open(path) as f:
+        try:
+            data = json.load(f, parse_constant=_refuse_constant)
+        except ValueError as e:
+            raise ParamsError("%s is not JSON: %s" % (path, e)) from None
+    return checked(declaration, data, os.path.basename(path))
+
+
+def _refuse_constant(name):
+    raise ValueError("%s is not a JSON number" % name)
+
+
+def checked(declaration, data, where):
+    """`data` (parsed JSON) as `declaration` declares it (read_declared), `where` naming it in errors."""
+    name = declaration.__name__
+    if not isinstance(data, dict):
+        raise ParamsError("%s holds %s, not an object of %s's keys" % (where, _shown(data), name))
+    fields = dataclasses.fields(declaration)
+    types = typing.get_type_hints(declaration)
+    declared = {f.name for f in fields}
+    for key in data:
+        if key not in declared:
+            raise ParamsError("%s: key %r is not declared by %s (contracts.py)" % (where, key, name))
+    out = {}
+    for f in fields:
+        if f.name not in data:
+            raise ParamsError("%s: key %r is missing (%s declares it)" % (where, f.name, name))
+        out[f.name] = _value(types[f.name], data[f.name], "%s: %r" % (where, f.name), f.metadata)
+    return out
+
+
+def _value(kind, value, where, metadata=None):
+    origin, args = typing.get_origin(kind), typing.get_args(kind)
+    if origin is typing.Union and type(None) in args:
+        if value is None:
+            return math.inf if metadata and metadata.get(NULL_IS_INFINITE) else None
+        (kind,) = [a for a in args if a is not type(None)]
+        return _value(kind, value, where)
+    if origin is list:
+        if not isinstance(value, list):
+            raise ParamsError("%s is %s, not a list" % (where, _shown(value)))
+        return [_value(args[0], v, "%s[%d]" % (where, k)) for k, v in enumerate(value)]
+    if dataclasses.is_dataclass(kind):
+        return checked(kind, value, where)
+    if kind is bool:
+        if not isinstance(value, bool):
+            raise ParamsError("%s is %s, not true or false" % (where, _shown(value)))
+        return value
+    if kind is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ParamsError("%s is %s, not an integer" % (where, _shown(value)))
+        return value
+    if kind is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise ParamsError("%s is %s, not a finite number" % (where, _shown(value)))
+        return float(value)
+    raise TypeError("%s: declared type %r is not one params.json can hold" % (where, kind))
+
+
+def _shown(value):
+    text = json.dumps(value)
+    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def finite_or_null(value):
-    """The writer's side of read_params: inf as null (JSON cannot hold it)."""
+    """The writer's side of a null_is_infinite() field: inf as null (JSON cannot hold it)."""
     return None if math.isinf(value) else float(value)
 
 

@@ -12,12 +12,14 @@ engine's input as code (issue 12).
 from __future__ import annotations
 
 import ast
+import dataclasses
 import json
 import math
 import re
 import shutil
 import subprocess
 from pathlib import Path
+from typing import Optional
 
 import numpy as np
 import pandas as pd
@@ -29,6 +31,7 @@ from demcross.laws import nowicki as demcross_law
 from demcross.adapters import get_adapter
 from demcross.adapters.base import TEMPLATES, Job, Profile
 from demcross.adapters.liggghts import GAUGE_COLUMN, THERMO_COLUMNS, run_segments
+from demcross.templates.driver_files import null_is_infinite
 
 DRIVERS = {"yade": TEMPLATES / "yade" / "crush.py", "esys": TEMPLATES / "esys" / "crush.py"}
 DEBIAN_PYTHON = Path("/usr/bin/python3")
@@ -72,7 +75,7 @@ def strings_in(value) -> list[str]:
 
 @pytest.mark.parametrize("engine", sorted(DRIVERS))
 def test_driver_parses_as_it_stands_in_the_repository(engine):
-    for path in (DRIVERS[engine], TEMPLATES / "driver_files.py"):
+    for path in (DRIVERS[engine], TEMPLATES / "driver_files.py", TEMPLATES / "contracts.py"):
         text = path.read_text()
         tree = ast.parse(text, filename=str(path))
         assert not PLACEHOLDER.search(text), f"{path} has a $placeholder"
@@ -87,6 +90,7 @@ def test_write_inputs_copies_the_driver_and_writes_numbers_only(tmp_path, engine
     assert (job.inputs / "crush.py").read_bytes() == DRIVERS[engine].read_bytes()
     assert (job.inputs / "law.py").read_bytes() == Path(demcross_law.__file__).read_bytes()
     assert (job.inputs / "driver_files.py").read_bytes() == (TEMPLATES / "driver_files.py").read_bytes()
+    assert (job.inputs / "contracts.py").read_bytes() == (TEMPLATES / "contracts.py").read_bytes()
     text = (job.inputs / "params.json").read_text()
     params = json.loads(text, parse_constant=lambda c: pytest.fail(f"params.json holds {c}"))
     assert strings_in(params) == [], "params.json holds numbers, flags and lists of them only"
@@ -122,14 +126,6 @@ def test_pure_parts_on_debian_python_without_the_engine(driver_inputs, engine, c
                           capture_output=True, text=True, timeout=120, cwd=driver_inputs[engine].parent)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert proc.stdout.strip() == f"ok {check}"
-
-
-def test_driver_writes_the_columns_its_adapter_reads():
-    from demcross.adapters.yade import SERIES_COLUMNS
-
-    tree = ast.parse(DRIVERS["yade"].read_text())
-    header = next(n.value for n in tree.body if isinstance(n, ast.Assign) and n.targets[0].id == "SERIES_HEADER")
-    assert ast.literal_eval(header) == SERIES_COLUMNS
 
 
 # ----------------------------------------------------------------------------- LIGGGHTS deck
@@ -256,17 +252,26 @@ def test_hostile_specimen_path_runs_and_executes_nothing(tmp_path, engine):
     assert_nothing_ran(tmp_path, run)
 
 
+@dataclasses.dataclass(frozen=True)
+class TinyParams:
+    dt: float
+    grid_spacing: float
+    break_tension: Optional[float] = null_is_infinite()
+
+
 def test_params_json_refuses_what_json_cannot_hold(tmp_path):
     from demcross.adapters.drivers import finite_or_null, write_params
     from demcross.errors import InputError
 
     with pytest.raises(InputError, match="grid_spacing"):
-        write_params(tmp_path, {"dt": 1e-3, "grid_spacing": float("inf")})
+        write_params(tmp_path, TinyParams, {"dt": 1e-3, "grid_spacing": float("inf"), "break_tension": None})
     with pytest.raises(InputError, match="dt"):
-        write_params(tmp_path, {"dt": float("nan")})
+        write_params(tmp_path, TinyParams, {"dt": float("nan"), "grid_spacing": 1.0, "break_tension": None})
     assert not (tmp_path / "params.json").exists()
-    write_params(tmp_path, {"break_tension": finite_or_null(float("inf")), "dt": finite_or_null(1e-3)})
-    assert json.loads((tmp_path / "params.json").read_text()) == {"break_tension": None, "dt": 1e-3}
+    write_params(tmp_path, TinyParams, {"break_tension": finite_or_null(float("inf")), "dt": finite_or_null(1e-3),
+                                        "grid_spacing": 1.0})
+    assert json.loads((tmp_path / "params.json").read_text()) == {"break_tension": None, "dt": 1e-3,
+                                                                  "grid_spacing": 1.0}
 
 
 # ----------------------------------------------------------------------------- the parallel bond's drivers

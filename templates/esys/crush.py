@@ -1,8 +1,9 @@
 """demcross's ESyS-Particle driver: the paper's cube crush as ESyS-Particle 2.3.5 can express it.
 
 A static file: the adapter (adapters/esys.py) copies it unchanged into the run's inputs/, with
-driver_files.py (and demcross's law.py) beside it, and everything it runs comes from data files there:
-params.json (numbers, flags, the radius classes and bond groups of adapters/esys.py's binning rule),
+driver_files.py, contracts.py (and demcross's law.py) beside it, and everything it runs comes from data files
+there: params.json (numbers, flags, the radius classes and bond groups of adapters/esys.py's binning rule;
+read through its declaration, contracts.EsysNowickiParams),
 esys_particles.csv (with each sphere's mass and class tag), esys_bonds.csv (with each bond's group tag)
 and platen_path.csv. Rerun by hand from the run directory: sh inputs/rerun.sh
 (mpirun -np WORKERS+1 esysparticle inputs/crush.py).
@@ -53,7 +54,8 @@ def fail(kind, value, tb):
 if __name__ == "__main__":
     sys.excepthook = fail
 
-from driver_files import infinite_if_null, read_params, read_rows, write_csv, write_json, write_progress  # noqa: E402
+import contracts  # noqa: E402  params.json's declaration, shared with adapters/esys.py
+from driver_files import read_declared, read_rows, write_csv, write_json, write_progress  # noqa: E402
 import shared  # noqa: E402  demcross/laws/shared.py, beside this driver (the gauge's radial strain)
 
 FORCES_HEADER = ["step", "top_wall_fz", "bottom_wall_fz", "top_wall_z", "bottom_wall_z"]
@@ -71,10 +73,9 @@ PROGRESS_INTERVAL_S = 0.5
 
 
 def read_inputs(folder):
-    """params.json (null break ratios as inf), the spheres, the bonds and the platen path."""
-    params = read_params(os.path.join(folder, "params.json"))
-    for group in params["bond_groups"]:
-        group["break_ratio"] = infinite_if_null(group["break_ratio"])
+    """params.json as contracts.EsysNowickiParams declares it (null break ratios as inf), the spheres, the
+    bonds and the platen path."""
+    params = read_declared(os.path.join(folder, "params.json"), contracts.EsysNowickiParams)
     particles = [{"id": int(p["id"]), "position": (float(p["x"]), float(p["y"]), float(p["z"])),
                   "radius": float(p["r"]), "mass": float(p["mass"]), "tag": int(p["tag"]),
                   "velocity": (float(p["vx"]), float(p["vy"]), float(p["vz"])) if "vx" in p else None}
@@ -459,7 +460,7 @@ def main(read=read_inputs, make=None, take_snapshot=None):
             # the free spheres are at step call-1 since the last call, the grips only now
             if call - 1 in snapshots and call > 1:
                 snapshot(sim, call - 1)
-        if walls.rebuild_due() or params.get("rebuild_every_step"):
+        if walls.rebuild_due() or params["rebuild_every_step"]:
             # Moving no particle (tag 0 is no particle's) still makes ESyS rebuild its neighbour table.
             sim.moveTaggedParticlesBy(0, Vec3(0.0, 0.0, 0.0))
         if gauge is not None and call - 1 in output:  # positions of step call-1, which this call's forces see

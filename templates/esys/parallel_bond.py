@@ -1,7 +1,8 @@
 """demcross's ESyS-Particle driver for the parallel-bond law: RotSpheres, RotBondPrms, RotFrictionPrms.
 
 A static file, copied unchanged into the run's inputs/ by adapters/esys.py beside crush.py (the paper's
-driver, whose walls, grips, savers, schedule and main loop this one reuses) and driver_files.py. Everything it
+driver, whose walls, grips, savers, schedule and main loop this one reuses), driver_files.py and contracts.py
+(params.json's declaration, EsysParallelBondParams). Everything it
 runs comes from data files there: params.json (numbers and flags, the radius classes and bond groups of
 adapters/esys_pb.py's binning rule), esys_particles.csv (mass, class tag, initial velocity and spin),
 esys_bonds.csv (each bond's group tag), platen_path.csv. Rerun by hand: sh inputs/rerun.sh.
@@ -32,7 +33,8 @@ if __name__ == "__main__":
     sys.path.insert(0, os.path.abspath(INPUTS))
 
 import crush  # noqa: E402  the paper's driver, beside this one
-from driver_files import read_params, read_rows, write_csv  # noqa: E402
+import contracts  # noqa: E402  params.json's declaration, shared with adapters/esys.py
+from driver_files import read_declared, read_rows, write_csv  # noqa: E402
 
 if __name__ == "__main__":
     sys.excepthook = crush.fail
@@ -45,7 +47,7 @@ SNAPSHOT_HEADER = ["id", "x", "y", "z", "vx", "vy", "vz", "wx", "wy", "wz"]
 
 def read_inputs(folder):
     """params.json, the spheres (with their initial spin), the bonds and the platen path."""
-    params = read_params(os.path.join(folder, "params.json"))
+    params = read_declared(os.path.join(folder, "params.json"), contracts.EsysParallelBondParams)
     particles = []
     for p in read_rows(os.path.join(folder, "esys_particles.csv")):
         particles.append({"id": int(p["id"]), "position": (float(p["x"]), float(p["y"]), float(p["z"])),

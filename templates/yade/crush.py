@@ -1,8 +1,9 @@
 """demcross's YADE driver: the paper's cube crush through YADE's JCFpm (JointedCohesiveFrictionalPM).
 
 A static file: the adapter (adapters/yade.py) copies it unchanged into the run's inputs/, with
-demcross's law (law.py, from demcross/laws/nowicki.py) and driver_files.py beside it, and everything it runs
-comes from data files there: params.json (numbers and flags), particles.csv, bonds.csv,
+demcross's law (law.py, from demcross/laws/nowicki.py), driver_files.py and contracts.py beside it, and everything
+it runs comes from data files there: params.json (numbers and flags, read through its declaration in
+contracts.py, which also holds series.csv's columns), particles.csv, bonds.csv,
 platen_path.csv, and the load case's boundary.json (with grips.csv and grip_path.csv for grips). Rerun by hand from the run directory: sh inputs/rerun.sh (yade -n -x inputs/crush.py).
 
 How JCFpm becomes the paper's law (adapters/yade.py explains each point and tests/test_yade.py pins it):
@@ -39,17 +40,15 @@ if __name__ == "__main__":
 
 import law  # noqa: E402  demcross/laws/nowicki.py, copied beside this driver
 import shared  # noqa: E402  demcross/laws/shared.py (the gauge's radial strain)
-from driver_files import read_params, read_rows, write_csv, write_json, write_progress  # noqa: E402
+import contracts  # noqa: E402  params.json's declaration and series.csv's columns, shared with adapters/yade.py
+from driver_files import read_declared, read_params, read_rows, write_csv, write_json, write_progress  # noqa: E402
 
-# Distances that params.json holds as null when they are never reached.
-NULL_IS_INFINITE = ("break_tension", "break_compression")
-SERIES_HEADER = ["step", "time_s", "top_force_N", "bottom_force_N", "platen_gap_m", "bonds_intact",
-                 "bonds_broken_tension", "bonds_broken_compression", "kinetic_energy_J"]
+SERIES_HEADER = contracts.YADE_SERIES_COLUMNS
 # the last columns of series.csv when the load case has side walls (confined) and a mid-height gauge
-SIDE_FORCE_HEADER = "side_force_N"
-RADIAL_STRAIN_HEADER = "radial_strain"
+SIDE_FORCE_HEADER = contracts.SIDE_FORCE_COLUMN
+RADIAL_STRAIN_HEADER = contracts.RADIAL_STRAIN_COLUMN
 # and, with servo walls (triaxial), after side_force_N: each pair's mean push and the distance between its planes
-SERVO_HEADER = ["side_force_x_N", "side_force_y_N", "side_gap_x_m", "side_gap_y_m"]
+SERVO_HEADER = contracts.YADE_SERVO_COLUMNS
 # the platens' travel k steps after the consolidation (demcross.laws.shared.platen_travel), with servo walls
 SERVO_PATH = "servo_path.csv"
 SNAPSHOT_HEADER = ["x", "y", "z", "vx", "vy", "vz", "broken_bonds"]
@@ -60,10 +59,10 @@ TAN_COMPRESSION_BREAK = -1.0
 # ----------------------------------------------------------------------------- pure parts
 
 
-def read_inputs(folder, null_is_infinite=NULL_IS_INFINITE):
-    """params.json (the law's null distances or strengths as inf), the specimen's spheres and bonds, the
-    platen path."""
-    params = read_params(os.path.join(folder, "params.json"), null_is_infinite)
+def read_inputs(folder, declaration=contracts.YadeNowickiParams):
+    """params.json as `declaration` declares it (the law's null distances or strengths as inf), the
+    specimen's spheres and bonds, the platen path."""
+    params = read_declared(os.path.join(folder, "params.json"), declaration)
     particles = read_rows(os.path.join(folder, "particles.csv"))
     spheres = [{"position": (float(p["x"]), float(p["y"]), float(p["z"])), "radius": float(p["r"]),
                 "velocity": (float(p["vx"]), float(p["vy"]), float(p["vz"])) if "vx" in p else None}
@@ -243,7 +242,7 @@ class Crush:
         self.steps = params["steps"]
         self.every = params["every"]
         self.snapshots = set(params["snapshots"])
-        self.contact_fix = params.get("contact_fix", True)
+        self.contact_fix = params["contact_fix"]
         self.platens = params["platens"]
         self.boundary = boundary or {"platens": True, "side_walls": [], "grips": None}
         self.walls = list(self.boundary.get("side_walls") or [])

@@ -2,8 +2,9 @@
 
 A static file, copied unchanged into the run's inputs/ by adapters/yade.py beside crush.py (the paper's
 driver, whose boundaries, outputs and main() this one reuses), law.py (demcross/laws/parallel_bond.py,
-whose formulas give every stiffness, section and strength here), shared.py and driver_files.py. Everything
-it runs comes from data files there, as for crush.py. Rerun by hand: sh inputs/rerun.sh.
+whose formulas give every stiffness, section and strength here), shared.py, driver_files.py and contracts.py
+(params.json's declaration, YadeParallelBondParams). Everything it runs comes from data files there, as for
+crush.py. Rerun by hand: sh inputs/rerun.sh.
 
 What YADE's classes compute (read in YADE's source, pinned by two-particle runs in tests/test_yade_pb.py;
 the adapter's fidelity table and docs/yade.md say which parts are the reference's exactly):
@@ -42,16 +43,14 @@ if __name__ == "__main__":
 
 import numpy as np  # noqa: E402  (Debian's, beside YADE)
 
+import contracts  # noqa: E402  params.json's declaration and series.csv's columns, shared with adapters/yade.py
 import crush  # noqa: E402  the paper's driver: boundaries, outputs, main()
 import law  # noqa: E402  demcross/laws/parallel_bond.py
 from driver_files import read_rows, write_csv  # noqa: E402
 
-SERIES_HEADER = ["step", "time_s", "top_force_N", "bottom_force_N", "platen_gap_m", "bonds_intact",
-                 "bonds_broken_tension", "bonds_broken_shear", "kinetic_energy_J", "rotational_kinetic_energy_J"]
+SERIES_HEADER = contracts.YADE_PB_SERIES_COLUMNS
 SNAPSHOT_HEADER = ["x", "y", "z", "vx", "vy", "vz", "wx", "wy", "wz", "broken_bonds"]
 BREAKS_HEADER = ["step", "i", "j", "mode", "x", "y", "z", "bond"]
-# the strengths params.json holds as null when they are "none"
-NULL_IS_INFINITE = ("bond_tensile_strength", "bond_cohesion")
 NAMES = ("CohFrictMat", "Ig2_Sphere_Sphere_ScGeom6D", "Ig2_Box_Sphere_ScGeom6D",
          "Ip2_CohFrictMat_CohFrictMat_CohFrictPhys", "Law2_ScGeom6D_CohFrictPhys_CohesionMoment")
 
@@ -384,8 +383,8 @@ class ParallelBondCrush(crush.Crush):
 
 
 def read_inputs(folder):
-    """crush.read_inputs with the parallel bond's "none" strengths as infinity."""
-    return crush.read_inputs(folder, NULL_IS_INFINITE)
+    """crush.read_inputs with the parallel bond's params.json (its "none" strengths as infinity)."""
+    return crush.read_inputs(folder, contracts.YadeParallelBondParams)
 
 
 if __name__ == "__main__":
