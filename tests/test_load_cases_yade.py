@@ -148,16 +148,21 @@ def test_servo_walls_under_the_paper_law_match_the_reference_to_round_off_throug
 
 
 def test_the_driver_writes_the_side_force_and_gauge_columns_the_adapter_reads():
-    import ast
-
+    """One declaration (templates/contracts.py, copied beside the driver): the driver names the columns
+    through it and restates neither."""
     from demcross.adapters.base import TEMPLATES
     from demcross.adapters.yade import RADIAL_STRAIN_COLUMN, SERVO_COLUMNS, SERVO_PATH, SIDE_FORCE_COLUMN
+    from demcross.templates import contracts
 
-    tree = ast.parse((TEMPLATES / "yade" / "crush.py").read_text())
-    for header, column in (("SIDE_FORCE_HEADER", SIDE_FORCE_COLUMN), ("RADIAL_STRAIN_HEADER", RADIAL_STRAIN_COLUMN),
-                           ("SERVO_HEADER", SERVO_COLUMNS), ("SERVO_PATH", SERVO_PATH)):
-        value = next(n.value for n in tree.body if isinstance(n, ast.Assign) and n.targets[0].id == header)
-        assert ast.literal_eval(value) == column
+    ours = (SIDE_FORCE_COLUMN, RADIAL_STRAIN_COLUMN, SERVO_COLUMNS, SERVO_PATH)
+    assert ours == (contracts.SIDE_FORCE_COLUMN, contracts.RADIAL_STRAIN_COLUMN, contracts.YADE_SERVO_COLUMNS,
+                    contracts.SERVO_PATH)
+    driver = (TEMPLATES / "yade" / "crush.py").read_text()
+    for line in ("SIDE_FORCE_HEADER = contracts.SIDE_FORCE_COLUMN", "RADIAL_STRAIN_HEADER = contracts.RADIAL_STRAIN_COLUMN",
+                 "SERVO_HEADER = contracts.YADE_SERVO_COLUMNS", "SERVO_PATH = contracts.SERVO_PATH"):
+        assert line in driver
+    for name in (SIDE_FORCE_COLUMN, RADIAL_STRAIN_COLUMN, *SERVO_COLUMNS, SERVO_PATH):
+        assert f'"{name}"' not in driver, f"the driver restates {name}"
 
 
 def test_the_mid_height_gauge_gives_the_references_radial_strain(tmp_path):
