@@ -29,7 +29,7 @@ from .base import TEMPLATES
 
 PARAMS = "params.json"
 # `triaxial`: the platens' travel k = 0, 1, ... steps after the consolidation, for drivers running shared.ServoWalls
-SERVO_PATH = "servo_path.csv"
+SERVO_PATH = contracts.SERVO_PATH
 LAW = "law.py"
 SHARED = "shared.py"
 DRIVER_FILES = "driver_files.py"

@@ -38,6 +38,8 @@ SIDE_FORCE_COLUMN = "side_force_N"
 RADIAL_STRAIN_COLUMN = "radial_strain"
 # with servo walls (triaxial), after side_force_N: each pair's mean push and the distance between its planes
 YADE_SERVO_COLUMNS = ["side_force_x_N", "side_force_y_N", "side_gap_x_m", "side_gap_y_m"]
+# with servo walls: the platens' travel k steps after the consolidation (inputs/)
+SERVO_PATH = "servo_path.csv"
 
 
 @dataclass(frozen=True)

@@ -61,7 +61,7 @@ import shared  # noqa: E402  demcross/laws/shared.py, beside this driver (the ga
 FORCES_HEADER = ["step", "top_wall_fz", "bottom_wall_fz", "top_wall_z", "bottom_wall_z"]
 # raw/servo_walls.csv with servo walls (triaxial): the servo's wall columns of each output step
 SERVO_HEADER = ["step", "side_force_x_N", "side_force_y_N", "side_gap_x_m", "side_gap_y_m"]
-SERVO_PATH = "servo_path.csv"
+SERVO_PATH = contracts.SERVO_PATH
 SNAPSHOT_HEADER = ["id", "x", "y", "z", "vx", "vy", "vz"]
 # Savers append to existing files: a rerun starts from empty ones.
 APPENDING_SAVERS = ("bonds_intact_", "kinetic_energy", "rotational_kinetic_energy", "grip_force_")

@@ -50,7 +50,7 @@ RADIAL_STRAIN_HEADER = contracts.RADIAL_STRAIN_COLUMN
 # and, with servo walls (triaxial), after side_force_N: each pair's mean push and the distance between its planes
 SERVO_HEADER = contracts.YADE_SERVO_COLUMNS
 # the platens' travel k steps after the consolidation (demcross.laws.shared.platen_travel), with servo walls
-SERVO_PATH = "servo_path.csv"
+SERVO_PATH = contracts.SERVO_PATH
 SNAPSHOT_HEADER = ["x", "y", "z", "vx", "vy", "vz", "broken_bonds"]
 # tan(-45 deg), exactly: JCFpm's shear criterion with Fs = 0 becomes l0 - l > FsMax/kn.
 TAN_COMPRESSION_BREAK = -1.0
