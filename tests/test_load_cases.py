@@ -165,6 +165,15 @@ def test_bonds_broken_before_the_running_maximum_do_not_make_a_wobble_a_peak():
     assert measures.loading_branch_end(stress, intact) == 2
 
 
+def test_bonds_broken_in_the_maximum_s_own_row_are_its_failure():
+    # ESyS's rows hold a step's forces with the bond count after it: a lattice's layers all break in the row of
+    # the maximum, and the fall that follows breaks nothing more
+    stress = np.array([0.0, 1.0, 2.0, 3.0, 0.1, 0.0])
+    intact = np.array([12.0, 12.0, 12.0, 0.0, 0.0, 0.0])
+    assert measures.loading_branch_end(stress, intact) == 3
+    assert measures.loading_branch_end(stress, np.full(6, 12.0)) is None
+
+
 def test_disc_gives_the_brazilian_tensile_strength():
     d, t = 0.05, 0.02
     disc = ShapeGeometry("disc", (0.0, 0.0, 0.0), (t, d, d), d, d * t, diameter_m=d, thickness_m=t)
@@ -449,7 +458,7 @@ def test_a_rerun_of_a_carved_specimen_divides_by_the_carved_cross_section(tmp_pa
     ("shape", "torus", "shape = 'torus': unknown shape"),
     ("region_lo", [0, 0], "region_lo = [0, 0]: expected three finite numbers"),
     ("diameter_m", "import os", "diameter_m = 'import os': expected a finite number > 0"),
-    (None, [1, 2], "response is a list: expected a table"),
+    (None, [1, 2], "response = [1, 2]: a list, not a table"),  # RunRecord's words
 ])
 def test_a_rerun_refuses_a_damaged_carved_geometry(tmp_path, field, value, words):
     run_ok("brazilian-smoke", "reference", tmp_path / "run", "--set", "output.snapshots=[]", "--set", "time.steps=4",

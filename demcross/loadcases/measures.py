@@ -47,9 +47,11 @@ class Curve:
 def loading_branch_end(stress: np.ndarray, intact: np.ndarray | None = None) -> int | None:
     """Row of the failure peak (demcross/response.py's docstring says why), or None while the run is still
     loading: the first row whose stress is below (1 - PEAK_DROP) of the running maximum with bonds broken since
-    that maximum's row. Since, not since the start: breaks before the maximum are not its failure (ESyS's
-    gapped bonds break in the first steps, and the wobble of the first rows then ended the branch at 4 MPa on
-    pbm-ucs, whose stress went on to 120 MPa)."""
+    the row before that maximum's. Since, not since the start: breaks before the maximum are not its failure
+    (ESyS's gapped bonds break in the first steps, and the wobble of the first rows then ended the branch at
+    4 MPa on pbm-ucs, whose stress went on to 120 MPa). From the row before, not the maximum's own: an engine
+    whose row holds the forces of the step and the bond count after it (ESyS's savers) shows the breaks of the
+    failure in the maximum's row itself (a lattice's layers, all at once)."""
     stress = np.asarray(stress, dtype=float)
     if intact is not None:
         intact = np.asarray(intact, dtype=float)
@@ -60,7 +62,7 @@ def loading_branch_end(stress: np.ndarray, intact: np.ndarray | None = None) -> 
         if stress[k] > stress[best]:
             best = k
         peak = stress[best]
-        broken = intact is None or intact[k] < intact[best]
+        broken = intact is None or intact[k] < intact[max(best - 1, 0)]
         if peak > 0 and stress[k] < (1.0 - PEAK_DROP) * peak and broken:
             return best
     return None
