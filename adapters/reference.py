@@ -17,7 +17,7 @@ import numpy as np
 import pandas as pd
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
-from demcross import dataset
+from demcross import dataset, events
 from demcross.errors import EngineFailure, InputError
 from demcross.laws.nowicki import pair_stiffness
 from demcross.loadcases import boundary as load_case_boundary
@@ -265,7 +265,20 @@ class ReferenceAdapter(Adapter):
             if "angular_velocity" in snap:
                 extra["angular_velocity"] = snap["angular_velocity"]
             frames.append(SnapshotFrame(step, snap["positions"], snap["broken_bonds"], extra))
-        return Results(table, tuple(frames))
+        ev = events.read_break_logs(self.name, [job.raw / events.BREAK_LOG], job.specimen.bonds, job.dt)
+        return Results(table, tuple(frames), events=ev)
+
+    def events_fidelity(self, scenario: Scenario, options: ReferenceOptions | None = None) -> dict[str, dict]:
+        exact = "the solver logs each bond it breaks as it breaks it (raw/breaks.txt)"
+        carried = ("the bond's normal and shear force and the two stresses its break test compared"
+                   if scenario.law.model == "parallel-bond" else
+                   "extension l - l0 and normal force kA (l - l0) of the test; no shear or stresses under a law that "
+                   "breaks on distances")
+        return {"step": {"level": "exact", "how": exact},
+                "bond": {"level": "exact", "how": exact},
+                "position": {"level": "exact", "how": "(x_i + x_j)/2 at the positions the break test saw"},
+                "mode": {"level": "exact", "how": "the break test that fired"},
+                "at_break": {"level": "exact", "how": carried}}
 
 
 def pb_variants(emulated: EmulatedLaw) -> dict[str, str]:

@@ -26,6 +26,7 @@ import numpy as np
 import pandas as pd
 from scipy.spatial import cKDTree
 
+from demcross.events import BREAK_LOG
 from demcross.laws.shared import overlap, platen_heights, platen_penetration, sphere_mass, sphere_wall_stiffness
 from demcross.laws.nowicki import bond_breaks, central_force, pair_stiffness
 from demcross.loadcases.base import radial_strain, read_gauge
@@ -38,6 +39,28 @@ INTACT, BROKEN_TENSION, BROKEN_COMPRESSION = 0, 1, 2
 
 class BlowUp(Exception):
     pass
+
+
+class BreakLog:
+    """The bonds broken so far, one row per break, written as raw/breaks.txt (the break log of
+    demcross/events.py) at the end of the run."""
+
+    REQUIRED = ("step", "i", "j", "mode", "x", "y", "z", "bond")
+
+    def __init__(self):
+        self.parts: list[pd.DataFrame] = []
+
+    def record(self, step: int, rows, bi, bj, x, modes, **at_break):
+        """Bond rows `rows` broke at `step` in `modes` (a word of events.MODES per row), with the spheres
+        at positions x; `at_break`: what they carried (events' nullable columns by name, one value per row)."""
+        i, j = bi[rows], bj[rows]
+        mid = 0.5 * (x[i] + x[j])
+        self.parts.append(pd.DataFrame({"step": step, "i": i, "j": j, "mode": modes, "x": mid[:, 0], "y": mid[:, 1],
+                                        "z": mid[:, 2], "bond": rows, **at_break}))
+
+    def write(self, path: Path) -> None:
+        table = pd.concat(self.parts, ignore_index=True) if self.parts else pd.DataFrame(columns=self.REQUIRED)
+        table.to_csv(path, sep=" ", index=False, float_format="%.17g", na_rep="nan")
 
 
 class BondedSpheres:
@@ -85,6 +108,8 @@ class BondedSpheres:
         extent = float(np.ptp(self.x, axis=0).max()) + 2 * self.max_radius if self.n else 1.0
         self.escape_distance = 10.0 * extent
         self._build_neighbours()
+        self.step = 0  # the step whose forces are being computed: the break log's step
+        self.breaks = BreakLog()
         self.top_force = self.bottom_force = 0.0
         self.potential = 0.0
         self.max_penetration_ratio = 0.0
@@ -132,6 +157,12 @@ class BondedSpheres:
         self.state[live[tension]] = BROKEN_TENSION
         self.state[live[compression]] = BROKEN_COMPRESSION
         keep = ~(tension | compression)
+        if not keep.all():
+            broken = ~keep
+            rows = live[broken]
+            self.breaks.record(self.step, rows, self.bi, self.bj, self.x,
+                               np.where(tension[broken], "tension", "compression"),
+                               extension_m=ext[broken], normal_force_N=self.kA[rows] * ext[broken])
         if not self.break_after_acting:
             live, d, length, ext = live[keep], d[keep], length[keep], ext[keep]
         fb = central_force(self.kA[live], ext, d, length)  # on i, toward j when stretched
@@ -237,10 +268,11 @@ def run(cfg_path: Path) -> int:
         per_particle = np.bincount(np.concatenate([sim.bi[broken], sim.bj[broken]]), minlength=sim.n)
         np.savez(raw / f"snapshot_{step:06d}.npz", positions=sim.x, broken_bonds=per_particle, velocity=sim.v)
 
-    f = sim.forces(0.0)
+    f = sim.forces(0.0)  # sim.step is 0
     for step in range(0, steps + 1):
         t = step * dt
         if step > 0:
+            sim.step = step
             try:
                 if integrator == "velocity-verlet":
                     sim.v += (0.5 * dt / sim.m)[:, None] * f
@@ -254,6 +286,7 @@ def run(cfg_path: Path) -> int:
             except BlowUp as exc:
                 print(f"reference: blew up at step {step}: {exc}", file=sys.stderr)
                 _write_series(rows, raw)
+                sim.breaks.write(raw / BREAK_LOG)
                 return 3
         if step % every == 0 or step == steps:
             record(step, t)
@@ -262,6 +295,7 @@ def run(cfg_path: Path) -> int:
         if step % progress_every == 0:
             (raw / "progress").write_text(str(step))
     _write_series(rows, raw)
+    sim.breaks.write(raw / BREAK_LOG)
     print(f"reference: {steps} steps done, {int(np.sum(sim.state == INTACT))} bonds intact")
     return 0
 

@@ -122,10 +122,10 @@ def normalise(df: pd.DataFrame) -> pd.DataFrame:
     return out
 
 
-def markdown_table() -> str:
-    """The README's dataset table, generated from SCHEMA."""
+def markdown_table(schema: tuple[Column, ...] = SCHEMA) -> str:
+    """The README's table of a schema's columns: the dataset's (SCHEMA) unless another is given."""
     rows = ["| column | unit | nullable | meaning |", "| --- | --- | --- | --- |"]
-    rows += [f"| `{c.name}` | {c.unit} | {'yes' if c.nullable else 'no'} | {c.meaning} |" for c in SCHEMA]
+    rows += [f"| `{c.name}` | {c.unit} | {'yes' if c.nullable else 'no'} | {c.meaning} |" for c in schema]
     return "\n".join(rows)
 
 

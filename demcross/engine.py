@@ -42,6 +42,16 @@ class Level(str, Enum):
     UNSUPPORTED = "unsupported"
 
 
+#: the parts of a break event an engine may know exactly, approximately or not (Adapter.events_fidelity)
+EVENT_PARTS = {
+    "step": "the step whose break test broke the bond",
+    "bond": "which bond, and its two spheres",
+    "position": "the midpoint of its two centres at the break",
+    "mode": "tension, compression or shear",
+    "at_break": "what the bond carried at the break (extension, forces, stresses)",
+}
+
+
 @dataclass
 class FidelityItem:
     part: str
@@ -182,12 +192,15 @@ class Job:
 @dataclass(frozen=True)
 class Results:
     """What an adapter read back from one run, without writing anything: the dataset (built by
-    demcross.dataset.table), the snapshot frames and what the engine itself reports about its time.
-    The runner writes the dataset and the snapshots into the run directory."""
+    demcross.dataset.table), the snapshot frames, what the engine itself reports about its time, and the
+    break events (built by demcross.events.table, usually through events.read_break_logs from the
+    engine's break log; None only for an engine that cannot tell which bonds broke). The runner writes
+    the dataset, the snapshots and the events into the run directory."""
 
     dataset: pd.DataFrame
     snapshots: tuple[SnapshotFrame, ...] = ()
     engine_timings: Mapping[str, float] = field(default_factory=dict)
+    events: pd.DataFrame | None = None
 
     def __len__(self) -> int:
         """Rows of the dataset."""
@@ -288,6 +301,13 @@ class Adapter(ABC):
         """Per part of the law (its PARTS, demcross/laws/) that emulated_law changes: how, for the emulating reference's
         fidelity table."""
         return {}
+
+    def events_fidelity(self, scenario: Scenario, options: BaseModel | None = None) -> dict[str, dict]:
+        """How this engine knows its break events (demcross/events.py), per part of the record: `step`, `bond`,
+        `position`, `mode` and `at_break` (what it tells at the break: extension, forces, stresses), each
+        {"level": exact|approximated|unsupported, "how": ...}; run.json["events"]["fidelity"]."""
+        return {part: {"level": Level.UNSUPPORTED.value, "how": f"the {self.name} adapter reads no break log"}
+                for part in EVENT_PARTS}
 
     # ------------------------------------------------------------------ template side
     @abstractmethod

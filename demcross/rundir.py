@@ -73,6 +73,24 @@ class RunDir:
         return self.path / "response.csv"
 
     @property
+    def events_parquet(self) -> Path:
+        """The break events (demcross/events.py), one row per broken bond."""
+        return self.path / "events.parquet"
+
+    @property
+    def events_csv(self) -> Path:
+        return self.path / "events.csv"
+
+    @property
+    def fragments_parquet(self) -> Path:
+        """The fragments at each snapshot (demcross/fragments.py), one row per fragment."""
+        return self.path / "fragments.parquet"
+
+    @property
+    def fragments_csv(self) -> Path:
+        return self.path / "fragments.csv"
+
+    @property
     def run_json(self) -> Path:
         return self.path / "run.json"
 

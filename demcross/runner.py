@@ -21,7 +21,7 @@ from dataclasses import dataclass, field, replace
 from datetime import datetime, timezone
 from pathlib import Path
 
-from . import __version__, budget, dataset, laws, loadcases, response, snapshots
+from . import __version__, budget, dataset, events, laws, loadcases, response, snapshots
 from .errors import EngineFailure, InputError, Interrupted
 from .blowup import detect_blowup
 from .engine import Job
@@ -321,6 +321,9 @@ def _execute_locked(req, adapter, options, profile, target, specimen, scenario, 
             if blowup:
                 raise EngineFailure(f"{req.engine} blew up: {blowup}")
             stages.mark("parse", "blowup_check")
+            meta["events"] = {**events.publish(results.events, df, len(specimen.bonds), tmp, req.engine),
+                              "fidelity": adapter.events_fidelity(scenario, options)}
+            stages.mark("parse", "events")
             dataset.write(df, tmp)
             meta["response"] = response.write(df, scenario, specimen, tmp)
             stages.mark("parse", "dataset_and_response")
