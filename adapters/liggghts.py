@@ -62,7 +62,7 @@ import numpy as np
 import pandas as pd
 from pydantic import BaseModel, ConfigDict, Field
 
-from demcross import dataset
+from demcross import dataset, events
 from demcross.errors import EngineFailure, InputError
 from demcross.laws.shared import platen_faces, platen_speed, platen_travel
 from demcross import loadcases
@@ -96,6 +96,8 @@ NOWICKI_DECK, PARALLEL_BOND_DECK = "deck.in", "parallel_bond.in"
 PARAMETERS = "parameters.txt"
 RUN_LENGTHS, RUN_SNAPSHOTS = "run_lengths.txt", "run_snapshots.txt"
 LOG = "log.liggghts"
+# bond_style linear/breakable's break log, one file per process (`log raw/breaks` in the deck)
+BREAK_LOGS = "breaks.*.txt"
 # fix platens reads the platen heights of every step from here (the deck names it, relative to the run
 # directory LIGGGHTS runs in): demcross.laws.shared.platen_faces, the heights YADE and ESyS get in platen_path.csv,
 # as native doubles (bottom, top) per step. Binary because LIGGGHTS runs are long: 1e7 steps are 160 MB
@@ -722,7 +724,20 @@ class LiggghtsAdapter(Adapter):
             extra={"bottom_platen_z_m": t["bottom_z"].to_numpy(), "top_platen_z_m": t["top_z"].to_numpy()},
             **counts,
         )
-        return Results(table, tuple(self._convert_snapshot(job, step) for step in sc.output.snapshots))
+        logs = sorted(job.raw.glob(BREAK_LOGS))
+        if not logs:
+            raise EngineFailure(f"liggghts wrote no break log (raw/{BREAK_LOGS}): a build of the styles from before "
+                                "the break log? rebuild it (demcross build liggghts)")
+        ev = events.read_break_logs(self.name, logs, job.specimen.bonds, job.dt, first_id=1)
+        return Results(table, tuple(self._convert_snapshot(job, step) for step in sc.output.snapshots), events=ev)
+
+    def events_fidelity(self, scenario: Scenario, options: LiggghtsOptions | None = None) -> dict[str, dict]:
+        logged = "bond_style linear/breakable logs each bond as it breaks it (raw/breaks.RANK.txt, one file per process)"
+        return {"step": {"level": "exact", "how": logged},
+                "bond": {"level": "exact", "how": "its two atoms' tags (row + 1)"},
+                "position": {"level": "exact", "how": "(x_i + x_j)/2 at the positions the break test saw"},
+                "mode": {"level": "exact", "how": "the break test that fired"},
+                "at_break": {"level": "exact", "how": "extension l - l0 and normal force kA (l - l0) of the test"}}
 
     def _convert_snapshot(self, job: Job, step: int) -> SnapshotFrame:
         sp = job.specimen

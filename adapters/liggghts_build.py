@@ -66,7 +66,7 @@ NOWICKI, PARALLEL_BOND = ("nowicki",), ("parallel-bond",)
 # In deck order (templates/liggghts/deck.in, parallel_bond.in).
 REQUIRED_STYLES = {
     "pair_style linear/area": RequiredStyle(("pair_style linear/area 1000",), laws=NOWICKI, before_read_data=True),
-    "bond_style linear/breakable": RequiredStyle(("bond_style linear/breakable 1000 0.001 none",), laws=NOWICKI,
+    "bond_style linear/breakable": RequiredStyle(("bond_style linear/breakable 1000 0.001 none log breaks",), laws=NOWICKI,
                                                  before_read_data=True),
     "pair_style linear/friction": RequiredStyle(("pair_style linear/friction 1000 1000 0.3",), laws=PARALLEL_BOND,
                                                 before_read_data=True),

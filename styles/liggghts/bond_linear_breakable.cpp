@@ -10,6 +10,7 @@
 ------------------------------------------------------------------------- */
 
 #include <cmath>
+#include <stdio.h>
 #include <string.h>
 #include "bond_linear_breakable.h"
 #include "pair_linear_area.h"
@@ -20,6 +21,7 @@
 #include "comm.h"
 #include "force.h"
 #include "memory.h"
+#include "update.h"
 #include "error.h"
 
 using namespace LAMMPS_NS;
@@ -33,6 +35,8 @@ BondLinearBreakable::BondLinearBreakable(LAMMPS *lmp) : Bond(lmp)
   n_broken_tension = n_broken_compression = 0.0;
   contact = NULL;
   rest_lengths = NULL;
+  log_prefix = NULL;
+  break_log = NULL;
   // One history value per bond, its rest length l0: LIGGGHTS copies it into neighbor->bondhistlist
   // beside each bond of the list; fix bond/rest_lengths holds it (atom->bond_hist).
   n_granhistory(1);
@@ -41,6 +45,8 @@ BondLinearBreakable::BondLinearBreakable(LAMMPS *lmp) : Bond(lmp)
 BondLinearBreakable::~BondLinearBreakable()
 {
   if (allocated) memory->destroy(setflag);
+  if (break_log) fclose(break_log);
+  delete [] log_prefix;
 }
 
 /* ---------------------------------------------------------------------- */
@@ -72,22 +78,25 @@ void BondLinearBreakable::compute(int eflag, int vflag)
     const double r = sqrt(delx*delx + dely*dely + delz*delz);
     const double extension = r - history[n][0];
 
+    const double ri = radius[i1], rj = radius[i2];
+    const double rmin = ri < rj ? ri : rj;
+    const double kA = k * M_PI * rmin * rmin;
+
     // Broken before it acts, as the paper's law reads; the pair's repulsion
     // applied this step then stands uncancelled.
     if (extension >= break_tension) {
       n_broken_tension += 1.0;
+      log_break(i1,i2,"tension",extension,kA*extension);
       destroy_bond(n,i1,i2);
       continue;
     }
     if (-extension >= break_compression) {
       n_broken_compression += 1.0;
+      log_break(i1,i2,"compression",extension,kA*extension);
       destroy_bond(n,i1,i2);
       continue;
     }
 
-    const double ri = radius[i1], rj = radius[i2];
-    const double rmin = ri < rj ? ri : rj;
-    const double kA = k * M_PI * rmin * rmin;
     const double fmag = kA*extension + contact->repulsion(ri,rj,r);
     const double fbond = r > 0.0 ? -fmag/r : 0.0;
 
@@ -104,6 +113,29 @@ void BondLinearBreakable::compute(int eflag, int vflag)
     if (eflag) ebond = 0.5*kA*extension*extension;
     if (evflag) ev_tally(i1,i2,nlocal,newton_bond,ebond,fbond,delx,dely,delz);
   }
+}
+
+// One line of demcross's break log (demcross/events.py) per broken bond, from the process that computed
+// it (each bond is computed by one process: newton_bond on): the step, both atoms' tags, the mode, the
+// midpoint of the two centres at the positions the test saw, the extension and the force kA*(l - l0)
+// the bond would have applied. Only reads: the run's numbers are those of a run without the log.
+void BondLinearBreakable::log_break(int i1, int i2, const char *mode, double extension, double force)
+{
+  if (break_log == NULL) return;
+  double **x = atom->x;
+  fprintf(break_log,"%ld %d %d %s %.17g %.17g %.17g %.17g %.17g\n",(long) update->ntimestep,
+          atom->tag[i1],atom->tag[i2],mode,0.5*(x[i1][0] + x[i2][0]),0.5*(x[i1][1] + x[i2][1]),
+          0.5*(x[i1][2] + x[i2][2]),extension,force);
+}
+
+void BondLinearBreakable::open_break_log()
+{
+  if (log_prefix == NULL || break_log != NULL) return;
+  char name[4096];
+  snprintf(name,sizeof(name),"%s.%d.txt",log_prefix,comm->me);
+  break_log = fopen(name,"w");
+  if (break_log == NULL) error->one(FLERR,"Bond style linear/breakable cannot open its break log");
+  fprintf(break_log,"step i j mode x y z extension_m normal_force_N\n");
 }
 
 // For good: zeroed in this step's list and removed from the owning atom's bond table (the order of the
@@ -158,11 +190,16 @@ static double break_distance(LAMMPS_NS::Force *force, LAMMPS_NS::Error *error, c
 
 void BondLinearBreakable::settings(int narg, char **arg)
 {
-  if (narg != 3) error->all(FLERR,"Illegal bond_style command");
+  if (narg != 3 && !(narg == 5 && strcmp(arg[3],"log") == 0)) error->all(FLERR,"Illegal bond_style command");
   k = force->numeric(FLERR,arg[0]);
   if (k < 0.0) error->all(FLERR,"Illegal bond_style command");
   break_tension = break_distance(force,error,arg[1]);
   break_compression = break_distance(force,error,arg[2]);
+  if (narg == 5) {
+    delete [] log_prefix;
+    log_prefix = new char[strlen(arg[4]) + 1];
+    strcpy(log_prefix,arg[4]);
+  }
 }
 
 // A type has no coefficient: every number of the law is the style's, l0 is per bond.
@@ -192,6 +229,7 @@ void BondLinearBreakable::init_style()
   rest_lengths = (FixBondRestLengths *) modify->find_fix_style("bond/rest_lengths",0);
   if (rest_lengths == NULL || (atom->bond_hist == NULL && atom->nbonds > 0))
     error->all(FLERR,"Bond style linear/breakable requires fix bond/rest_lengths (the rest length of each bond)");
+  open_break_log();
 }
 
 double BondLinearBreakable::equilibrium_distance(int)

@@ -6,7 +6,9 @@
    in the bond history (one value per bond, held by fix bond/rest_lengths;
    a bond type has no coefficient), destroyed for good when
    l - l0 reaches the tension break distance or l0 - l reaches the
-   compression break distance.
+   compression break distance. With `log PREFIX` each process writes the
+   bonds it breaks to PREFIX.RANK.txt, one line each: demcross's break log
+   (demcross/events.py).
 
    While a bond holds, it cancels the repulsion pair style linear/area applied
    to the same pair, so the bond is the only force between its spheres; once
@@ -62,11 +64,15 @@ class BondLinearBreakable : public Bond, public BreakableBond {
   double n_broken_compression;
   class PairLinearArea *contact;
   class FixBondRestLengths *rest_lengths;
+  char *log_prefix;  // `log PREFIX`: each process writes PREFIX.RANK.txt
+  FILE *break_log;
 
   void allocate();
   double rest_length(int i, int j);
   void destroy_bond(int n, int i1, int i2);
   void remove_bond_entry(int i, int partner);
+  void open_break_log();
+  void log_break(int i1, int i2, const char *mode, double extension, double force);
 };
 
 }
@@ -78,8 +84,11 @@ class BondLinearBreakable : public Bond, public BreakableBond {
 
 E: Illegal bond_style command
 
-bond_style linear/breakable K TENSION COMPRESSION; TENSION and COMPRESSION
-are break distances (length) or "none".
+bond_style linear/breakable K TENSION COMPRESSION [log PREFIX]; TENSION and
+COMPRESSION are break distances (length) or "none"; PREFIX names the break
+log, PREFIX.RANK.txt per process.
+
+E: Bond style linear/breakable cannot open its break log
 
 E: Bond style linear/breakable requires pair style linear/area
 
