@@ -72,7 +72,7 @@ import numpy as np
 import pandas as pd
 from pydantic import BaseModel, ConfigDict, Field
 
-from demcross import dataset
+from demcross import dataset, events
 from demcross.errors import EngineFailure, InputError
 from demcross.laws.shared import platen_speed, platen_travel
 from demcross.loadcases import boundary as load_case_boundary
@@ -334,5 +334,24 @@ class YadeAdapter(Adapter):
                 fields["angular_velocity"] = snap[["wx", "wy", "wz"]].to_numpy(float)
             frames.append(SnapshotFrame(step, snap[["x", "y", "z"]].to_numpy(float), snap["broken_bonds"].to_numpy(),
                                         fields))
-        return Results(table, tuple(frames), timings)
+        ev = events.read_break_logs(self.name, [job.raw / events.BREAK_LOG], job.specimen.bonds, job.dt)
+        return Results(table, tuple(frames), timings, events=ev)
+
+    def events_fidelity(self, scenario: Scenario, options: YadeOptions | None = None) -> dict[str, dict]:
+        if scenario.law.model == "parallel-bond":
+            return {"step": {"level": "exact", "how": "the driver's fix pass finds each bond CohFrict broke in the "
+                             "step it broke it and logs it then (raw/breaks.txt)"},
+                    "bond": {"level": "exact", "how": "its interaction's two body ids (body id = sphere row)"},
+                    "position": {"level": "exact", "how": "(x_i + x_j)/2 of the bodies' positions the law saw"},
+                    "mode": {"level": "exact", "how": "tension when the interaction is gone (CohFrict's normal "
+                             "test), shear when its cohesion broke"},
+                    "at_break": {"level": "unsupported", "how": "the driver logs no forces or stresses"}}
+        found = ("the driver's pass between the forces and the move finds each bond JCFpm broke in the step it "
+                 "broke it (it runs whenever JCFpm's crack counters move) and writes raw/breaks.txt")
+        return {"step": {"level": "exact", "how": found},
+                "bond": {"level": "exact", "how": "its interaction's two body ids (body id = sphere row)"},
+                "position": {"level": "exact", "how": "(x_i + x_j)/2 of the bodies' positions the law saw"},
+                "mode": {"level": "exact", "how": "stretched apart (JCFpm's tensile test) or pushed together (its "
+                         "shear criterion with tan(phi) = -1, which is the compression test)"},
+                "at_break": {"level": "exact", "how": "extension |x_j - x_i| - l0 and the law's kA (l - l0)"}}
 

@@ -52,6 +52,8 @@ SERVO_HEADER = contracts.YADE_SERVO_COLUMNS
 # the platens' travel k steps after the consolidation (demcross.laws.shared.platen_travel), with servo walls
 SERVO_PATH = contracts.SERVO_PATH
 SNAPSHOT_HEADER = ["x", "y", "z", "vx", "vy", "vz", "broken_bonds"]
+# the break log's columns: the required ones of demcross/events.py, the bond's row, what it carried
+BREAK_LOG_HEADER = ["step", "i", "j", "mode", "x", "y", "z", "bond", "extension_m", "normal_force_N"]
 # tan(-45 deg), exactly: JCFpm's shear criterion with Fs = 0 becomes l0 - l > FsMax/kn.
 TAN_COMPRESSION_BREAK = -1.0
 
@@ -219,6 +221,15 @@ def write_series(folder, rows, side_walls=False, header=SERIES_HEADER, gauge=Fal
     write_csv(os.path.join(folder, "series.csv"), header, rows)
 
 
+def write_break_log(folder, rows):
+    """raw/breaks.txt, demcross's break log (demcross/events.py): a header line, then one line per broken
+    bond, space-separated, floats as repr (they read back to the same double)."""
+    with open(os.path.join(folder, "breaks.txt"), "w") as f:
+        f.write(" ".join(BREAK_LOG_HEADER) + "\n")
+        for row in rows:
+            f.write(" ".join(repr(v) if isinstance(v, float) else str(v) for v in row) + "\n")
+
+
 def write_snapshot(folder, step, positions, velocities, broken_per_particle):
     rows = [(x[0], x[1], x[2], v[0], v[1], v[2], b) for x, v, b in zip(positions, velocities, broken_per_particle)]
     write_csv(os.path.join(folder, "snapshot_%06d.csv" % step), SNAPSHOT_HEADER, rows)
@@ -260,6 +271,7 @@ class Crush:
         self.broken_tension = 0
         self.broken_compression = 0
         self.broken_rows = set()  # bond rows broken so far
+        self.breaks = []  # the break log's rows (BREAK_LOG_HEADER), in the order the passes found them
         self.series = []
         self.progress_every = max(1, self.steps // 100)
         self.blow_up = []
@@ -445,6 +457,20 @@ class Crush:
         return "%d bonds intact (%d broken in tension, %d in compression)" % (
             intact, self.broken_tension, self.broken_compression)
 
+    def break_row(self, step, row, mode):
+        """One line of the break log for bond `row`, broken at `step` (the positions now are the ones
+        the law's test saw: this runs between the forces and the move)."""
+        i, j, l0 = self.bonds[row]
+        pi, pj = self.sphere_states[i].pos, self.sphere_states[j].pos
+        extension = (pj - pi).norm() - l0
+        kn = self.p["bond_stiffness"] * float(law.contact_area(self.radius[i], self.radius[j]))
+        return (step, i, j, mode, 0.5 * (pi[0] + pj[0]), 0.5 * (pi[1] + pj[1]), 0.5 * (pi[2] + pj[2]), row,
+                extension, kn * extension)
+
+    def write_breaks(self):
+        """raw/breaks.txt at the end of the run (a law that logs each break as it happens writes nothing here)."""
+        write_break_log(RAW, self.breaks)
+
     def forget_parted_pair(self, inter):
         # neverErase keeps the interaction of a pair that parted: left alone, such pairs pile up and cost
         # geometry every step. Erasing it makes it a potential interaction again (the collider keeps it
@@ -498,8 +524,8 @@ class Crush:
         return (zb, zt)
 
     def pass_needed(self, step):
-        if not self.contact_fix:  # only to count bonds
-            return is_series_step(step, self.every, self.steps) or step in self.snapshots
+        if not self.contact_fix:  # only to find the bonds that broke, in the step they broke
+            return step == 0 or self.law.nbTensCracks + self.law.nbShearCracks != self.last_seen[1]
         # Nothing erases an interaction (neverErase), so a new contact raises the count of real ones; a
         # break raises the law's crack counters (unsynchronised between threads, but a break always
         # changes them). Steps with neither need no pass: every pair already repels from true contact.
@@ -519,6 +545,9 @@ class Crush:
             self.broken_tension += len(tension_rows)
             self.broken_compression += len(compression_rows)
             self.broken_rows.update(tension_rows + compression_rows)
+            for rows, mode in ((tension_rows, "tension"), (compression_rows, "compression")):
+                for row in rows:
+                    self.breaks.append(self.break_row(step, row, mode))
         self.move_servo_walls()
         if step == 0:
             # Leapfrog starts from v(-1/2): half a kick back makes the run velocity Verlet's from any start.
@@ -676,6 +705,7 @@ def main(crush_class=Crush, names=JCFPM_NAMES, read=read_inputs):
     solve_s, solve_cpu_s = time.perf_counter() - solve_start, time.process_time() - solve_cpu_start
     write_series(RAW, crush.series, bool(crush.walls), crush.series_header, crush.gauge is not None,
                  crush.servo is not None)
+    crush.write_breaks()
     if crush.blow_up:
         print(crush.blow_up[0], file=sys.stderr)
         sys.exit(3)

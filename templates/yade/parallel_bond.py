@@ -377,6 +377,9 @@ class ParallelBondCrush(crush.Crush):
         # the fix pass's share of the solve (CPU time): what exactness costs in Python
         return {**super().info(), "yade_fix_pass_cpu_s": self.fix_cpu_s}
 
+    def write_breaks(self):
+        """Nothing left to write: BreakLog wrote each break as it happened."""
+
     def summary(self):
         intact = self.n_bonds - self.broken_tension - self.broken_shear
         return "%d bonds intact (%d broken in tension, %d in shear)" % (intact, self.broken_tension, self.broken_shear)
