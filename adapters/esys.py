@@ -62,12 +62,13 @@ import json
 import math
 import re
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 import pandas as pd
 from pydantic import BaseModel, ConfigDict, Field
 
-from demcross import dataset
+from demcross import dataset, events
 from demcross.errors import EngineFailure, InputError
 from demcross.laws.shared import platen_travel, sphere_mass, sphere_wall_stiffness
 from demcross.laws.nowicki import pair_stiffness
@@ -125,6 +126,10 @@ class EsysOptions(BaseModel):
         esys_pb.DEFAULT_BOND_BINS, ge=1, le=256,
         description="parallel bond: initial-length bins of the bonds (one RotBondPrms group each; ESyS scales the "
         "rest by the spheres' radii exactly)")
+    break_steps: Literal["exact", "output"] = Field(
+        "exact", description="exact: the driver reads every bond group's list after every step, so each break "
+        "carries its own step (measured cost in docs/esys.md); output: only at the output steps, a break then "
+        "carries the first output step that lacks it")
     break_fix: bool = Field(
         True, description="true: an empty first group takes the pair list ESyS hands out after bond breaks "
         "(else contacts between spheres whose bonds broke in the same step repel twice until the next rebuild)")
@@ -570,6 +575,7 @@ class EsysAdapter(Adapter):
             **common,
             "rebuild_every_step": False,
             "sink_break_pairs": bool(o.break_fix),
+            "break_steps": o.break_steps,
             "classes": classes,
             "bond_groups": bond_groups,
         }
@@ -650,7 +656,30 @@ class EsysAdapter(Adapter):
                    "top_platen_z_m": forces["top_wall_z"].to_numpy(float)},
         )
         frames = tuple(self._snapshot(job, groups, n) for n in sc.output.snapshots)
-        return Results(table, frames, timings)
+        # the parallel-bond driver (templates/esys/parallel_bond.py) writes no break log yet
+        ev = None if pb else events.read_break_logs(self.name, [job.raw / events.BREAK_LOG], sp.bonds, job.dt)
+        return Results(table, frames, timings, events=ev)
+
+    def events_fidelity(self, scenario: Scenario, options: EsysOptions | None = None) -> dict[str, dict]:
+        if scenario.law.model == "parallel-bond":
+            return super().events_fidelity(scenario, options)
+        o = options or EsysOptions()
+        why = ("ESyS 2.3.5 removes a broken bond silently and lists no bonds to Python, so the driver saves every "
+               "bond group's list (RAW_WITH_ID strain savers) and finds the bonds missing from it")
+        step = ({"level": "exact", "how": f"{why} after every step: a bond is missing after call n+2 when step n's "
+                 "positions broke it"} if o.break_steps == "exact" else
+                {"level": "approximated", "how": f"{why} at the output steps only (break_steps = \"output\"): a "
+                 f"break carries the first output step that lacks it, up to output.every - 1 = "
+                 f"{scenario.output.every - 1} steps late"})
+        return {"step": step,
+                "bond": {"level": "exact", "how": "the pair's particle ids (id = sphere row)"},
+                "position": {"level": "approximated", "how": "midpoint of the positions (getParticlePosn) after "
+                             "the call that removed the bond: two steps after the break's positions, off by the "
+                             "pair's mean displacement over those steps"},
+                "mode": {"level": "exact", "how": "ESyS bonds break in tension only"},
+                "at_break": {"level": "approximated", "how": "extension -strain x l0 from the list saved one step "
+                             "earlier (the strain ESyS's test saw, 6 significant digits as ESyS writes savers); "
+                             "null with break_steps = \"output\"; no forces"}}
 
     def _snapshot(self, job: Job, groups: int, n: int) -> SnapshotFrame:
         sp = job.specimen

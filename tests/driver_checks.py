@@ -253,12 +253,69 @@ def esys_servo_pushes_and_moves(crush, inputs):
     assert crush.SERVO_HEADER[0] == "step" and crush.SERVO_PATH == "servo_path.csv"
 
 
+def yade_break_log_reads_back_to_the_same_doubles(crush, inputs):
+    folder = tempfile.mkdtemp()
+    rows = [(3, 0, 1, "tension", 0.1 + 0.2, 1.0 / 3.0, -2.5e-7, 0, 1.0000000000000002e-05, 7.0 / 9.0)]
+    crush.write_break_log(folder, rows)
+    with open(os.path.join(folder, "breaks.txt")) as f:
+        lines = f.read().splitlines()
+    assert lines[0].split() == crush.BREAK_LOG_HEADER
+    words = lines[1].split()
+    assert words[:4] == ["3", "0", "1", "tension"] and [float(w) for w in words[4:7]] == list(rows[0][4:7])
+    assert float(words[-2]) == rows[0][-2] and float(words[-1]) == rows[0][-1]
+
+
+def esys_break_checks_every_call_or_at_output_steps(crush, inputs):
+    assert crush.break_check_calls(7, 3, "exact") == list(range(2, 10))
+    assert crush.break_check_calls(7, 3, "output") == [2, 5, 8, 9]  # output steps 0, 3, 6 and the last, 7
+    savers, files = crush.break_check_savers(2, 7, 3, "output", raw="raw")
+    assert [(s["fileName"], s["beginTimeStep"], s["endTimeStep"], s["timeStepIncr"]) for s in savers] == [
+        ("raw/break_check_0", 2, 8, 3), ("raw/break_check_0_last", 9, 9, 1),
+        ("raw/break_check_1", 2, 8, 3), ("raw/break_check_1_last", 9, 9, 1)]
+    assert all(s["fieldName"] == "strain" and s["fileFormat"] == "RAW_WITH_ID" for s in savers)
+    assert files[5] == ["raw/break_check_0.1.dat", "raw/break_check_1.1.dat"]
+    assert files[9] == ["raw/break_check_0_last.0.dat", "raw/break_check_1_last.0.dat"]
+    savers, files = crush.break_check_savers(1, 7, 3, "exact", raw="raw")
+    assert len(savers) == 1 and savers[0]["timeStepIncr"] == 1 and files[9] == ["raw/break_check_0.7.dat"]
+
+
+def esys_break_watch_finds_the_missing_bonds(crush, inputs):
+    folder = tempfile.mkdtemp()
+
+    def bond_list(name, lines):
+        path = os.path.join(folder, name)
+        with open(path, "w") as f:
+            f.write("".join(line + "\n" for line in lines))
+        return path
+
+    bonds = [(0, 1, 0), (1, 2, 0), (2, 3, 1)]
+    files = {2: [bond_list("g0.0.dat", ["1 0 0 0 0 -0.001", "1 2 0 0 0 -0.0005"]), bond_list("g1.0.dat", ["2 3 0 0 0 0"])],
+             3: [bond_list("g0.1.dat", ["2 1 0 0 0 -0.0006"]), bond_list("g1.1.dat", ["2 3 0 0 0 0"])]}
+    watch = crush.BreakWatch(bonds, files, exact=True)
+    where = {0: (0.0, 0.0, 0.0), 1: (2.0, 0.0, 0.0), 2: (4.0, 0.0, 0.0), 3: (6.0, 0.0, 0.0)}
+    l0 = {(0, 1): 2.0, (1, 2): 2.0, (2, 3): 2.0}
+    watch.check(2, where.get, l0)
+    assert watch.rows == []  # every bond still listed
+    watch.check(3, where.get, l0)
+    # bond 0-1 is missing after call 3: broken at step 1, with the strain the list of call 2 gave it
+    assert watch.rows == [(1, 0, 1, "tension", 1.0, 0.0, 0.0, 0.002)]
+    assert not os.path.exists(files[2][0]) and os.path.exists(files[3][0])  # the last lists kept for the strains
+    watch.finish()
+    assert not os.path.exists(files[3][0]) and not os.path.exists(files[3][1])
+
+
 CHECKS = {
     "yade": [yade_imports_without_yade, yade_reads_params_and_specimen, yade_stiffness_tables_are_the_laws,
-             yade_parameter_mapping, yade_break_kind_and_output_rules, yade_writers_keep_every_bit],
+             yade_parameter_mapping, yade_break_kind_and_output_rules, yade_writers_keep_every_bit,
+             yade_break_log_reads_back_to_the_same_doubles],
     "esys": [esys_imports_without_esys, esys_reads_params_classes_and_groups, esys_null_break_ratio_is_infinite,
              esys_interaction_groups_from_params, esys_saver_schedule, esys_walls_follow_the_path_and_rebuild, esys_snapshot_rows_in_id_order,
+<<<<<<< HEAD
              esys_side_walls_and_grips_from_boundary, esys_servo_pushes_and_moves],
+=======
+             esys_side_walls_and_grips_from_boundary, esys_break_checks_every_call_or_at_output_steps,
+             esys_break_watch_finds_the_missing_bonds],
+>>>>>>> e43a349 (esys: break events from each bond group's saved list (ESyS 2.3.5 has no per-break hook and no bond list in Python): BreakWatch reads only lists that shrank; break_steps = exact (every step) or output; getParticlePosn(0) is (0,0,0) in 2.3.5, so sphere 0 comes from the particle list; smoke's 131 breaks equal the emulating reference's)
 }
 
 

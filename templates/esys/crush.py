@@ -64,7 +64,7 @@ SERVO_HEADER = ["step", "side_force_x_N", "side_force_y_N", "side_gap_x_m", "sid
 SERVO_PATH = contracts.SERVO_PATH
 SNAPSHOT_HEADER = ["id", "x", "y", "z", "vx", "vy", "vz"]
 # Savers append to existing files: a rerun starts from empty ones.
-APPENDING_SAVERS = ("bonds_intact_", "kinetic_energy", "rotational_kinetic_energy", "grip_force_")
+APPENDING_SAVERS = ("bonds_intact_", "kinetic_energy", "rotational_kinetic_energy", "grip_force_", "break_check_")
 # Truncating a file took 4-8 ms on the project's machine: progress is written at most twice a second.
 PROGRESS_INTERVAL_S = 0.5
 
@@ -273,6 +273,116 @@ def kinetic_energy_savers(steps, every, raw=RAW, free_mask=None, field="e_kin", 
     return out
 
 
+# the break log's columns (demcross/events.py): the required ones, then the extension ESyS's strain gives
+BREAK_LOG_HEADER = ["step", "i", "j", "mode", "x", "y", "z", "extension_m"]
+
+
+def break_check_calls(steps, every, break_steps):
+    """The calls after which the driver looks for broken bonds: every call from 2 on ("exact": a bond
+    that step n's positions break is gone after call n+2, so each break is found at its step), or the
+    calls of the output steps ("output": a break is then known to the output step that first lacks it)."""
+    last = calls(steps)
+    if break_steps == "exact":
+        return list(range(2, last + 1))
+    return sorted(set(range(2, last + 1, every)) | {last})
+
+
+def break_check_savers(n_groups, steps, every, break_steps, raw=RAW):
+    """InteractionScalarFieldSaverPrms arguments of the bond lists the driver reads for broken bonds: each
+    group's intact bonds with their strain (RAW_WITH_ID: id1 id2 position strain, one line per bond), at
+    the calls of break_check_calls, and the file each call's save goes to per group ({call: [paths]}).
+    ESyS names the k-th save of a saver NAME.k.dat."""
+    checks = break_check_calls(steps, every, break_steps)
+    regular = checks if break_steps == "exact" else [c for c in checks if (c - 2) % every == 0]
+    incr = 1 if break_steps == "exact" else every
+    savers, files = [], {}
+    for g in range(n_groups):
+        name = os.path.join(raw, "break_check_%d" % g)
+        savers.append(dict(interactionName="bond_%d" % g, fieldName="strain", fileFormat="RAW_WITH_ID",
+                           fileName=name, beginTimeStep=2, endTimeStep=regular[-1], timeStepIncr=incr))
+        for k, call in enumerate(regular):
+            files.setdefault(call, []).append("%s.%d.dat" % (name, k))
+        for call in checks:
+            if call not in regular:  # the last call, off the output schedule
+                savers.append(dict(interactionName="bond_%d" % g, fieldName="strain", fileFormat="RAW_WITH_ID",
+                                   fileName=name + "_last", beginTimeStep=call, endTimeStep=call, timeStepIncr=1))
+                files.setdefault(call, []).append("%s_last.0.dat" % name)
+    return savers, files
+
+
+def read_bond_list(path):
+    """{(smaller id, larger id): strain} of a RAW_WITH_ID bond list."""
+    out = {}
+    with open(path) as f:
+        for line in f:
+            words = line.split()
+            if words:
+                a, b = int(words[0]), int(words[1])
+                out[(a, b) if a < b else (b, a)] = float(words[-1])
+    return out
+
+
+class BreakWatch:
+    """Finds the bonds ESyS broke from its bond lists, without parsing a list that did not change.
+
+    ESyS 2.3.5 removes a broken bond silently (CBondedInteraction::broken() only flags the two particles),
+    its Python API lists no bonds (getBondGroupIdPairs is not bound) and savers run on a schedule fixed
+    before the run: so each group's list is saved at every check (break_check_savers) and read here right
+    after the call; a group whose list has as many lines as before lost nothing. A bond missing from the
+    list saved after call c broke at step c-2 (on the positions after call c-2). Its strain at the break
+    is in the list saved after call c-1, which is kept until the next check for that reason.
+    """
+
+    def __init__(self, bonds, files, exact):
+        self.files = files  # {call: [path per group]}
+        self.exact = exact
+        self.known = {}  # group -> {pair: None}: the bonds the driver believes intact
+        for i, j, tag in bonds:
+            self.known.setdefault(tag, {})[(i, j) if i < j else (j, i)] = None
+        self.lines = {g: len(pairs) for g, pairs in self.known.items()}
+        self.previous = {}  # group -> the path of its last list, kept for the strains
+        self.rows = []
+
+    def check(self, call, position, l0_of):
+        """After call `call`: the bonds that vanished, logged with the midpoint of position(id) (the
+        positions after this call) and, when the previous list is the previous call's, the extension
+        -strain * l0 that ESyS's break test saw (6 significant digits: ESyS writes its savers so)."""
+        step = call - 2
+        for g, path in enumerate(self.files.get(call, [])):
+            with open(path, "rb") as f:
+                lines = f.read().count(b"\n")
+            if lines != self.lines.get(g, 0):
+                now = read_bond_list(path)
+                gone = sorted(set(self.known.get(g, {})) - set(now))
+                strains = read_bond_list(self.previous[g]) if self.exact and g in self.previous else {}
+                for a, b in gone:
+                    pa, pb = position(a), position(b)
+                    strain = strains.get((a, b))
+                    extension = -strain * l0_of[(a, b)] if strain is not None else float("nan")
+                    self.rows.append((step, a, b, "tension", 0.5 * (pa[0] + pb[0]), 0.5 * (pa[1] + pb[1]),
+                                      0.5 * (pa[2] + pb[2]), extension))
+                self.known[g] = dict.fromkeys(now)
+                self.lines[g] = lines
+            old = self.previous.get(g)
+            if old is not None and old != path:
+                os.remove(old)
+            self.previous[g] = path
+
+    def finish(self):
+        for path in self.previous.values():
+            if os.path.exists(path):
+                os.remove(path)
+
+
+def write_break_log(folder, rows):
+    """raw/breaks.txt, demcross's break log (demcross/events.py): a header line, then one line per broken
+    bond, space-separated, floats as repr."""
+    with open(os.path.join(folder, "breaks.txt"), "w") as f:
+        f.write(" ".join(BREAK_LOG_HEADER) + "\n")
+        for row in rows:
+            f.write(" ".join(repr(v) if isinstance(v, float) else str(v) for v in row) + "\n")
+
+
 class WallSchedule:
     """Where the walls go before each call, and when ESyS must rebuild its neighbour table for them.
 
@@ -387,6 +497,9 @@ def build(esys, params, particles, bonds, platen_path, boundary):
 
     for saver in bond_count_savers(len(params["bond_groups"]), params["steps"], params["every"], params["snapshots"]):
         sim.createFieldSaver(lsm.InteractionScalarFieldSaverPrms(**saver))
+    savers, _ = break_check_savers(len(params["bond_groups"]), params["steps"], params["every"], params["break_steps"])
+    for saver in savers:
+        sim.createFieldSaver(lsm.InteractionScalarFieldSaverPrms(**saver))
     free_mask = (grips["top_bit"] | grips["bottom_bit"]) if grips else None
     for saver in kinetic_energy_savers(params["steps"], params["every"], free_mask=free_mask):
         sim.createFieldSaver((lsm.TaggedParticleScalarFieldSaverPrms if grips else lsm.ParticleScalarFieldSaverPrms)(**saver))
@@ -432,6 +545,22 @@ def main(read=read_inputs, make=None, take_snapshot=None):
     # makes ESyS rebuild its neighbour table, so no forced rebuild is needed for them
     grip_schedule = WallSchedule(grip_path, float("inf")) if grips else None
     Vec3 = esys.lsm.util.Vec3
+    # the parallel-bond driver's params have no break_steps: it saves no bond lists and logs no breaks (yet)
+    logs_breaks = "break_steps" in params
+    _, check_files = break_check_savers(len(params["bond_groups"]), params["steps"], params["every"],
+                                        params["break_steps"]) if logs_breaks else (None, {})
+    watch = BreakWatch(bonds if logs_breaks else [], check_files, logs_breaks and params["break_steps"] == "exact")
+    l0_of = {}
+    for i, j, _ in (bonds if logs_breaks else []):
+        a, b = particles[i]["position"], particles[j]["position"]
+        l0_of[(i, j) if i < j else (j, i)] = sum((a[k] - b[k]) ** 2 for k in range(3)) ** 0.5
+
+    def position(particle_id):
+        # measured: ESyS 2.3.5's getParticlePosn(0) gives (0, 0, 0) wherever particle 0 is; for it alone the
+        # whole particle list is gathered (once per break of one of its bonds)
+        p = sim.getParticlePosn(particle_id) if particle_id else next(
+            q.getPosn() for q in sim.getParticleList() if q.getId() == 0)
+        return (p[0], p[1], p[2])
 
     steps, snapshots, platens = params["steps"], params["snapshots"], params["platens"]
     n_calls = calls(steps)
@@ -471,6 +600,8 @@ def main(read=read_inputs, make=None, take_snapshot=None):
             seen = [(x[0], x[1], x[2]) for x in seen]
             servo_s += time.perf_counter() - started
         sim.runTimeStep()
+        if call in check_files:
+            watch.check(call, position, l0_of)
         step = call - 1
         if servo is not None:
             # this call's forces were step call-1's: the servo moves every wall on to step call's position
@@ -511,6 +642,9 @@ def main(read=read_inputs, make=None, take_snapshot=None):
             write_progress(os.path.join(RAW, "progress"), min(call, steps))
     solve_s = time.perf_counter() - solve_start
 
+    if logs_breaks:
+        watch.finish()
+        write_break_log(RAW, watch.rows)
     write_csv(os.path.join(RAW, "platen_forces.csv"), FORCES_HEADER, forces)
     if side_walls:
         write_csv(os.path.join(RAW, "side_wall_forces.csv"), ["step"] + [w["name"] for w in side_walls], side_forces)
