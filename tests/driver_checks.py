@@ -256,7 +256,7 @@ def esys_servo_pushes_and_moves(crush, inputs):
 def yade_break_log_reads_back_to_the_same_doubles(crush, inputs):
     folder = tempfile.mkdtemp()
     rows = [(3, 0, 1, "tension", 0.1 + 0.2, 1.0 / 3.0, -2.5e-7, 0, 1.0000000000000002e-05, 7.0 / 9.0)]
-    crush.write_break_log(folder, rows)
+    crush.write_break_log(os.path.join(folder, "breaks.txt"), crush.BREAK_LOG_HEADER, rows)
     with open(os.path.join(folder, "breaks.txt")) as f:
         lines = f.read().splitlines()
     assert lines[0].split() == crush.BREAK_LOG_HEADER

@@ -55,7 +55,7 @@ if __name__ == "__main__":
     sys.excepthook = fail
 
 import contracts  # noqa: E402  params.json's declaration, shared with adapters/esys.py
-from driver_files import read_declared, read_rows, write_csv, write_json, write_progress  # noqa: E402
+from driver_files import read_declared, read_rows, write_break_log, write_csv, write_json, write_progress  # noqa: E402
 import shared  # noqa: E402  demcross/laws/shared.py, beside this driver (the gauge's radial strain)
 
 FORCES_HEADER = ["step", "top_wall_fz", "bottom_wall_fz", "top_wall_z", "bottom_wall_z"]
@@ -374,15 +374,6 @@ class BreakWatch:
                 os.remove(path)
 
 
-def write_break_log(folder, rows):
-    """raw/breaks.txt, demcross's break log (demcross/events.py): a header line, then one line per broken
-    bond, space-separated, floats as repr."""
-    with open(os.path.join(folder, "breaks.txt"), "w") as f:
-        f.write(" ".join(BREAK_LOG_HEADER) + "\n")
-        for row in rows:
-            f.write(" ".join(repr(v) if isinstance(v, float) else str(v) for v in row) + "\n")
-
-
 class WallSchedule:
     """Where the walls go before each call, and when ESyS must rebuild its neighbour table for them.
 
@@ -644,7 +635,7 @@ def main(read=read_inputs, make=None, take_snapshot=None):
 
     if logs_breaks:
         watch.finish()
-        write_break_log(RAW, watch.rows)
+        write_break_log(os.path.join(RAW, "breaks.txt"), BREAK_LOG_HEADER, watch.rows)
     write_csv(os.path.join(RAW, "platen_forces.csv"), FORCES_HEADER, forces)
     if side_walls:
         write_csv(os.path.join(RAW, "side_wall_forces.csv"), ["step"] + [w["name"] for w in side_walls], side_forces)

@@ -41,7 +41,7 @@ if __name__ == "__main__":
 import law  # noqa: E402  demcross/laws/nowicki.py, copied beside this driver
 import shared  # noqa: E402  demcross/laws/shared.py (the gauge's radial strain)
 import contracts  # noqa: E402  params.json's declaration and series.csv's columns, shared with adapters/yade.py
-from driver_files import read_declared, read_params, read_rows, write_csv, write_json, write_progress  # noqa: E402
+from driver_files import read_declared, read_params, read_rows, write_break_log, write_csv, write_json, write_progress  # noqa: E402
 
 SERIES_HEADER = contracts.YADE_SERIES_COLUMNS
 # the last columns of series.csv when the load case has side walls (confined) and a mid-height gauge
@@ -219,15 +219,6 @@ def write_series(folder, rows, side_walls=False, header=SERIES_HEADER, gauge=Fal
     header = header + SERVO_HEADER if servo else header
     header = header + [RADIAL_STRAIN_HEADER] if gauge else header
     write_csv(os.path.join(folder, "series.csv"), header, rows)
-
-
-def write_break_log(folder, rows):
-    """raw/breaks.txt, demcross's break log (demcross/events.py): a header line, then one line per broken
-    bond, space-separated, floats as repr (they read back to the same double)."""
-    with open(os.path.join(folder, "breaks.txt"), "w") as f:
-        f.write(" ".join(BREAK_LOG_HEADER) + "\n")
-        for row in rows:
-            f.write(" ".join(repr(v) if isinstance(v, float) else str(v) for v in row) + "\n")
 
 
 def write_snapshot(folder, step, positions, velocities, broken_per_particle):
@@ -469,7 +460,7 @@ class Crush:
 
     def write_breaks(self):
         """raw/breaks.txt at the end of the run (a law that logs each break as it happens writes nothing here)."""
-        write_break_log(RAW, self.breaks)
+        write_break_log(os.path.join(RAW, "breaks.txt"), BREAK_LOG_HEADER, self.breaks)
 
     def forget_parted_pair(self, inter):
         # neverErase keeps the interaction of a pair that parted: left alone, such pairs pile up and cost
