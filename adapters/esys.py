@@ -575,7 +575,7 @@ class EsysAdapter(Adapter):
             **common,
             "rebuild_every_step": False,
             "sink_break_pairs": bool(o.break_fix),
-            "break_steps": o.break_steps,
+            "break_steps_exact": o.break_steps == "exact",
             "classes": classes,
             "bond_groups": bond_groups,
         }

@@ -354,6 +354,8 @@ def _break_word(x: float) -> str:
 
 class LiggghtsAdapter(Adapter):
     name = "liggghts"
+    #: the bond style's break logs under raw/ (demcross/events.py), one per process
+    break_logs: str | None = BREAK_LOGS
     #: the engine's log under raw/, with the thermo rows (the LAMMPS adapter reads its own the same way)
     log_name = LOG
     #: whether the parallel bond's bonds are stored with their atom of fewer bonds (bond_owners)
@@ -724,14 +726,23 @@ class LiggghtsAdapter(Adapter):
             extra={"bottom_platen_z_m": t["bottom_z"].to_numpy(), "top_platen_z_m": t["top_z"].to_numpy()},
             **counts,
         )
-        logs = sorted(job.raw.glob(BREAK_LOGS))
+        return Results(table, tuple(self._convert_snapshot(job, step) for step in sc.output.snapshots),
+                       events=self.read_events(job))
+
+    def read_events(self, job: Job):
+        """The events of the bond style's break logs (raw/breaks.RANK.txt); None for a subclass whose bond
+        style writes none (`break_logs = None`)."""
+        if self.break_logs is None:
+            return None
+        logs = sorted(job.raw.glob(self.break_logs))
         if not logs:
-            raise EngineFailure(f"liggghts wrote no break log (raw/{BREAK_LOGS}): a build of the styles from before "
-                                "the break log? rebuild it (demcross build liggghts)")
-        ev = events.read_break_logs(self.name, logs, job.specimen.bonds, job.dt, first_id=1)
-        return Results(table, tuple(self._convert_snapshot(job, step) for step in sc.output.snapshots), events=ev)
+            raise EngineFailure(f"{self.name} wrote no break log (raw/{self.break_logs}): a build of the styles from "
+                                f"before the break log? rebuild it (demcross build {self.name})")
+        return events.read_break_logs(self.name, logs, job.specimen.bonds, job.dt, first_id=1)
 
     def events_fidelity(self, scenario: Scenario, options: LiggghtsOptions | None = None) -> dict[str, dict]:
+        if self.break_logs is None:
+            return super().events_fidelity(scenario, options)
         logged = "bond_style linear/breakable logs each bond as it breaks it (raw/breaks.RANK.txt, one file per process)"
         return {"step": {"level": "exact", "how": logged},
                 "bond": {"level": "exact", "how": "its two atoms' tags (row + 1)"},

@@ -29,12 +29,12 @@ no longer intact in the dataset's row for step s.
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+from . import atomic
 from .dataset import Column, markdown_table as _markdown_table
 from .errors import EngineFailure
 from .rundir import RunDir
@@ -273,15 +273,12 @@ def publish(events: pd.DataFrame | None, df: pd.DataFrame, n_bonds: int, run_dir
 
 
 def write(events: pd.DataFrame, run_dir: Path) -> None:
-    """events.parquet and events.csv, each written to a temporary name and renamed into place."""
+    """events.parquet and events.csv, each whole or not at all (demcross.atomic)."""
     run = RunDir(Path(run_dir))
-    for final, writer in (
-        (run.events_parquet, lambda p: events.to_parquet(p, index=False)),
-        (run.events_csv, lambda p: events.to_csv(p, index=False, float_format="%.17g")),
-    ):
-        tmp = final.with_name(final.name + ".tmp")
-        writer(tmp)
-        os.replace(tmp, final)
+    with atomic.replacing(run.events_parquet) as f:
+        events.to_parquet(f, index=False)
+    with atomic.replacing(run.events_csv, text=True) as f:
+        events.to_csv(f, index=False, float_format="%.17g")
 
 
 def read(run_dir: Path) -> pd.DataFrame:

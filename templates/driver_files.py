@@ -144,14 +144,11 @@ def write_csv(path, header, rows):
 
 def write_break_log(path, header, rows):
     """demcross's break log (demcross/events.py): the column names on the first line, then one broken bond
-    per line, space-separated, floats as repr (each reads back to the same double), written under a
-    temporary name and renamed as write_csv does."""
-    tmp = path + ".tmp"
-    with open(tmp, "w") as f:
+    per line, space-separated, floats as repr (each reads back to the same double); whole or not at all."""
+    with replacing(path) as f:
         f.write(" ".join(header) + "\n")
         for row in rows:
             f.write(" ".join(repr(v) if isinstance(v, float) else str(v) for v in row) + "\n")
-    os.replace(tmp, path)
 
 
 def write_json(path, data):

@@ -266,16 +266,16 @@ def yade_break_log_reads_back_to_the_same_doubles(crush, inputs):
 
 
 def esys_break_checks_every_call_or_at_output_steps(crush, inputs):
-    assert crush.break_check_calls(7, 3, "exact") == list(range(2, 10))
-    assert crush.break_check_calls(7, 3, "output") == [2, 5, 8, 9]  # output steps 0, 3, 6 and the last, 7
-    savers, files = crush.break_check_savers(2, 7, 3, "output", raw="raw")
+    assert crush.break_check_calls(7, 3, True) == list(range(2, 10))
+    assert crush.break_check_calls(7, 3, False) == [2, 5, 8, 9]  # output steps 0, 3, 6 and the last, 7
+    savers, files = crush.break_check_savers(2, 7, 3, False, raw="raw")
     assert [(s["fileName"], s["beginTimeStep"], s["endTimeStep"], s["timeStepIncr"]) for s in savers] == [
         ("raw/break_check_0", 2, 8, 3), ("raw/break_check_0_last", 9, 9, 1),
         ("raw/break_check_1", 2, 8, 3), ("raw/break_check_1_last", 9, 9, 1)]
     assert all(s["fieldName"] == "strain" and s["fileFormat"] == "RAW_WITH_ID" for s in savers)
     assert files[5] == ["raw/break_check_0.1.dat", "raw/break_check_1.1.dat"]
     assert files[9] == ["raw/break_check_0_last.0.dat", "raw/break_check_1_last.0.dat"]
-    savers, files = crush.break_check_savers(1, 7, 3, "exact", raw="raw")
+    savers, files = crush.break_check_savers(1, 7, 3, True, raw="raw")
     assert len(savers) == 1 and savers[0]["timeStepIncr"] == 1 and files[9] == ["raw/break_check_0.7.dat"]
 
 

@@ -131,6 +131,8 @@ def test_yade_read_outputs_returns_frames_and_timings_without_writing(tmp_path):
     (run / "raw" / "snapshot_000004.csv").write_text(
         "x,y,z,vx,vy,vz,broken_bonds\n0,0,0,0,0,0,0\n0.002,0,0,1,0,0,0\n")
     (run / "raw" / "yade_info.json").write_text(json.dumps({"yade_solve_s": 1.5, "other": 2}))
+    (run / "raw" / "breaks.txt").write_text("step i j mode x y z bond extension_m normal_force_N\n4 1 0 tension "
+                                            "0.001 0 0 0 1e-3 2e-6\n")
     job = Job(scenario=scenario, specimen=build_specimen(scenario), run_dir=run, profile=Profile(binary="yade"),
               platen_z0=(-0.01, 0.01), options=YadeOptions())
     before = tree_digest(run)
@@ -140,6 +142,9 @@ def test_yade_read_outputs_returns_frames_and_timings_without_writing(tmp_path):
     assert results.dataset["top_force_N"].tolist() == [0.5, 0.5, 0.5]
     (frame,) = results.snapshots
     assert frame.step == 4 and frame.extra["velocity"][1].tolist() == [1.0, 0.0, 0.0]
+    # the break log, pair in either order, read into the events record
+    assert results.events[["step", "bond", "i", "j", "mode"]].values.tolist() == [[4, 0, 0, 1, "tension"]]
+    assert results.events["time_s"].tolist() == [4e-3] and results.events["normal_force_N"].tolist() == [2e-6]
 
 
 # ----------------------------------------------------------------------------- the emulated law

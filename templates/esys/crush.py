@@ -277,24 +277,24 @@ def kinetic_energy_savers(steps, every, raw=RAW, free_mask=None, field="e_kin", 
 BREAK_LOG_HEADER = ["step", "i", "j", "mode", "x", "y", "z", "extension_m"]
 
 
-def break_check_calls(steps, every, break_steps):
-    """The calls after which the driver looks for broken bonds: every call from 2 on ("exact": a bond
-    that step n's positions break is gone after call n+2, so each break is found at its step), or the
-    calls of the output steps ("output": a break is then known to the output step that first lacks it)."""
+def break_check_calls(steps, every, exact):
+    """The calls after which the driver looks for broken bonds: every call from 2 on (exact: a bond that
+    step n's positions break is gone after call n+2, so each break is found at its step), or else the
+    calls of the output steps (a break is then known to the output step that first lacks it)."""
     last = calls(steps)
-    if break_steps == "exact":
+    if exact:
         return list(range(2, last + 1))
     return sorted(set(range(2, last + 1, every)) | {last})
 
 
-def break_check_savers(n_groups, steps, every, break_steps, raw=RAW):
+def break_check_savers(n_groups, steps, every, exact, raw=RAW):
     """InteractionScalarFieldSaverPrms arguments of the bond lists the driver reads for broken bonds: each
     group's intact bonds with their strain (RAW_WITH_ID: id1 id2 position strain, one line per bond), at
     the calls of break_check_calls, and the file each call's save goes to per group ({call: [paths]}).
     ESyS names the k-th save of a saver NAME.k.dat."""
-    checks = break_check_calls(steps, every, break_steps)
-    regular = checks if break_steps == "exact" else [c for c in checks if (c - 2) % every == 0]
-    incr = 1 if break_steps == "exact" else every
+    checks = break_check_calls(steps, every, exact)
+    regular = checks if exact else [c for c in checks if (c - 2) % every == 0]
+    incr = 1 if exact else every
     savers, files = [], {}
     for g in range(n_groups):
         name = os.path.join(raw, "break_check_%d" % g)
@@ -488,7 +488,8 @@ def build(esys, params, particles, bonds, platen_path, boundary):
 
     for saver in bond_count_savers(len(params["bond_groups"]), params["steps"], params["every"], params["snapshots"]):
         sim.createFieldSaver(lsm.InteractionScalarFieldSaverPrms(**saver))
-    savers, _ = break_check_savers(len(params["bond_groups"]), params["steps"], params["every"], params["break_steps"])
+    savers, _ = break_check_savers(len(params["bond_groups"]), params["steps"], params["every"],
+                                   params["break_steps_exact"])
     for saver in savers:
         sim.createFieldSaver(lsm.InteractionScalarFieldSaverPrms(**saver))
     free_mask = (grips["top_bit"] | grips["bottom_bit"]) if grips else None
@@ -536,11 +537,11 @@ def main(read=read_inputs, make=None, take_snapshot=None):
     # makes ESyS rebuild its neighbour table, so no forced rebuild is needed for them
     grip_schedule = WallSchedule(grip_path, float("inf")) if grips else None
     Vec3 = esys.lsm.util.Vec3
-    # the parallel-bond driver's params have no break_steps: it saves no bond lists and logs no breaks (yet)
-    logs_breaks = "break_steps" in params
+    # the parallel-bond driver's params have no break_steps_exact: it saves no bond lists, logs no breaks (yet)
+    logs_breaks = "break_steps_exact" in params
     _, check_files = break_check_savers(len(params["bond_groups"]), params["steps"], params["every"],
-                                        params["break_steps"]) if logs_breaks else (None, {})
-    watch = BreakWatch(bonds if logs_breaks else [], check_files, logs_breaks and params["break_steps"] == "exact")
+                                        params["break_steps_exact"]) if logs_breaks else (None, {})
+    watch = BreakWatch(bonds if logs_breaks else [], check_files, logs_breaks and params["break_steps_exact"])
     l0_of = {}
     for i, j, _ in (bonds if logs_breaks else []):
         a, b = particles[i]["position"], particles[j]["position"]
