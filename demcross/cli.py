@@ -259,6 +259,7 @@ def _summary_text(run_dir: Path, meta: dict | None = None) -> str:
             f"forces     max top {_fmt(s.get('max_top_force_N'), '.4g')} N, "
             f"max bottom {_fmt(s.get('max_bottom_force_N'), '.4g')} N",
         ]
+    lines += _failure_lines(get("events"), get("fragments"))
     from .response import summary_lines
 
     lines += summary_lines(meta.get("response"))
@@ -267,6 +268,26 @@ def _summary_text(run_dir: Path, meta: dict | None = None) -> str:
     if meta.get("error"):
         lines.append(f"error      {_fmt(meta['error'])}")
     return "\n".join(lines)
+
+
+def _failure_lines(ev, frag) -> list[str]:
+    """The break and fragment summary of run.json["events"] and ["fragments"] (demcross/events.py,
+    fragments.py); nothing for a run from before them."""
+    lines = []
+    if isinstance(ev, dict) and ev.get("available"):
+        by_mode = ev.get("by_mode") if isinstance(ev.get("by_mode"), dict) else {}
+        modes = ", ".join(f"{_fmt(m)} {_fmt(c)}" for m, c in by_mode.items() if c)
+        first = ev.get("first_break_step")
+        lines.append(f"breaks     {_fmt(ev.get('count'))}" + (f" ({modes})" if modes else "")
+                     + (f", the first at step {_fmt(first)}" if first is not None else ""))
+    elif isinstance(ev, dict):
+        lines.append("breaks     not known: this engine logs no breaks")
+    if isinstance(frag, dict) and frag.get("available"):
+        below = frag.get("step_largest_below_half")
+        lines.append(f"fragments  {_fmt(frag.get('fragments_at_end'))} at step {_fmt(frag.get('last_step'))}, the "
+                     f"largest {_fmt(frag.get('largest_fragment_mass_fraction_at_end'), '.3g')} of the mass"
+                     + (f" (below half from step {_fmt(below)})" if below is not None else ""))
+    return lines
 
 
 @main.command()

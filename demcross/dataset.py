@@ -64,6 +64,10 @@ SCHEMA: tuple[Column, ...] = (
            "(inputs/gauge.csv; demcross/loadcases/base.py) from their x, y displacements since step 0, extension "
            "positive; null where the case has no gauge (a disc, side walls) or the engine does not report it",
            nullable=True),
+    Column("fragments", "Int64", "1", "connected pieces of the intact-bond graph, single spheres included "
+           "(demcross/fragments.py, from the break events); null where the engine gives no events", nullable=True),
+    Column("largest_fragment_mass_fraction", "Float64", "1", "the largest fragment's mass over the specimen's; "
+           "null where the engine gives no events", nullable=True),
 )
 COLUMNS = {c.name: c.dtype for c in SCHEMA}
 NULLABLE = tuple(c.name for c in SCHEMA if c.nullable)

@@ -261,15 +261,16 @@ def summary(events: pd.DataFrame) -> dict:
             "first_break_step": int(events["step"].min()) if len(events) else None}
 
 
-def publish(events: pd.DataFrame | None, df: pd.DataFrame, n_bonds: int, run_dir: Path, engine: str) -> dict:
-    """The runner's part: check an adapter's events against its dataset, write them, and return
+def publish(events: pd.DataFrame | None, df: pd.DataFrame, n_bonds: int, run_dir: Path, engine: str
+            ) -> tuple[pd.DataFrame | None, dict]:
+    """The runner's part: check an adapter's events against its dataset, write them; returns them and
     run.json["events"]. An adapter that returned None (it reads no break log) writes no events files."""
     if events is None:
-        return {"available": False}
+        return None, {"available": False}
     events = normalise(events)
     check_against_dataset(events, df, n_bonds, engine)
     write(events, run_dir)
-    return {"available": True, **summary(events)}
+    return events, {"available": True, **summary(events)}
 
 
 def write(events: pd.DataFrame, run_dir: Path) -> None:

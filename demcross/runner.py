@@ -21,11 +21,11 @@ from dataclasses import dataclass, field, replace
 from datetime import datetime, timezone
 from pathlib import Path
 
-from . import __version__, budget, dataset, events, laws, loadcases, response, snapshots
+from . import __version__, budget, dataset, events, fragments, laws, loadcases, response, snapshots
 from .errors import EngineFailure, InputError, Interrupted
 from .blowup import detect_blowup
 from .engine import Job
-from .laws.shared import initial_platen_z
+from .laws.shared import initial_platen_z, sphere_mass
 from .processes import interruption_reason, run_child, signals_deferred, signals_interrupt_the_run
 from .rundir import RunDir, RunTarget
 from .records import STATUS_ENGINE_FAILURE, STATUS_INTERRUPTED, STATUS_OK, RunRecord
@@ -313,17 +313,23 @@ def _execute_locked(req, adapter, options, profile, target, specimen, scenario, 
             except (ValueError, KeyError) as exc:
                 raise EngineFailure(f"{req.engine} output under raw/ is malformed: {exc}") from None
             stages.mark("parse", "read_outputs")
-            snapshots.write_frames(tmp, results.snapshots, specimen.radii, specimen.positions)
-            stages.mark("parse", "snapshots")
-            check_output_steps(df, scenario, req.engine)
-            blowup = dataset.finite_or_blowup(df) or detect_blowup(
-                df, scenario, specimen, adapter.initial_strain(scenario, specimen, options))
-            if blowup:
-                raise EngineFailure(f"{req.engine} blew up: {blowup}")
-            stages.mark("parse", "blowup_check")
-            meta["events"] = {**events.publish(results.events, df, len(specimen.bonds), tmp, req.engine),
-                              "fidelity": adapter.events_fidelity(scenario, options)}
-            stages.mark("parse", "events")
+            frames = results.snapshots
+            try:  # the snapshots are written also when the checks below fail: they show what went wrong
+                check_output_steps(df, scenario, req.engine)
+                blowup = dataset.finite_or_blowup(df) or detect_blowup(
+                    df, scenario, specimen, adapter.initial_strain(scenario, specimen, options))
+                if blowup:
+                    raise EngineFailure(f"{req.engine} blew up: {blowup}")
+                stages.mark("parse", "blowup_check")
+                run_events, meta["events"] = events.publish(results.events, df, len(specimen.bonds), tmp, req.engine)
+                meta["events"]["fidelity"] = adapter.events_fidelity(scenario, options)
+                stages.mark("parse", "events")
+                df, frames, meta["fragments"] = fragments.publish(
+                    df, frames, specimen.bonds, sphere_mass(specimen.radii, scenario.law.density), run_events, tmp)
+                stages.mark("parse", "fragments")
+            finally:
+                snapshots.write_frames(tmp, frames, specimen.radii, specimen.positions)
+                stages.mark("parse", "snapshots")
             dataset.write(df, tmp)
             meta["response"] = response.write(df, scenario, specimen, tmp)
             stages.mark("parse", "dataset_and_response")

@@ -310,12 +310,8 @@ CHECKS = {
              yade_break_log_reads_back_to_the_same_doubles],
     "esys": [esys_imports_without_esys, esys_reads_params_classes_and_groups, esys_null_break_ratio_is_infinite,
              esys_interaction_groups_from_params, esys_saver_schedule, esys_walls_follow_the_path_and_rebuild, esys_snapshot_rows_in_id_order,
-<<<<<<< HEAD
-             esys_side_walls_and_grips_from_boundary, esys_servo_pushes_and_moves],
-=======
-             esys_side_walls_and_grips_from_boundary, esys_break_checks_every_call_or_at_output_steps,
-             esys_break_watch_finds_the_missing_bonds],
->>>>>>> e43a349 (esys: break events from each bond group's saved list (ESyS 2.3.5 has no per-break hook and no bond list in Python): BreakWatch reads only lists that shrank; break_steps = exact (every step) or output; getParticlePosn(0) is (0,0,0) in 2.3.5, so sphere 0 comes from the particle list; smoke's 131 breaks equal the emulating reference's)
+             esys_side_walls_and_grips_from_boundary, esys_servo_pushes_and_moves,
+             esys_break_checks_every_call_or_at_output_steps, esys_break_watch_finds_the_missing_bonds],
 }
 
 
