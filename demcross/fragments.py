@@ -152,6 +152,23 @@ def publish(df: pd.DataFrame, frames, bonds: np.ndarray, masses: np.ndarray, eve
     return df, tuple(out), summary
 
 
+def masses_at(bonds: np.ndarray, masses: np.ndarray, broke_at: np.ndarray, step: int) -> np.ndarray:
+    """The fragments' masses at `step`, largest first."""
+    count, labels = components(len(masses), np.asarray(bonds)[broke_at > step])
+    return np.sort(np.bincount(labels, weights=masses, minlength=count))[::-1]
+
+
+def run_masses_at_end(run_dir: Path, meta: dict, events: pd.DataFrame) -> np.ndarray:
+    """A finished run's fragment masses at its last step, from its own inputs/ (spheres, bonds), its
+    run.json (density, steps) and its events."""
+    from .laws.shared import sphere_mass
+    from .specimen import read_specimen_folder
+
+    spec = read_specimen_folder(RunDir(Path(run_dir)).inputs)
+    masses = sphere_mass(spec.radii, float(meta["scenario"]["law"]["density"]))
+    return masses_at(spec.bonds, masses, break_steps(len(spec.bonds), events), int(meta["scenario"]["time"]["steps"]))
+
+
 def write(table: pd.DataFrame, run_dir: Path) -> None:
     """fragments.parquet and fragments.csv, each whole or not at all (demcross.atomic)."""
     run = RunDir(Path(run_dir))

@@ -18,8 +18,11 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import pytest
 
+from demcross import fragments
 from demcross.laws.shared import sphere_mass
+from demcross.snapshots import read_particles_vtu
 from helpers import write_scenario
 
 R = 0.002  # m
@@ -98,6 +101,34 @@ def check_chain_events(events: pd.DataFrame) -> None:
     assert len(events) == 1, events
     e = events.iloc[0]
     assert (int(e["step"]), e["mode"], {int(e["i"]), int(e["j"])}) == (1, "tension", {CHAIN_SPLIT - 1, CHAIN_SPLIT})
+
+
+def check_lattice_fragments(run, n: int) -> None:
+    """One fragment per layer from step 1 on: 4 spheres, a quarter of the mass each, centred on its layer."""
+    df = pd.read_parquet(run / "dataset.parquet")
+    assert df["fragments"].tolist() == [1] + [n] * (len(df) - 1)
+    assert df["largest_fragment_mass_fraction"].tolist() == [1.0] + [1.0 / n] * (len(df) - 1)
+    table = fragments.read(run)
+    last = table[table["step"] == table["step"].max()]
+    assert len(last) == n and (last["spheres"] == 4).all()
+    np.testing.assert_allclose(last["mass_fraction"], 1.0 / n, rtol=1e-15)
+    np.testing.assert_allclose(last[["x", "y"]].to_numpy(), R, rtol=1e-12)  # the 2 x 2 layer's centre
+    points, data = read_particles_vtu(run / "snapshots" / f"step_{int(table['step'].max()):06d}.vtu")
+    layer = np.rint(points[:, 2] / (2 * R)).astype(int)  # spheres of a layer share their fragment
+    assert all(len(set(data["fragment"][layer == k])) == 1 for k in range(n))
+    assert len(set(data["fragment"])) == n
+
+
+def check_chain_fragments(run) -> None:
+    """Two fragments after the junction breaks, with the masses of their spheres."""
+    df = pd.read_parquet(run / "dataset.parquet")
+    left, right = chain_masses()
+    assert df["fragments"].tolist() == [1] + [2] * (len(df) - 1)
+    assert df["largest_fragment_mass_fraction"].iloc[-1] == pytest.approx(max(left, right) / (left + right), rel=1e-15)
+    last = fragments.read(run).query(f"step == {int(df['step'].iloc[-1])}")
+    assert last["mass_kg"].tolist() == pytest.approx(sorted([left, right], reverse=True), rel=1e-15)
+    assert last["spheres"].tolist() == [len(CHAIN_RADII) - CHAIN_SPLIT, CHAIN_SPLIT] if right > left \
+        else [CHAIN_SPLIT, len(CHAIN_RADII) - CHAIN_SPLIT]
 
 
 def run_events(run: Path) -> pd.DataFrame:

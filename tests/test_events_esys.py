@@ -20,6 +20,7 @@ def test_lattice_breaks_every_vertical_bond_at_step_1(tmp_path):
     run = run_dir_ok(bc.lattice_stretch(tmp_path, "esys", 2, "tension"), tmp_path / "run", engine="esys")
     bc.check_lattice_events(bc.run_events(run), 2, "tension", position_atol=1e-12, step_delay=2,
                             extension_rtol=1e-5)  # the strain ESyS writes has 6 significant digits
+    bc.check_lattice_fragments(run, 2)
     fidelity = bc.run_meta(run)["events"]["fidelity"]
     assert fidelity["step"]["level"] == "exact" and fidelity["position"]["level"] == "approximated"
 
@@ -27,6 +28,7 @@ def test_lattice_breaks_every_vertical_bond_at_step_1(tmp_path):
 def test_chain_breaks_at_its_junction_only(tmp_path):
     run = run_dir_ok(bc.chain_split(tmp_path, "esys"), tmp_path / "run", engine="esys")
     bc.check_chain_events(bc.run_events(run))
+    bc.check_chain_fragments(run)
 
 
 def test_output_steps_only_gives_each_break_the_first_output_step_that_lacks_it(tmp_path):

@@ -20,12 +20,15 @@ def test_lattice_breaks_every_vertical_bond_at_step_1_at_the_closed_form_midpoin
     run = run_dir_ok(bc.lattice_stretch(tmp_path, "liggghts", n, mode), tmp_path / "run", *ranks_args(ranks),
                      engine="liggghts")
     bc.check_lattice_events(bc.run_events(run), n, mode)
+    if mode == "tension":
+        bc.check_lattice_fragments(run, n)
     assert len(list((run / "raw").glob("breaks.*.txt"))) == ranks  # one log per process
 
 
 def test_chain_breaks_at_its_junction_only(tmp_path, liggghts):
     run = run_dir_ok(bc.chain_split(tmp_path, "liggghts"), tmp_path / "run", engine="liggghts")
     bc.check_chain_events(bc.run_events(run))
+    bc.check_chain_fragments(run)
 
 
 @pytest.mark.parametrize("ranks", [1, 2])

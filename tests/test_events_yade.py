@@ -18,11 +18,14 @@ def test_lattice_breaks_every_vertical_bond_at_step_1_at_the_closed_form_midpoin
     n = 4
     run = run_dir_ok(bc.lattice_stretch(tmp_path, "yade", n, mode), tmp_path / "run", engine="yade")
     bc.check_lattice_events(bc.run_events(run), n, mode)
+    if mode == "tension":
+        bc.check_lattice_fragments(run, n)
 
 
 def test_chain_breaks_at_its_junction_only(tmp_path):
     run = run_dir_ok(bc.chain_split(tmp_path, "yade"), tmp_path / "run", engine="yade")
     bc.check_chain_events(bc.run_events(run))
+    bc.check_chain_fragments(run)
 
 
 def test_smoke_events_are_the_references_break_for_break(tmp_path):

@@ -83,40 +83,12 @@ def test_a_million_spheres_take_seconds():
 def test_lattice_pulled_apart_leaves_one_fragment_per_layer(tmp_path):
     n = 4
     run = run_dir_ok(bc.lattice_stretch(tmp_path, "reference", n), tmp_path / "run")
-    check_lattice_fragments(run, n)
-
-
-def check_lattice_fragments(run, n: int) -> None:
-    """One fragment per layer from step 1 on: 4 spheres, a quarter of the mass each, centred on its layer."""
-    df = pd.read_parquet(run / "dataset.parquet")
-    assert df["fragments"].tolist() == [1] + [n] * (len(df) - 1)
-    assert df["largest_fragment_mass_fraction"].tolist() == [1.0] + [1.0 / n] * (len(df) - 1)
-    table = fragments.read(run)
-    last = table[table["step"] == table["step"].max()]
-    assert len(last) == n and (last["spheres"] == 4).all()
-    np.testing.assert_allclose(last["mass_fraction"], 1.0 / n, rtol=1e-15)
-    np.testing.assert_allclose(last[["x", "y"]].to_numpy(), bc.R, rtol=1e-12)  # the 2 x 2 layer's centre
-    points, data = read_particles_vtu(run / "snapshots" / f"step_{int(table['step'].max()):06d}.vtu")
-    layer = np.rint(points[:, 2] / (2 * bc.R)).astype(int)  # spheres of a layer share their fragment
-    assert all(len(set(data["fragment"][layer == k])) == 1 for k in range(n))
-    assert len(set(data["fragment"])) == n
-
-
-def check_chain_fragments(run) -> None:
-    """Two fragments after the junction breaks, with the masses of their spheres."""
-    df = pd.read_parquet(run / "dataset.parquet")
-    left, right = bc.chain_masses()
-    assert df["fragments"].tolist() == [1] + [2] * (len(df) - 1)
-    assert df["largest_fragment_mass_fraction"].iloc[-1] == pytest.approx(max(left, right) / (left + right), rel=1e-15)
-    last = fragments.read(run).query(f"step == {int(df['step'].iloc[-1])}")
-    assert last["mass_kg"].tolist() == pytest.approx(sorted([left, right], reverse=True), rel=1e-15)
-    assert last["spheres"].tolist() == [len(bc.CHAIN_RADII) - bc.CHAIN_SPLIT, bc.CHAIN_SPLIT] if right > left \
-        else [bc.CHAIN_SPLIT, len(bc.CHAIN_RADII) - bc.CHAIN_SPLIT]
+    bc.check_lattice_fragments(run, n)
 
 
 def test_chain_broken_at_one_bond_gives_two_fragments_of_the_known_masses(tmp_path):
     run = run_dir_ok(bc.chain_split(tmp_path, "reference"), tmp_path / "run")
-    check_chain_fragments(run)
+    bc.check_chain_fragments(run)
     left, right = bc.chain_masses()
     assert (left, right) == pytest.approx((float(sphere_mass(np.array(bc.CHAIN_RADII[:3]), bc.DENSITY).sum()),
                                            float(sphere_mass(np.array(bc.CHAIN_RADII[3:]), bc.DENSITY).sum())))

@@ -145,7 +145,8 @@ def test_the_curves_figure_gains_the_stress_strain_panel_and_no_more_pictures(ru
     loaded, _ = load_runs([runs["ucs0"], runs["ucs1"]])
     report, _ = write_report(compare(loaded), tmp_path / "out")
     snapshots = json.loads((runs["ucs0"] / "run.json").read_text())["scenario"]["output"]["snapshots"]
-    assert len(re.findall(r'<img src="data:image/png', report.read_text())) == 1 + len(snapshots)
+    # the failure section's three (its curves, the fragment masses, the cracks) are its own, not the panel's
+    assert len(re.findall(r'<img src="data:image/png', report.read_text())) == 1 + len(snapshots) + 3
     height, width = matplotlib.image.imread(tmp_path / "out" / "figures" / "ucs-smoke-curves.png").shape[:2]
     assert height > 0.5 * width  # two rows: the forces above, the stress-strain curves below
 

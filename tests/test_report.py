@@ -112,7 +112,9 @@ def test_the_comparison_holds_the_runs_numbers_and_both_documents_show_them(runs
     # self-contained: every picture inlined, one per snapshot of the unperturbed run, plus the curves
     sources = re.findall(r'<img src="([^"]+)"', page)
     assert sources and all(s.startswith("data:image/png;base64,") for s in sources)
-    assert len(sources) == 1 + len(snapshot_steps)
+    # ... and the failure section's: its curves, the fragment masses, the reference's cracks (an emulation
+    # has no pictures)
+    assert len(sources) == 1 + len(snapshot_steps) + 3
     assert "bonds broken per sphere" in text
     assert json.loads((tmp_path / "out" / "comparison.json").read_text()) == json.loads(
         json.dumps(result.as_json(), default=float))
@@ -137,6 +139,47 @@ def test_an_engine_is_held_to_the_reference_emulating_its_law_from_run_json(runs
     assert smoke.engine("esys").law_deviation["top_force_N"] > 0
     odd = smoke.engine("odd~esys")
     assert (odd.engine, odd.emulates, odd.oracle) == ("odd~esys", None, "reference")
+
+
+def test_the_failure_section_holds_each_engines_events_fragments_and_narrative(runs, tmp_path):
+    from demcross import events, fragments
+    from demcross.validation.milestones import failure_numbers
+
+    # relabelled copies (the reading only): an exact engine with the reference's own numbers, and one with
+    # the emulated law's, whose events part from the reference's
+    same = _relabel(runs["r0"], tmp_path / "same", name="liggghts")
+    other = _relabel(runs["emulation"], tmp_path / "other", name="yade", emulates=None)
+    loaded, _ = load_runs([runs["r0"], runs["r1"], same, other])
+    (smoke,) = compare(loaded).scenarios
+    ref, lig, yade = smoke.engine("reference"), smoke.engine("liggghts"), smoke.engine("yade")
+    ev0, ev1, other_events = events.read(runs["r0"]), events.read(runs["r1"]), events.read(runs["emulation"])
+    assert ref.failure.agreement is None and ref.failure.events == len(ev0)
+    assert lig.failure.agreement["split_step"] is None and lig.failure.agreement["identical_events"] == len(ev0)
+    expected = events.divergence(ev0, other_events)
+    assert yade.failure.agreement == expected and expected["split_step"] is not None
+    # cumulative breaks by mode from the events, the fragment columns from the dataset, banded
+    r0 = pd.read_parquet(runs["r0"] / "dataset.parquet")
+    tension = ref.failure.curves["breaks_tension"]
+    assert tension.base == events.cumulative(ev0, r0["step"], "tension").astype(float).tolist()
+    assert ref.failure.curves["fragments"].base == r0["fragments"].astype(float).tolist()
+    assert tension.realisations == 2 and tension.high[-1] >= tension.low[-1]
+    numbers = [failure_numbers(pd.read_parquet(runs[k] / "dataset.parquet"), events.read(runs[k])) for k in ("r0", "r1")]
+    first = ref.failure.narrative["first_break_step"]
+    assert first.values == [numbers[0]["first_break_step"], numbers[1]["first_break_step"]] == [int(ev0["step"].min()),
+                                                                                                int(ev1["step"].min())]
+    # the final fragment masses: every sphere's mass, the unperturbed run's first
+    final = ref.failure.final_masses[0]
+    meta = json.loads((runs["r0"] / "run.json").read_text())
+    assert len(final) == meta["fragments"]["fragments_at_end"] and sorted(final, reverse=True) == final
+    assert fragments.read(runs["r0"]).query("step == 400")["mass_kg"].tolist() == pytest.approx(final, rel=1e-12)
+    report, summary = write_report(compare(loaded), tmp_path / "out")
+    text, md = _text(report.read_text()), summary.read_text()
+    for shown in ("Failure: break events and fragments", "never: every event identical",
+                  f"step {expected['split_step']}", "first step where the largest fragment holds less than 50 %"):
+        assert shown in text, shown
+    assert "never: every event identical" in md and f"step {expected['split_step']}" in md
+    assert json.loads((tmp_path / "out" / "comparison.json").read_text())["smoke"]["failure"]["yade"]["agreement"] == \
+        json.loads(json.dumps(expected))
 
 
 def test_check_exits_by_the_same_result(runs, tmp_path):
@@ -171,7 +214,8 @@ def test_names_users_chose_are_text_in_the_page_and_never_paths(runs, tmp_path):
     assert "&lt;b&gt;x&lt;/b&gt;" in page and "&lt;i&gt;e&lt;/i&gt;/.." in page
     assert f"## {hostile}" in summary.read_text()
     figures = sorted((tmp_path / "out" / "report" / "figures").iterdir())
-    assert len(figures) == 1 + len(meta["scenario"]["output"]["snapshots"])
+    # the curves, a picture per snapshot, the failure section's curves, fragment masses and cracks
+    assert len(figures) == 1 + len(meta["scenario"]["output"]["snapshots"]) + 3
     written = {p for p in tmp_path.rglob("*") if p.is_file() and not p.is_relative_to(tmp_path / "runs")}
     assert written == {*figures, report, summary, tmp_path / "out" / "report" / "comparison.json"}
 

@@ -33,11 +33,12 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from demcross import events as events_record, fragments as fragments_record
 from demcross.response import produced_properties
 from demcross.errors import InputError
 from demcross.snapshots import snapshot_name
 
-from .milestones import MILESTONES, evaluate_run
+from .milestones import FAILURE_NUMBERS, MILESTONES, evaluate_run, failure_numbers
 from demcross.rundir import RunDir
 from demcross.runs import read_run, read_run_meta, refuse_stand_in
 
@@ -45,6 +46,15 @@ QUANTITIES = {
     "top_force_N": "top platen force F1 [N]",
     "bottom_force_N": "bottom platen force F2 [N]",
     "bonds_intact": "intact bonds",
+}
+# The failure record's quantities (demcross/events.py, fragments.py), per dataset row: banded after the
+# split like QUANTITIES, but not flagged (informational: how far the engines' failure agrees).
+FAILURE_QUANTITIES = {
+    "breaks_tension": "bonds broken in tension, cumulative",
+    "breaks_compression": "bonds broken in compression, cumulative",
+    "breaks_shear": "bonds broken in shear, cumulative",
+    "fragments": "fragments",
+    "largest_fragment_mass_fraction": "largest fragment / specimen mass",
 }
 PRE_TOLERANCE = 0.01  # relative, forces; bonds must agree exactly before breaking starts
 POST_MARGIN = 0.05  # of the quantity's range over all runs
@@ -79,6 +89,7 @@ class Run:
     meta: dict
     data: pd.DataFrame
     response: pd.DataFrame | None = None  # response.parquet; None in run directories written before it
+    events: pd.DataFrame | None = None  # events.parquet; None where the engine logs no breaks (or before it)
 
     @property
     def engine(self) -> str:
@@ -120,8 +131,33 @@ def load_runs(paths) -> tuple[list[Run], list[dict]]:
                            "error": meta.get("error", "")})
             continue
         meta, df = read_run(p, need_dataset=True)
-        runs.append(Run(p, meta, df, _read_response(p)))
+        ev = _read_events(p)
+        runs.append(Run(p, meta, with_break_counts(df, ev), _read_response(p), ev))
     return runs, failed
+
+
+def _read_events(run_dir: Path) -> pd.DataFrame | None:
+    path = RunDir(run_dir).events_parquet
+    if not path.is_file():
+        return None
+    try:
+        table = pd.read_parquet(path)
+    except Exception as exc:  # pyarrow raises several types for a damaged file
+        raise InputError(f"{path}: not readable as Parquet ({type(exc).__name__}: {exc})") from None
+    missing = {"step", "bond", "mode", "x", "y", "z"} - set(table.columns)
+    if missing:
+        raise InputError(f"{path}: no column {', '.join(sorted(missing))}")
+    return table
+
+
+def with_break_counts(df: pd.DataFrame, ev: pd.DataFrame | None) -> pd.DataFrame:
+    """The dataset with the events' cumulative count of each mode at its steps (columns FAILURE_QUANTITIES'
+    breaks_MODE; null without events)."""
+    df = df.copy()
+    for mode in events_record.MODES:
+        df[f"breaks_{mode}"] = (events_record.cumulative(ev, df["step"].to_numpy(), mode).astype(float)
+                                if ev is not None else np.nan)
+    return df
 
 
 def _read_response(run_dir: Path) -> pd.DataFrame | None:
@@ -260,6 +296,30 @@ class MacroValue:
 
 
 @dataclass
+class Spread:
+    """One number of the paper's narrative over an engine's realisations (None where none has it)."""
+
+    mean: float | None
+    low: float | None
+    high: float | None
+    values: list[float | None]
+
+
+@dataclass
+class FailureResult:
+    """One engine's break events and fragments (demcross/events.py, fragments.py) in a scenario."""
+
+    curves: dict[str, Curve]  # FAILURE_QUANTITIES, ensembles as the force curves
+    narrative: dict[str, Spread]  # FAILURE_NUMBERS (validation/milestones.py)
+    final_masses: list[list[float]]  # per realisation (the unperturbed first), fragment masses at the end, kg
+    events_path: str  # the unperturbed run's events.parquet (the crack pictures)
+    events: int  # the unperturbed run's break count
+    by_mode: dict[str, int]
+    agreement: dict | None = None  # events.divergence from the oracle's unperturbed run (None for an oracle)
+    post: dict[str, dict | None] = field(default_factory=dict)  # outside-band fraction after the split
+
+
+@dataclass
 class EngineResult:
     label: str
     engine: str
@@ -276,6 +336,7 @@ class EngineResult:
     milestones: dict | None = None
     macro: dict[str, MacroValue] = field(default_factory=dict)  # property -> value, in macro_properties' order
     stress_strain: StressStrain | None = None
+    failure: FailureResult | None = None  # None where the engine logs no breaks
 
 
 @dataclass
@@ -319,6 +380,10 @@ class ScenarioResult:
             "macro": {"case": self.case, "shape": self.shape, "spread": "min-max over realisations",
                       "properties": {p: {e.label: asdict(e.macro[p]) for e in self.engines if p in e.macro}
                                      for p in self.macro_properties}},
+            "failure": {e.label: {"events": e.failure.events, "by_mode": e.failure.by_mode,
+                                  "agreement": e.failure.agreement, "post": e.failure.post,
+                                  "narrative": {k: asdict(v) for k, v in e.failure.narrative.items()}}
+                        for e in self.engines if e.failure is not None},
             "records": {e.label: {"engine": e.engine, "emulates": e.emulates, "label": e.label, "oracle": e.oracle,
                                   "runs": e.runs, "version": e.version}
                         for e in self.engines},
@@ -444,6 +509,49 @@ def _elastic_facts(run: Run) -> dict:
             "break_tension": law.get("break_tension"), "break_compression": law.get("break_compression")}
 
 
+def _spread(values: list[float | None]) -> Spread:
+    present = [v for v in values if v is not None]
+    return Spread(mean=float(np.mean(present)) if present else None, low=min(present) if present else None,
+                  high=max(present) if present else None, values=values)
+
+
+def _failure(g: Group) -> FailureResult | None:
+    """The engine's failure record over its realisations; None unless every realisation has events."""
+    if any(r.events is None for r in g.runs):
+        return None
+    base = g.base()
+    order = [base] + [r for r in g.runs if r is not base]
+    numbers = [failure_numbers(r.data, r.events) for r in order]
+    return FailureResult(
+        curves={q: _curve(g, q) for q in FAILURE_QUANTITIES},
+        narrative={k: _spread([n[k] for n in numbers]) for k in FAILURE_NUMBERS},
+        final_masses=[[float(m) for m in fragments_record.run_masses_at_end(r.path, r.meta, r.events)] for r in order],
+        events_path=str(RunDir(base.path).events_parquet), events=int(len(base.events)),
+        by_mode={m: int((base.events["mode"] == m).sum()) for m in events_record.MODES})
+
+
+def _failure_post(groups: dict[str, Group], labels: list[str], law_class: dict, failure: dict, split) -> None:
+    """Outside-band fractions of the failure quantities after the split (the force curves' rule), unflagged."""
+    if split is None:
+        return
+    having = [e for e in labels if failure[e] is not None]
+    for q in FAILURE_QUANTITIES:
+        tables = {e: groups[e].table(q)[lambda t: t.index >= split] for e in having}
+        if not tables:
+            continue
+        values = pd.concat(tables.values(), axis=1)
+        margin = POST_MARGIN * float(values.max().max() - values.min().min() or 1.0)
+        for e in having:
+            peers = [o for o in having if o != e and o in law_class[e]]
+            if not peers:
+                continue
+            others = pd.concat([tables[o] for o in peers], axis=1)
+            joined = pd.concat([tables[e].mean(axis=1), others.min(axis=1) - margin, others.max(axis=1) + margin],
+                               axis=1, join="inner").dropna()
+            outside = ((joined.iloc[:, 0] < joined.iloc[:, 1]) | (joined.iloc[:, 0] > joined.iloc[:, 2])).mean()
+            failure[e].post[q] = {"outside_fraction": float(outside) if len(joined) else None, "band_of": peers}
+
+
 def narrative_applies(steps: int, split: int | None) -> bool:
     """The paper's narrative is a crush over 100 steps: its milestones are measured on scenarios that run
     that many steps and break bonds."""
@@ -515,6 +623,11 @@ def compare_scenario(groups: dict[str, Group], reference: str = REFERENCE) -> Sc
             _held_to_oracle(macro[e], macro[oracle[e]])
         if oracle[e] != ref_label:
             _deviating_from(macro[e], macro[ref_label])
+    failure = {e: _failure(groups[e]) for e in labels}
+    for e in labels:
+        if failure[e] is not None and oracle[e] != e and failure.get(oracle[e]) is not None:
+            failure[e].agreement = events_record.divergence(groups[oracle[e]].base().events, groups[e].base().events)
+    _failure_post(groups, labels, law_class, failure, split)
     engines = []
     for e in labels:
         g = groups[e]
@@ -526,7 +639,7 @@ def compare_scenario(groups: dict[str, Group], reference: str = REFERENCE) -> Sc
             version=str(g.base().meta["engine"].get("version") or ""), pre=pre[e], post=post[e],
             law_deviation=deviation[e], timings_s=_mean_timings(g), curves={q: _curve(g, q) for q in QUANTITIES},
             snapshots=[] if g.emulates else _snapshots(g.base()), milestones=milestones, macro=macro[e],
-            stress_strain=_stress_strain(g)))
+            stress_strain=_stress_strain(g), failure=failure[e]))
     return ScenarioResult(name=ref_run.scenario, description=scenario.get("description", ""), split_step=split,
                           reference=ref_label, engines=engines, pairwise=pairwise, flags=flags, steps=steps,
                           law=dict(scenario.get("law", {})),

@@ -128,6 +128,32 @@ def evaluate(df: pd.DataFrame, n_bonds: int | None = None, milestones=MILESTONES
     }
 
 
+# The narrative's failure as numbers (the break events and fragments of demcross/events.py, fragments.py):
+# when the first bond breaks, when the largest fragment falls below half the specimen's mass (the
+# specimen "completely crushed"), and how many fragments there are at the paper's last image, step 100.
+FAILURE_NUMBERS = {
+    "first_break_step": "first step with a broken bond",
+    "step_largest_below_half": "first step where the largest fragment holds less than 50 % of the mass",
+    "fragments_at_step_100": "fragments at step 100 (the paper's last image)",
+}
+FAILURE_NUMBERS_STEP = 100
+
+
+def failure_numbers(df: pd.DataFrame, events: pd.DataFrame | None = None) -> dict:
+    """FAILURE_NUMBERS of one run from its dataset and break events (None where never reached, the run has
+    no row at step 100, or the engine gives no events)."""
+    steps = df["step"].to_numpy()
+    first_break = int(events["step"].min()) if events is not None and len(events) else None
+    out = {"first_break_step": first_break, "step_largest_below_half": None, "fragments_at_step_100": None}
+    if "largest_fragment_mass_fraction" in df and df["largest_fragment_mass_fraction"].notna().all():
+        out["step_largest_below_half"] = _first_step(
+            steps, df["largest_fragment_mass_fraction"].astype("float64").to_numpy() < 0.5)
+        at = np.flatnonzero(steps == FAILURE_NUMBERS_STEP)
+        if len(at):
+            out["fragments_at_step_100"] = int(df["fragments"].iloc[at[0]])
+    return out
+
+
 # The dataset's extra column (demcross.dataset) in which the reference reports, per step, the deepest
 # platen penetration over that sphere's radius.
 PENETRATION_COLUMN = "reference.max_platen_penetration_ratio"

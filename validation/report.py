@@ -19,7 +19,9 @@ from demcross import atomic
 from demcross.response import PROPERTIES
 from demcross.snapshots import read_particles_vtu
 
-from .compare import POST_MARGIN, POST_OUTSIDE_LIMIT, PRE_TOLERANCE, QUANTITIES, Comparison, ScenarioResult
+from .compare import (FAILURE_QUANTITIES, POST_MARGIN, POST_OUTSIDE_LIMIT, PRE_TOLERANCE, QUANTITIES, Comparison,
+                      ScenarioResult)
+from .milestones import FAILURE_NUMBERS
 
 PAPER = {"particles": 3334, "bonds": 10350, "porosity": 0.35, "diameter_mm": "2-10"}
 TEMPLATES = Path(__file__).parent / "templates"
@@ -185,6 +187,172 @@ def milestone_table(s: ScenarioResult) -> tuple[Table, list] | None:
     return table(header, rows), notes
 
 
+# ----------------------------------------------------------------------------- failure: events and fragments
+
+MODE_COLOURS = {"tension": "tab:red", "compression": "tab:blue", "shear": "tab:green"}
+
+
+def failure_engines(s: ScenarioResult) -> list:
+    return sorted((e for e in s.engines if e.failure is not None), key=lambda e: e.label)
+
+
+def narrative_table(s: ScenarioResult) -> Table:
+    """The paper's narrative as numbers (validation/milestones.py FAILURE_NUMBERS), per engine: the
+    unperturbed run, and the min-max over its realisations."""
+    rows = []
+    for e in failure_engines(s):
+        cells = [e.label, e.runs]
+        for k in FAILURE_NUMBERS:
+            v = e.failure.narrative[k]
+            base = v.values[0]
+            if v.mean is None:
+                cells.append(Cell("never" if k != "fragments_at_step_100" else "no row at step 100", "unsupported"))
+            elif e.runs > 1:
+                cells.append(f"{fmt(base)} ({fmt(v.low)} to {fmt(v.high)})")
+            else:
+                cells.append(fmt(base))
+        rows.append(cells)
+    return table(["engine", "realisations", *FAILURE_NUMBERS.values()], rows,
+                 "the unperturbed run, and in brackets the min to max over the realisations")
+
+
+def events_table(s: ScenarioResult) -> Table:
+    """Each engine's events against its oracle's (unperturbed runs): where they part, how many agree before,
+    how far apart the midpoints are; and after the split, the failure quantities' outside-band fractions."""
+    rows = []
+    for e in failure_engines(s):
+        f, a = e.failure, e.failure.agreement
+        modes = ", ".join(f"{m} {n}" for m, n in f.by_mode.items() if n) or "none"
+        post = [fmt(f.post[q]["outside_fraction"]) if f.post.get(q) else "—" for q in FAILURE_QUANTITIES]
+        if a is None:
+            rows.append([e.label, "(itself)", f"{f.events} ({modes})", "—", "—", "—", *post])
+            continue
+        split = "never: every event identical" if a["split_step"] is None else f"step {a['split_step']}"
+        rows.append([e.label, e.oracle, f"{f.events} ({modes})", split, a["identical_events"],
+                     fmt(a["max_position_difference_m"]), *post])
+    return table(["engine", "compared with", "breaks", "events part at", "identical events before",
+                  "largest midpoint difference before [m]", *[f"post: outside band, {q}" for q in FAILURE_QUANTITIES]],
+                 rows)
+
+
+def plot_failure_curves(s: ScenarioResult, styles: dict[str, dict], target: Path) -> Path:
+    """Cumulative breaks by mode, the fragment count and the largest fragment's mass fraction against the
+    step, every engine with its ensemble band (as the force curves)."""
+    plt = _plt()
+    engines = failure_engines(s)
+    modes = [q for q in ("breaks_tension", "breaks_compression", "breaks_shear")
+             if any(max(e.failure.curves[q].high or [0]) > 0 for e in engines)] or ["breaks_tension"]
+    panels = modes + ["fragments", "largest_fragment_mass_fraction"]
+    fig, axes = plt.subplots(1, len(panels), figsize=(3.6 * len(panels), 3.8))
+    for ax, q in zip(axes, panels):
+        for e in engines:
+            style, curve = styles[e.label], e.failure.curves[q]
+            if curve.realisations > 1:
+                ax.fill_between(curve.step, curve.low, curve.high, color=style["color"], alpha=0.2, lw=0)
+            ax.plot(curve.base_step, curve.base, **style, label=e.label)
+        if s.split_step is not None:
+            ax.axvline(s.split_step, color="grey", ls=":", lw=1)
+        if q == "fragments":
+            ax.set_yscale("log")
+        ax.set(xlabel="step", title=FAILURE_QUANTITIES[q])
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    fig.suptitle(f"{s.name}: break events and fragments (bands: min-max over realisations)")
+    fig.tight_layout()
+    target.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(target, dpi=110)
+    plt.close(fig)
+    return target
+
+
+def plot_fragment_masses(s: ScenarioResult, styles: dict[str, dict], target: Path) -> Path:
+    """The fragment mass distribution at the end: the mass fraction held by fragments of at most a given
+    mass, each realisation (the unperturbed one thicker)."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(6.5, 4.2))
+    for e in failure_engines(s):
+        style = styles[e.label]
+        for k, masses in enumerate(e.failure.final_masses):
+            m = np.sort(np.asarray(masses, dtype=float))
+            if not len(m) or m.sum() <= 0:
+                continue
+            cumulative = np.cumsum(m) / m.sum()
+            ax.step(m, cumulative, where="post", color=style["color"], ls=style["ls"],
+                    lw=style["lw"] if k == 0 else 0.7, alpha=1.0 if k == 0 else 0.5,
+                    label=e.label if k == 0 else None)
+    ax.set(xscale="log", xlabel="fragment mass [kg]", ylabel="mass fraction in fragments of at most this mass",
+           title=f"{s.name}: fragment masses at the last step", ylim=(0, 1.02))
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    target.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(target, dpi=110)
+    plt.close(fig)
+    return target
+
+
+def picture_steps(s: ScenarioResult) -> list[int]:
+    """The steps of the crack pictures: the scenario's snapshot steps (the paper's images), else the last."""
+    steps = sorted({step for e in s.engines for step, _ in e.snapshots})
+    return steps or [s.steps]
+
+
+def plot_cracks(events, steps: list[int], label: str, bounds, target: Path) -> Path:
+    """The break events up to each step as points at their bonds' midpoints, coloured by mode (a crack
+    picture per step, all on the same axes)."""
+    import pandas as pd
+
+    plt = _plt()
+    ev = pd.read_parquet(events) if not hasattr(events, "columns") else events
+    fig = plt.figure(figsize=(3.3 * len(steps), 3.6))
+    for k, step in enumerate(steps):
+        ax = fig.add_subplot(1, len(steps), k + 1, projection="3d")
+        upto = ev[ev["step"] <= step]
+        for mode, colour in MODE_COLOURS.items():
+            pts = upto[upto["mode"] == mode]
+            if len(pts):
+                ax.scatter(pts["x"], pts["y"], pts["z"], s=3, color=colour, depthshade=False,
+                           label=f"{mode} ({len(pts)})")
+        (x0, y0, z0), (x1, y1, z1) = bounds
+        ax.set(xlim=(x0, x1), ylim=(y0, y1), zlim=(z0, z1), title=f"{label}, step {step}: {len(upto)} breaks")
+        ax.set_xticklabels([]), ax.set_yticklabels([]), ax.set_zticklabels([])
+        if len(upto):
+            ax.legend(fontsize=7, loc="upper left", markerscale=3)
+    fig.tight_layout()
+    target.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(target, dpi=100)
+    plt.close(fig)
+    return target
+
+
+def failure_section(s: ScenarioResult, styles: dict[str, dict], figure) -> dict | None:
+    """The report's failure part of one scenario: None where no engine logged breaks."""
+    import pandas as pd
+
+    engines = failure_engines(s)
+    broke = [max(e.failure.curves[q].high, default=0.0) for e in engines
+             for q in ("breaks_tension", "breaks_compression", "breaks_shear")]
+    if not engines or not max(broke) > 0:
+        return None  # no engine logged breaks, or none broke: nothing to show
+    tables = {e.label: pd.read_parquet(e.failure.events_path) for e in engines}
+    points = [t[["x", "y", "z"]].to_numpy(float) for t in tables.values() if len(t)]
+    if points:
+        allp = np.concatenate(points)
+        lo, hi = allp.min(axis=0), allp.max(axis=0)
+        pad = 0.05 * float(np.max(hi - lo) or 1.0)
+        bounds = (tuple(lo - pad), tuple(hi + pad))
+    else:
+        bounds = ((0.0, 0.0, 0.0), (1.0, 1.0, 1.0))
+    steps = picture_steps(s)
+    return {
+        "curves_png": plot_failure_curves(s, styles, figure(s.name, "failure")),
+        "masses_png": plot_fragment_masses(s, styles, figure(s.name, "fragment-masses")),
+        "cracks": [(e.label, plot_cracks(tables[e.label], steps, e.label, bounds, figure(s.name, e.label, "cracks")))
+                   for e in engines if not e.emulates],
+        "narrative": narrative_table(s), "events": events_table(s), "steps": steps,
+    }
+
+
 def fidelity_tables(c: Comparison) -> list[tuple[str, Table]]:
     return [(label, table(["part", "the paper's law", "level", "how"],
                           [[i["part"], i["law"], Cell(i["level"], i["level"]), i["how"]] for i in rows]))
@@ -335,6 +503,7 @@ class ScenarioSection:
     milestones: tuple[Table, list] | None
     macro: Table | None = None
     pictures: list[dict] = field(default_factory=list)  # one row per engine: label, [(step, png)]
+    failure: dict | None = None  # failure_section: figures and tables of the events and fragments
 
 
 def _environment():
@@ -378,7 +547,7 @@ def write_report(comparison: Comparison, out: Path, title: str = "demcross compa
             result=s, curves_png=plot_curves(s, styles, figure(s.name, "curves")),
             agreement=agreement_table(s), pairwise=pairwise_table(s), timings=timings_table(s),
             milestones=milestone_table(s), macro=macro_table(s) if s.macro_properties else None,
-            pictures=pictures))
+            pictures=pictures, failure=failure_section(s, styles, figure)))
 
     context = dict(
         title=title, comparison=comparison, sections=sections, image=image,
