@@ -117,8 +117,6 @@ def _break_word(x: float) -> str:
 class LammpsAdapter(LiggghtsAdapter):
     name = "lammps"
     title = "LAMMPS"
-    # the plugin's bond style writes no break log yet (demcross/events.py's format, issue 26): no events
-    break_logs = None
     log_name = LOG
     turns_bonds = False  # LIGGGHTS' bond_owners, not measured against the plugin's history
     supports = {"ranks": True, "threads": False}

@@ -15,6 +15,7 @@ import numpy as np
 import pandas as pd
 from scipy.spatial import cKDTree
 
+from demcross.events import BREAK_LOG, BreakLog
 from demcross.laws import parallel_bond as pb
 from demcross.laws import parallel_bond_variants as pbv
 from demcross.laws.shared import contact_area, platen_heights, platen_travel, sphere_mass, wall_area
@@ -96,7 +97,7 @@ class ParallelBondSpheres:
         self.initial_line = self.x[self.bj] - self.x[self.bi]  # the Wang bond's reference (variant bond_law)
         self.break_step = np.full(m, np.iinfo(np.int64).max, dtype=np.int64)
         self.step = 0
-        self.breaks: list[tuple] = []  # (step, bond, mode, sigma, tau) of each break
+        self.breaks = BreakLog()  # raw/breaks.txt, the break log of demcross/events.py
 
         # contacts: k per unit area, friction; history keyed by pair i * n + j (i < j), sorted
         self.k_cn, self.k_cs, self.mu = law["contact_normal_stiffness"], law["contact_shear_stiffness"], law["friction"]
@@ -247,8 +248,10 @@ class ParallelBondSpheres:
             strength = pb.shear_strength(fn, area, self.cohesion, self.friction_angle)
             tension, shear = pb.bond_breaks(sigma, tau, strength, self.tensile)
         broken = tension | shear
-        for k in np.flatnonzero(broken):
-            self.breaks.append((step, int(live[k]), "tension" if tension[k] else "shear", float(sigma[k]), float(tau[k])))
+        if broken.any():
+            self.breaks.record(step, live[broken], self.bi, self.bj, self.x, np.where(tension[broken], "tension", "shear"),
+                               normal_force_N=fn[broken], shear_force_N=np.linalg.norm(fs[broken], axis=1),
+                               normal_stress_Pa=sigma[broken], shear_stress_Pa=tau[broken])
         self.state[live[tension]] = BROKEN_TENSION
         self.state[live[shear]] = BROKEN_SHEAR
         fn[broken], fs[broken], mt[broken], mb[broken], twist[broken] = 0.0, 0.0, 0.0, 0.0, 0.0
@@ -272,8 +275,9 @@ class ParallelBondSpheres:
             self.x[i], self.x[j], self.r[i], self.r[j], self.q[i], self.q[j], self.initial_line[live],
             col["kr"], col["ks"], col["kt"], col["kb"])
         tension, shear = pbv.esys_bond_breaks(fn, fs, mt, mb, col["n_max"], col["s_max"], col["t_max"], col["b_max"])
-        for k in np.flatnonzero(tension | shear):
-            self.breaks.append((step, int(live[k]), "tension" if tension[k] else "shear", float("nan"), float("nan")))
+        broken = tension | shear
+        if broken.any():  # ESyS's test compares forces and moments, not the law's two stresses: those stay null
+            self.breaks.record(step, live[broken], self.bi, self.bj, self.x, np.where(tension[broken], "tension", "shear"))
         self.state[live[tension]] = BROKEN_TENSION
         self.state[live[shear]] = BROKEN_SHEAR
         self.break_step[live[tension | shear]] = step
@@ -452,9 +456,7 @@ def run(cfg: dict, root: Path, raw: Path, write_series) -> int:
 
     def finish():
         write_series(rows, raw)
-        pd.DataFrame(sim.breaks, columns=["step", "bond", "mode", "sigma_Pa", "tau_Pa"]).assign(
-            i=lambda d: sim.bi[d["bond"].to_numpy(np.int64)], j=lambda d: sim.bj[d["bond"].to_numpy(np.int64)]
-        ).to_csv(raw / "bond_breaks.csv", index=False, float_format="%.17g")
+        sim.breaks.write(raw / BREAK_LOG)
 
     if sim.variants["integrator"] == "symplectic-euler":
         return run_symplectic_euler(sim, cfg, raw, record, snapshot, finish)

@@ -26,7 +26,7 @@ import numpy as np
 import pandas as pd
 from scipy.spatial import cKDTree
 
-from demcross.events import BREAK_LOG
+from demcross.events import BREAK_LOG, BreakLog
 from demcross.laws.shared import overlap, platen_heights, platen_penetration, sphere_mass, sphere_wall_stiffness
 from demcross.laws.nowicki import bond_breaks, central_force, pair_stiffness
 from demcross.loadcases.base import radial_strain, read_gauge
@@ -39,28 +39,6 @@ INTACT, BROKEN_TENSION, BROKEN_COMPRESSION = 0, 1, 2
 
 class BlowUp(Exception):
     pass
-
-
-class BreakLog:
-    """The bonds broken so far, one row per break, written as raw/breaks.txt (the break log of
-    demcross/events.py) at the end of the run."""
-
-    REQUIRED = ("step", "i", "j", "mode", "x", "y", "z", "bond")
-
-    def __init__(self):
-        self.parts: list[pd.DataFrame] = []
-
-    def record(self, step: int, rows, bi, bj, x, modes, **at_break):
-        """Bond rows `rows` broke at `step` in `modes` (a word of events.MODES per row), with the spheres
-        at positions x; `at_break`: what they carried (events' nullable columns by name, one value per row)."""
-        i, j = bi[rows], bj[rows]
-        mid = 0.5 * (x[i] + x[j])
-        self.parts.append(pd.DataFrame({"step": step, "i": i, "j": j, "mode": modes, "x": mid[:, 0], "y": mid[:, 1],
-                                        "z": mid[:, 2], "bond": rows, **at_break}))
-
-    def write(self, path: Path) -> None:
-        table = pd.concat(self.parts, ignore_index=True) if self.parts else pd.DataFrame(columns=self.REQUIRED)
-        table.to_csv(path, sep=" ", index=False, float_format="%.17g", na_rep="nan")
 
 
 class BondedSpheres:

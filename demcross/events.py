@@ -199,6 +199,28 @@ def read_break_logs(engine: str, paths, bonds: np.ndarray, dt: float, first_id: 
         raise EngineFailure(f"{engine}: {', '.join(names_)}: {exc}") from None
 
 
+class BreakLog:
+    """The writer's side of the break log, for an engine written in Python (the reference solvers): the
+    bonds broken so far, one row per break, written as raw/breaks.txt at the end of the run."""
+
+    REQUIRED = ("step", "i", "j", "mode", "x", "y", "z", "bond")
+
+    def __init__(self):
+        self.parts: list[pd.DataFrame] = []
+
+    def record(self, step: int, rows, bi, bj, x, modes, **at_break):
+        """Bond rows `rows` broke at `step` in `modes` (a word of events.MODES per row), with the spheres
+        at positions x; `at_break`: what they carried (events' nullable columns by name, one value per row)."""
+        i, j = bi[rows], bj[rows]
+        mid = 0.5 * (x[i] + x[j])
+        self.parts.append(pd.DataFrame({"step": step, "i": i, "j": j, "mode": modes, "x": mid[:, 0], "y": mid[:, 1],
+                                        "z": mid[:, 2], "bond": rows, **at_break}))
+
+    def write(self, path: Path) -> None:
+        table = pd.concat(self.parts, ignore_index=True) if self.parts else pd.DataFrame(columns=self.REQUIRED)
+        table.to_csv(path, sep=" ", index=False, float_format="%.17g", na_rep="nan")
+
+
 def cumulative(events: pd.DataFrame, steps, mode: str | None = None) -> np.ndarray:
     """How many bonds (of one mode, or all) had broken at each of `steps` (step <= s)."""
     ev = events if mode is None else events[events["mode"] == mode]

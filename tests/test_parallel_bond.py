@@ -119,7 +119,10 @@ def first_step_above(limit: float, amplitude_per_step: float, theta: float, n_ma
 
 
 def break_record(run: Path) -> pd.DataFrame:
-    return pd.read_csv(run / "raw" / "bond_breaks.csv")
+    """The run's break events (demcross/events.py), the stresses the break test compared as sigma_Pa, tau_Pa."""
+    from demcross import events
+
+    return events.read(run).rename(columns={"normal_stress_Pa": "sigma_Pa", "shear_stress_Pa": "tau_Pa"})
 
 
 def test_a_dimer_breaks_in_tension_at_its_tensile_strength(tmp_path):
