@@ -109,13 +109,19 @@ def test_read_outputs_is_pure_and_the_runner_writes_its_frames(smoke_run):
     with pytest.raises(dataclasses.FrozenInstanceError):
         results.dataset = None
     assert [f.step for f in results.snapshots] == job.scenario.output.snapshots
-    pd.testing.assert_frame_equal(results.dataset, pd.read_parquet(smoke_run / "dataset.parquet"))
+    # the runner adds the fragment columns (demcross/fragments.py, from the events): the adapter leaves them null
+    derived = ["fragments", "largest_fragment_mass_fraction"]
+    published = pd.read_parquet(smoke_run / "dataset.parquet")
+    assert results.dataset[derived].isna().all().all() and published[derived].notna().all().all()
+    pd.testing.assert_frame_equal(results.dataset.drop(columns=derived), published.drop(columns=derived))
+    pd.testing.assert_frame_equal(results.events, pd.read_parquet(smoke_run / "events.parquet"))
     for frame in results.snapshots:  # what the runner wrote from the frames
         x, data = read_particles_vtu(smoke_run / "snapshots" / f"step_{frame.step:06d}.vtu")
         np.testing.assert_array_equal(x, frame.positions)
         np.testing.assert_array_equal(data["broken_bonds"], frame.broken_bonds)
         np.testing.assert_array_equal(data["velocity"], frame.extra["velocity"])
         np.testing.assert_array_equal(data["displacement"], frame.positions - job.specimen.positions)
+        assert "fragment" in data and "fragment" not in frame.extra  # the runner's, not the adapter's
 
 
 def test_yade_read_outputs_returns_frames_and_timings_without_writing(tmp_path):

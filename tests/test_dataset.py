@@ -28,7 +28,8 @@ def test_readme_table_is_the_schema():
     assert set(dataset.NULLABLE) == {"bonds_intact", "bonds_broken_tension", "bonds_broken_compression",
                                      "bonds_broken_shear", "kinetic_energy_J", "rotational_kinetic_energy_J",
                                      "side_force_N", "side_force_x_N", "side_force_y_N",
-                                     "side_gap_x_m", "side_gap_y_m", "radial_strain"}
+                                     "side_gap_x_m", "side_gap_y_m", "radial_strain",
+                                     "fragments", "largest_fragment_mass_fraction"}
 
 
 def test_a_left_out_nullable_column_is_null_and_a_missing_required_one_is_refused():
