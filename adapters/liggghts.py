@@ -743,12 +743,16 @@ class LiggghtsAdapter(Adapter):
     def events_fidelity(self, scenario: Scenario, options: LiggghtsOptions | None = None) -> dict[str, dict]:
         if self.break_logs is None:
             return super().events_fidelity(scenario, options)
-        logged = "bond_style linear/breakable logs each bond as it breaks it (raw/breaks.RANK.txt, one file per process)"
+        parallel = scenario.law.model == "parallel-bond"
+        style = "parallel" if parallel else "linear/breakable"
+        logged = f"bond_style {style} logs each bond as it breaks it (raw/breaks.RANK.txt, one file per process)"
+        carried = ("its normal and shear force and the two stresses its break test compared" if parallel else
+                   "extension l - l0 and normal force kA (l - l0) of the test")
         return {"step": {"level": "exact", "how": logged},
                 "bond": {"level": "exact", "how": "its two atoms' tags (row + 1)"},
                 "position": {"level": "exact", "how": "(x_i + x_j)/2 at the positions the break test saw"},
                 "mode": {"level": "exact", "how": "the break test that fired"},
-                "at_break": {"level": "exact", "how": "extension l - l0 and normal force kA (l - l0) of the test"}}
+                "at_break": {"level": "exact", "how": carried}}
 
     def _convert_snapshot(self, job: Job, step: int) -> SnapshotFrame:
         sp = job.specimen
