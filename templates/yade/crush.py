@@ -262,7 +262,7 @@ class Crush:
         self.broken_tension = 0
         self.broken_compression = 0
         self.broken_rows = set()  # bond rows broken so far
-        self.breaks = []  # the break log's rows (BREAK_LOG_HEADER), in the order the passes found them
+        self.break_rows = []  # the break log's rows (BREAK_LOG_HEADER), in the order the passes found them
         self.series = []
         self.progress_every = max(1, self.steps // 100)
         self.blow_up = []
@@ -460,7 +460,7 @@ class Crush:
 
     def write_breaks(self):
         """raw/breaks.txt at the end of the run (a law that logs each break as it happens writes nothing here)."""
-        write_break_log(os.path.join(RAW, "breaks.txt"), BREAK_LOG_HEADER, self.breaks)
+        write_break_log(os.path.join(RAW, "breaks.txt"), BREAK_LOG_HEADER, self.break_rows)
 
     def forget_parted_pair(self, inter):
         # neverErase keeps the interaction of a pair that parted: left alone, such pairs pile up and cost
@@ -538,7 +538,7 @@ class Crush:
             self.broken_rows.update(tension_rows + compression_rows)
             for rows, mode in ((tension_rows, "tension"), (compression_rows, "compression")):
                 for row in rows:
-                    self.breaks.append(self.break_row(step, row, mode))
+                    self.break_rows.append(self.break_row(step, row, mode))
         self.move_servo_walls()
         if step == 0:
             # Leapfrog starts from v(-1/2): half a kick back makes the run velocity Verlet's from any start.
