@@ -156,6 +156,7 @@ def test_the_reference_reads_its_series_by_name_whatever_the_order(tmp_path):
     rows = pd.DataFrame({"potential_energy_J": [0.0, 1.0], "time_s": [0.0, 1e-3], "step": [0, 1],
                          "top_force_N": [0.0, 2.0], "bottom_force_N": [0.0, 2.0], "platen_gap_m": [1.0, 0.9]})
     rows.to_csv(job.raw / "series.csv", index=False)
+    (job.raw / "breaks.txt").write_text("step i j mode x y z bond\n")  # the solver's break log: no break
     adapter = get_adapter("reference")
     table = adapter.read_outputs(job).dataset
     assert table["top_force_N"].tolist() == [0.0, 2.0]
