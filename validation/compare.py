@@ -515,6 +515,15 @@ def _spread(values: list[float | None]) -> Spread:
                   high=max(present) if present else None, values=values)
 
 
+def _final_masses(run) -> list[float]:
+    """The run's fragment masses at its last step, from its own inputs/; none (an empty list, drawn as no
+    curve) when those can no longer be read: a damaged run directory is still compared by its dataset."""
+    try:
+        return [float(m) for m in fragments_record.run_masses_at_end(run.path, run.meta, run.events)]
+    except (InputError, OSError, KeyError, ValueError):
+        return []
+
+
 def _failure(g: Group) -> FailureResult | None:
     """The engine's failure record over its realisations; None unless every realisation has events."""
     if any(r.events is None for r in g.runs):
@@ -525,7 +534,7 @@ def _failure(g: Group) -> FailureResult | None:
     return FailureResult(
         curves={q: _curve(g, q) for q in FAILURE_QUANTITIES},
         narrative={k: _spread([n[k] for n in numbers]) for k in FAILURE_NUMBERS},
-        final_masses=[[float(m) for m in fragments_record.run_masses_at_end(r.path, r.meta, r.events)] for r in order],
+        final_masses=[_final_masses(r) for r in order],
         events_path=str(RunDir(base.path).events_parquet), events=int(len(base.events)),
         by_mode={m: int((base.events["mode"] == m).sum()) for m in events_record.MODES})
 
