@@ -133,6 +133,21 @@ def markdown_table(schema: tuple[Column, ...] = SCHEMA) -> str:
     return "\n".join(rows)
 
 
+def write_csv(df: pd.DataFrame, f) -> None:
+    """`df` as CSV on the binary file `f` through pyarrow's writer: a header of the column names, every float
+    in its shortest form that reads back to the same bits, null as an empty field. 12x less CPU than
+    pandas' to_csv(float_format="%.17g") on 84107 break events, 0.084 s against 1.04 s (docs/benchmarks.md,
+    "Break events and fragments"). Strings are written unquoted (pyarrow refuses one that would need
+    quotes): for declared words only (events' modes)."""
+    import pyarrow as pa
+    import pyarrow.csv as pacsv
+
+    f.write((",".join(map(str, df.columns)) + "\n").encode())
+    if len(df):
+        pacsv.write_csv(pa.Table.from_pandas(df, preserve_index=False), f,
+                        pacsv.WriteOptions(include_header=False, quoting_style="none"))
+
+
 def write(df: pd.DataFrame, run_dir: Path) -> None:
     """dataset.parquet and dataset.csv, each whole or not at all (demcross.atomic)."""
     run = RunDir(Path(run_dir))

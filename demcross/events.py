@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from . import atomic
+from . import atomic, dataset
 from .dataset import Column, markdown_table as _markdown_table
 from .errors import EngineFailure
 from .rundir import RunDir
@@ -300,8 +300,8 @@ def write(events: pd.DataFrame, run_dir: Path) -> None:
     run = RunDir(Path(run_dir))
     with atomic.replacing(run.events_parquet) as f:
         events.to_parquet(f, index=False)
-    with atomic.replacing(run.events_csv, text=True) as f:
-        events.to_csv(f, index=False, float_format="%.17g")
+    with atomic.replacing(run.events_csv) as f:
+        dataset.write_csv(events, f)
 
 
 def read(run_dir: Path) -> pd.DataFrame:

@@ -22,7 +22,7 @@ import pandas as pd
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from . import atomic
+from . import atomic, dataset
 from .dataset import Column, markdown_table as _markdown_table
 from .rundir import RunDir
 
@@ -174,8 +174,8 @@ def write(table: pd.DataFrame, run_dir: Path) -> None:
     run = RunDir(Path(run_dir))
     with atomic.replacing(run.fragments_parquet) as f:
         table.to_parquet(f, index=False)
-    with atomic.replacing(run.fragments_csv, text=True) as f:
-        table.to_csv(f, index=False, float_format="%.17g")
+    with atomic.replacing(run.fragments_csv) as f:
+        dataset.write_csv(table, f)
 
 
 def read(run_dir: Path) -> pd.DataFrame:

@@ -71,6 +71,26 @@ def test_a_missing_log_is_an_engine_failure(tmp_path):
         events.read_break_logs("eng", [], BONDS, dt=1.0)
 
 
+def test_events_csv_reads_back_as_the_parquet_in_every_value_and_null(tmp_path):
+    """events.csv (pyarrow's writer) holds every float to its last bit and every null as an empty field."""
+    ev = events.table("t", 1e-3, step=[1, 2, 3], bond=[0, 1, 2], i=[0, 1, 2], j=[1, 2, 3], x=[0.1, 1 / 3, -2e-17],
+                      y=[0.0, 1e300, 5e-324], z=[2.0 / 3, -0.0, 1.0], mode=["tension", "shear", "compression"],
+                      extension_m=[np.nan, 0.1, 7e-7], normal_force_N=[1.5, pd.NA, 3.0])
+    events.write(ev, tmp_path)
+    back = pd.read_csv(tmp_path / "events.csv", dtype={"mode": "string"})
+    assert list(back.columns) == events.names()
+    for name in events.names():
+        a, b = ev[name], back[name]
+        if name == "mode":
+            assert a.tolist() == b.tolist()
+        else:
+            fa, fb = a.astype("Float64").to_numpy(float, na_value=np.nan), b.to_numpy(float)
+            assert np.array_equal(fa, fb, equal_nan=True), name
+    assert events.read(tmp_path).equals(ev)
+    events.write(events.empty(), tmp_path)
+    assert (tmp_path / "events.csv").read_text() == ",".join(events.names()) + "\n"
+
+
 def test_bond_rows_find_pairs_in_either_order():
     assert events.bond_rows(BONDS, [3, 1, 0, 2], [0, 2, 2, 1]).tolist() == [3, 1, -1, 1]
 
