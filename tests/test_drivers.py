@@ -30,7 +30,7 @@ from helpers import demcross, prepared_job, run_ok, write_scenario
 from demcross.laws import nowicki as demcross_law
 from demcross.adapters import get_adapter
 from demcross.adapters.base import TEMPLATES, Job, Profile
-from demcross.adapters.liggghts import GAUGE_COLUMN, THERMO_COLUMNS, run_segments
+from demcross.adapters.liggghts import GAUGE_COLUMN, SIDE_POSITION_COLUMNS, THERMO_COLUMNS, run_segments
 from demcross.templates.driver_files import null_is_infinite
 
 DRIVERS = {"yade": TEMPLATES / "yade" / "crush.py", "esys": TEMPLATES / "esys" / "crush.py"}
@@ -200,7 +200,7 @@ def test_fix_platens_follows_the_platen_path_file(tmp_path):
     moved[:, 0] -= 1e-3 * np.arange(len(moved))
     proc, log = rerun(moved)
     assert proc.returncode == 0, log
-    thermo = adapter.read_thermo(copy / "raw" / "log.liggghts", THERMO_COLUMNS + [GAUGE_COLUMN]).set_index("step")
+    thermo = adapter.read_thermo(copy / "raw" / "log.liggghts", THERMO_COLUMNS + SIDE_POSITION_COLUMNS + [GAUGE_COLUMN]).set_index("step")
     assert (thermo["bottom_z"].loc[steps].to_numpy() == moved[steps, 0]).all()
     assert (thermo["top_z"].loc[steps].to_numpy() == heights[steps, 1]).all()
 
