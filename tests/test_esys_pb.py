@@ -18,6 +18,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from demcross import events
 from demcross.snapshots import read_particles_vtu
 from helpers import demcross, run_ok, write_scenario
 from test_parallel_bond import (AREA, INERTIA, KN, KS, MODES, M, R, SPIN, V, discrete_theta, first_step_above, law,
@@ -166,7 +167,7 @@ def test_a_dimer_breaks_in_shear_at_its_cohesion(tmp_path):
     intact = df.set_index("step")["bonds_intact"]
     assert (intact[step - 1], intact[step]) == (1, 0)
     assert df["bonds_intact"].tolist() == emulated["bonds_intact"].tolist()
-    breaks = pd.read_csv(tmp_path / "slide" / "emulated" / "raw" / "bond_breaks.csv")
+    breaks = events.read(tmp_path / "slide" / "emulated")  # the reference's break events (demcross/events.py)
     assert breaks[["step", "mode"]].values.tolist() == [[step, "shear"]]
     assert df["bonds_broken_shear"].isna().all()
 
@@ -195,7 +196,7 @@ def test_tension_lowers_the_shear_strength_by_esys_coupled_criterion(tmp_path):
     assert (intact[coupled - 1], intact[coupled]) == (1, 0)
     law_run = tmp_path / "both" / "law"
     run_ok(sc, "reference", law_run)
-    assert pd.read_csv(law_run / "raw" / "bond_breaks.csv")[["step", "mode"]].values.tolist() == [[alone, "shear"]]
+    assert events.read(law_run)[["step", "mode"]].values.tolist() == [[alone, "shear"]]
 
 
 def test_local_damping_is_the_laws(tmp_path):
