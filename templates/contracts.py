@@ -146,9 +146,11 @@ class EsysBondGroup:
 
 @dataclass(frozen=True)
 class EsysNowickiParams(EsysParams):
-    """ESyS-Particle under the paper's law: the radius classes and bond groups, the after-break sink."""
+    """ESyS-Particle under the paper's law: the radius classes and bond groups, the after-break sink, and
+    whether the break watch reads the bond lists after every step (crush.BreakWatch)."""
 
     sink_break_pairs: bool
+    break_steps_exact: bool
     classes: List[EsysRadiusClass]
     bond_groups: List[EsysBondGroup]
 
