@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import os
 import subprocess
+import time
 
 import pytest
 
@@ -40,6 +41,12 @@ def test_a_living_clusters_link_is_kept(tmp_path, link):
     link.symlink_to(root / "etc")
     process = subprocess.Popen(["sleep", "30"], env={**os.environ, TAG: str(root)})
     try:
+        # Popen returns once the exec has begun, before the kernel has laid out the new environment that
+        # /proc/PID/environ reads (a miss at load 3 in a full suite): wait until the cluster's process shows
+        deadline = time.monotonic() + 10
+        while process.pid not in localcluster.processes_of(root):
+            assert time.monotonic() < deadline, "the tagged process never showed its environment"
+            time.sleep(0.01)
         assert clear_stale_configless_link() is False
         assert link.is_symlink()
     finally:
