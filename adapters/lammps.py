@@ -131,7 +131,7 @@ class LammpsAdapter(LiggghtsAdapter):
                            "every step's forces (inputs/grip_path.bin, the reference's numbers); the sum of its "
                            "atoms' z forces after all forces is the grip's reaction, then zeroed; fix nve "
                            "integrates only the free atoms (tension-smoke matches the reference to round-off)"),
-        "servo_walls": ("exact", "fix platens ... servo (plugin; styles/lammps/servo_walls.h, the LIGGGHTS styles' "
+        "servo_walls": ("exact", "fix platens ... servo (plugin; the LIGGGHTS styles' styles/liggghts/servo_walls.h "
                                  "file): after each step's forces every wall's push and stiffness k_w pi r^2 "
                                  "(penetration > -max_move) summed over the ranks, then servo_target, servo_move of "
                                  "demcross.laws.shared operation for operation, the platens from the consolidation "

@@ -41,9 +41,10 @@ from demcross.specimen import cache_dir
 
 PROJECT = Path(__file__).resolve().parent.parent
 STYLES = PROJECT / "styles" / "lammps"
-# headers of the LIGGGHTS styles the plugin includes (part of its build key): none since the LIGGGHTS styles'
-# contact_kinematics.h was rewritten (65c772e); the plugin has its verified copy in styles/lammps/
-SHARED_HEADERS: tuple[Path, ...] = ()
+# headers of the LIGGGHTS styles the plugin includes (part of its build key): the servo walls (no engine API in
+# them). Not contact_kinematics.h, rewritten for LIGGGHTS in 65c772e: the plugin has its verified copy in
+# styles/lammps/
+SHARED_HEADERS: tuple[Path, ...] = (PROJECT / "styles" / "liggghts" / "servo_walls.h",)
 
 # The wheel calls itself unofficial: pinned, and its version and packages recorded in run.json.
 PINS = ("lammps==2025.7.22.4.0", "mpich==5.0.2")

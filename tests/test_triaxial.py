@@ -196,12 +196,17 @@ def test_the_engines_with_servo_walls_declare_them(engine):
 
 
 def test_liggghts_and_lammps_move_their_walls_with_the_same_servo_file():
-    """styles/liggghts/servo_walls.h and styles/lammps/servo_walls.h are one servo (no engine API in it):
-    an edit of one without the other would let the two engines' walls part."""
+    """styles/liggghts/servo_walls.h is the servo of both engines (no engine API in it): the LAMMPS plugin
+    includes it, it is part of the plugin's build key, and no copy of it could part from it."""
     from pathlib import Path
 
+    from demcross.adapters import lammps_build
+
     styles = Path(__file__).resolve().parent.parent / "styles"
-    assert (styles / "liggghts" / "servo_walls.h").read_bytes() == (styles / "lammps" / "servo_walls.h").read_bytes()
+    servo = styles / "liggghts" / "servo_walls.h"
+    assert '#include "../liggghts/servo_walls.h"' in (styles / "lammps" / "fix_platens.cpp").read_text()
+    assert servo in lammps_build.style_files()
+    assert not (styles / "lammps" / "servo_walls.h").exists()
 
 
 @pytest.mark.parametrize("engine", ["yade", "esys"])

@@ -1,4 +1,4 @@
-"""`loading.case = "triaxial"` on LAMMPS: the plugin's fix platens ... servo (styles/lammps/servo_walls.h, the
+"""`loading.case = "triaxial"` on LAMMPS: the plugin's fix platens ... servo (styles/liggghts/servo_walls.h, the
 LIGGGHTS styles' file) against the reference's servo, on the real engine, 1 and 2 MPICH ranks: the checks of
 tests/test_triaxial_liggghts.py (pbm-triaxial-smoke undamped and as it stands; confined-smoke made triaxial
 under the paper's law, cut mid-consolidation), to round-off before the first break."""

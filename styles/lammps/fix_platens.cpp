@@ -17,7 +17,7 @@
 #include "atom.h"
 #include "error.h"
 #include "memory.h"
-#include "servo_walls.h"
+#include "../liggghts/servo_walls.h"  // the LIGGGHTS styles' servo, one file for both
 #include "step_path.h"
 #include "update.h"
 #include "utils.h"
