@@ -136,18 +136,22 @@ def load_runs(paths) -> tuple[list[Run], list[dict]]:
     return runs, failed
 
 
-def _read_events(run_dir: Path) -> pd.DataFrame | None:
-    path = RunDir(run_dir).events_parquet
+def _read_table(path: Path, columns: set[str]) -> pd.DataFrame | None:
+    """A run's optional Parquet table (None where the run has none), refused when damaged or lacking a column."""
     if not path.is_file():
         return None
     try:
         table = pd.read_parquet(path)
     except Exception as exc:  # pyarrow raises several types for a damaged file
         raise InputError(f"{path}: not readable as Parquet ({type(exc).__name__}: {exc})") from None
-    missing = {"step", "bond", "mode", "x", "y", "z"} - set(table.columns)
+    missing = columns - set(table.columns)
     if missing:
         raise InputError(f"{path}: no column {', '.join(sorted(missing))}")
     return table
+
+
+def _read_events(run_dir: Path) -> pd.DataFrame | None:
+    return _read_table(RunDir(run_dir).events_parquet, {"step", "bond", "mode", "x", "y", "z"})
 
 
 def with_break_counts(df: pd.DataFrame, ev: pd.DataFrame | None) -> pd.DataFrame:
@@ -161,17 +165,7 @@ def with_break_counts(df: pd.DataFrame, ev: pd.DataFrame | None) -> pd.DataFrame
 
 
 def _read_response(run_dir: Path) -> pd.DataFrame | None:
-    path = RunDir(run_dir).response_parquet
-    if not path.is_file():
-        return None
-    try:
-        table = pd.read_parquet(path)
-    except Exception as exc:  # pyarrow raises several types for a damaged file
-        raise InputError(f"{path}: not readable as Parquet ({type(exc).__name__}: {exc})") from None
-    missing = {"step", "axial_strain", "axial_stress_Pa"} - set(table.columns)
-    if missing:
-        raise InputError(f"{path}: no column {', '.join(sorted(missing))}")
-    return table
+    return _read_table(RunDir(run_dir).response_parquet, {"step", "axial_strain", "axial_stress_Pa"})
 
 
 def _check_identity(meta: dict, path: Path) -> None:
